@@ -1,0 +1,501 @@
+"""TS²P gap detection: Temporally Stacked Spatial Parallax (paper Sec. II).
+
+While the camera translates with Ω ≈ 0 and little forward motion, the flow
+magnitude at a pixel is proportional to the inverse depth of the surface seen
+there. Stacking (averaging) the magnitudes of the flows from one reference
+frame to N scan frames reduces the flow noise by √N; inverting the stack gives
+an image that is proportional to depth, and its spatial derivative Ξ is large
+exactly on the contour of the gap, where the depth jumps from the foreground
+wall to the background.
+
+The pipeline of :func:`detect_gap` is
+
+1. dense flow from the reference to each scan frame (:mod:`gapflyt.flow`),
+2. mean of the flow magnitudes, inverted and normalised (``depth_proxy``),
+3. Ξ, the gradient magnitude of the depth proxy,
+4. Canny edges of the depth proxy (whose gradient is Ξ), closed with a
+   circular kernel, holes filled, thin edge remnants removed by an opening,
+5. candidate blobs rejected when they touch the image border (the whole gap
+   must be in view), are too small or too large, not solid enough, or not
+   farther than the ring of wall around them,
+6. the best candidate becomes the opening O, optionally refined with the
+   reference image (:mod:`gapflyt.refine`).
+
+Every size in pixels is a fraction of the image diagonal, so the same defaults
+work from 384×576 down to 32×48.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass, field
+
+import cv2
+import numpy as np
+from scipy import ndimage as ndi
+
+from ._validation import as_gray_uint8, check_same_shape
+from .errors import InvalidInputError, NoMotionError, NoTextureError
+from .flow import DEFAULT_FLOW_METHOD, compute_flow
+from .morphology import disk, radius_from_fraction
+
+__all__ = [
+    "DetectionParams",
+    "Detection",
+    "detect_gap",
+    "scan_flows",
+    "stacked_flow_magnitude",
+    "depth_proxy_from_flow",
+    "xi_from_depth_proxy",
+]
+
+
+@dataclass(frozen=True)
+class DetectionParams:
+    """Tunable parameters of TS²P; pixel sizes are fractions of the image diagonal.
+
+    Attributes
+    ----------
+    smoothing_fraction : float
+        Standard deviation of the Gaussian applied to the depth proxy before
+        differentiation, as a fraction of the image diagonal.
+    canny_low, canny_high : float
+        Canny hysteresis thresholds as fractions of the strongest gradients of
+        the depth proxy (99.7th percentile), so that they depend neither on
+        the scene's depths nor on how much the flow smears the discontinuity.
+    close_radius_fraction : float
+        Radius of the circular kernel closing gaps in the edge map.
+    open_radius_fraction : float
+        Radius of the circular kernel removing thin edge remnants after the
+        hole filling.
+    min_area_fraction, max_area_fraction : float
+        Accepted candidate area, as fractions of the image area.
+    min_solidity : float
+        Smallest accepted ratio of candidate area to its convex hull's area.
+    min_depth_contrast : float
+        Smallest accepted ratio of the depth proxy inside the candidate to the
+        depth proxy in the ring of wall around it, minus one (0.15 means the
+        inside must look at least 15 % farther than its rim).
+    border_margin_px : int
+        A candidate touching this band along the image border is rejected.
+    min_motion_px : float
+        Median flow magnitude below which a frame is said to show no motion.
+    min_texture : float
+        Smallest accepted standard deviation of the reference frame's
+        Laplacian (gray levels); below it the frame is called textureless.
+    """
+
+    smoothing_fraction: float = 0.002
+    canny_low: float = 0.15
+    canny_high: float = 0.35
+    close_radius_fraction: float = 0.008
+    open_radius_fraction: float = 0.006
+    min_area_fraction: float = 0.002
+    max_area_fraction: float = 0.6
+    min_solidity: float = 0.5
+    min_depth_contrast: float = 0.15
+    border_margin_px: int = 1
+    min_motion_px: float = 0.15
+    min_texture: float = 2.0
+
+
+@dataclass
+class Detection:
+    """Result of :func:`detect_gap`.
+
+    Attributes
+    ----------
+    found : bool
+        Whether an opening was accepted.
+    reason : str
+        Why no opening was accepted (empty when `found`).
+    opening : ndarray of bool, shape (H, W)
+        The opening O in the reference frame (all False when not found).
+    contour : ndarray of float, shape (K, 2)
+        The contour C of O as a closed polygon, (x, y) pixels.
+    confidence : float
+        In [0, 1]: how clearly the opening stands out in depth from its rim.
+    depth_contrast : float
+        Median depth proxy inside O divided by that of its rim, minus one.
+    xi : ndarray of float32, shape (H, W)
+        Ξ, the gradient magnitude of the inverse stacked flow magnitude.
+    depth_proxy : ndarray of float32, shape (H, W)
+        Inverse stacked flow magnitude, normalised so the foreground is ~1.
+    mean_flow_magnitude : ndarray of float32, shape (H, W)
+        Stacked (mean) flow magnitude over the N scan frames, pixels.
+    unrefined_opening : ndarray of bool, shape (H, W)
+        O before boundary refinement (equal to `opening` without refinement).
+    timings_ms : dict of str to float
+        Wall time of each stage, milliseconds.
+    params : dict
+        Every parameter used, for the record.
+    """
+
+    found: bool
+    reason: str
+    opening: np.ndarray
+    contour: np.ndarray
+    confidence: float
+    depth_contrast: float
+    xi: np.ndarray
+    depth_proxy: np.ndarray
+    mean_flow_magnitude: np.ndarray
+    unrefined_opening: np.ndarray
+    timings_ms: dict[str, float] = field(default_factory=dict)
+    params: dict = field(default_factory=dict)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.opening.shape
+
+    @property
+    def area_px(self) -> int:
+        return int(self.opening.sum())
+
+    @property
+    def centroid(self) -> tuple[float, float] | None:
+        """Mean (x, y) of O in pixels, or None when nothing was found."""
+        if not self.found:
+            return None
+        ys, xs = np.nonzero(self.opening)
+        return float(xs.mean()), float(ys.mean())
+
+    @property
+    def median_point(self) -> tuple[float, float] | None:
+        """Coordinate-wise median (x, y) of O in pixels (the paper's safe point)."""
+        if not self.found:
+            return None
+        ys, xs = np.nonzero(self.opening)
+        return float(np.median(xs)), float(np.median(ys))
+
+    def summary(self) -> dict:
+        """JSON-ready description (no images)."""
+        return {
+            "found": self.found,
+            "reason": self.reason,
+            "image_size": list(self.shape),
+            "area_px": self.area_px,
+            "contour_xy": np.round(self.contour, 2).tolist(),
+            "centroid_xy": self.centroid,
+            "median_xy": self.median_point,
+            "confidence": round(float(self.confidence), 4),
+            "depth_contrast": round(float(self.depth_contrast), 4),
+            "timings_ms": {k: round(v, 3) for k, v in self.timings_ms.items()},
+            "params": self.params,
+        }
+
+
+def scan_flows(
+    reference: np.ndarray,
+    frames: Sequence[np.ndarray],
+    flow: str = DEFAULT_FLOW_METHOD,
+    max_workers: int = 2,
+) -> list[np.ndarray]:
+    """Dense flow from `reference` to each of `frames`, float32 (H, W, 2) each.
+
+    The flows are computed in `max_workers` threads (OpenCV releases the GIL).
+    """
+    if max_workers > 1 and len(frames) > 1:
+        with ThreadPoolExecutor(max_workers=min(max_workers, len(frames))) as pool:
+            return list(pool.map(lambda f: compute_flow(reference, f, method=flow), frames))
+    return [compute_flow(reference, f, method=flow) for f in frames]
+
+
+def stacked_flow_magnitude(flows: Sequence[np.ndarray]) -> tuple[np.ndarray, list[float]]:
+    """Mean flow magnitude over the scan frames (the "temporal stack").
+
+    Parameters
+    ----------
+    flows : sequence of ndarray of float32, shape (H, W, 2)
+        Flow from the reference frame to each scan frame, pixels.
+
+    Returns
+    -------
+    mean_magnitude : ndarray of float32, shape (H, W)
+        Pixels, averaged over the frames.
+    median_magnitudes : list of float
+        Median flow magnitude of each frame, pixels (a motion check).
+    """
+    mags = [cv2.magnitude(f[..., 0], f[..., 1]) for f in flows]
+    stack = np.mean(mags, axis=0, dtype=np.float32)
+    return stack, [float(np.median(m)) for m in mags]
+
+
+def depth_proxy_from_flow(mean_magnitude: np.ndarray, smoothing_px: float = 0.0) -> np.ndarray:
+    """Inverse stacked flow magnitude, normalised so the dominant (near) wall is 1.
+
+    Under the scan's pure translation, flow magnitude is ∝ 1/Z, so its inverse
+    is ∝ Z. Normalising by the median keeps thresholds independent of the
+    scan's baseline and the scene's scale.
+
+    Parameters
+    ----------
+    mean_magnitude : ndarray of float32, shape (H, W)
+        Stacked flow magnitude, pixels.
+    smoothing_px : float
+        Gaussian sigma applied before inversion, pixels (0 for none).
+
+    Returns
+    -------
+    depth_proxy : ndarray of float32, shape (H, W)
+    """
+    mag = mean_magnitude.astype(np.float32)
+    if smoothing_px > 0:
+        mag = cv2.GaussianBlur(mag, (0, 0), smoothing_px)
+    median = float(np.median(mag))
+    # Floor at a small share of the median so that flow dropouts do not
+    # become infinitely far points.
+    floor = max(0.05 * median, 1e-3)
+    proxy = median / np.maximum(mag, floor)
+    return proxy.astype(np.float32)
+
+
+def xi_from_depth_proxy(depth_proxy: np.ndarray) -> np.ndarray:
+    """Ξ = |∇ depth_proxy| with Sobel derivatives (paper Sec. II), float32 (H, W)."""
+    gx = cv2.Sobel(depth_proxy, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+    gy = cv2.Sobel(depth_proxy, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+    return cv2.magnitude(gx, gy)
+
+
+def _check_texture(gray: np.ndarray, min_texture: float, name: str) -> None:
+    lap = cv2.Laplacian(gray, cv2.CV_32F)
+    if float(lap.std()) < min_texture:
+        raise NoTextureError(
+            f"{name} has almost no texture (Laplacian std {lap.std():.2f} < {min_texture}); "
+            "optical flow cannot measure parallax on a blank surface"
+        )
+
+
+def _candidate_masks(
+    depth_proxy: np.ndarray, params: DetectionParams, diag: float
+) -> tuple[np.ndarray, int, np.ndarray]:
+    """Edges of the depth proxy → closed → filled → opened → labelled blobs."""
+    hi_level = float(np.percentile(depth_proxy, 99.5))
+    span = max(hi_level - 1.0, 1e-3)
+    # Canny works on 8-bit images: map [1 - span/4, 1 + span] to [0, 255] so the
+    # thresholds are fractions of the fore/background contrast.
+    lo = 1.0 - 0.25 * span
+    img8 = np.clip((depth_proxy - lo) / (1.25 * span) * 255.0, 0, 255).astype(np.uint8)
+    # Canny's thresholds are on the Sobel gradient of that image. The smear of
+    # the flow across the discontinuity sets how steep the step is, so the
+    # thresholds are shares of the steepest gradients actually present.
+    gx = cv2.Sobel(img8, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(img8, cv2.CV_32F, 0, 1, ksize=3)
+    strongest = float(np.percentile(cv2.magnitude(gx, gy), 99.7))
+    edges = cv2.Canny(
+        img8,
+        max(params.canny_low * strongest, 4.0),
+        max(params.canny_high * strongest, 8.0),
+        apertureSize=3,
+        L2gradient=True,
+    )
+    close_r = radius_from_fraction(params.close_radius_fraction, diag)
+    closed = cv2.morphologyEx(edges, cv2.MORPH_CLOSE, disk(close_r))
+    filled = ndi.binary_fill_holes(closed > 0)
+    # The filled region includes the edge band itself; only keep what is
+    # enclosed, then remove the thin band that Canny/closing drew.
+    interior = filled & ~(closed > 0)
+    open_r = radius_from_fraction(params.open_radius_fraction, diag)
+    interior = cv2.morphologyEx(interior.astype(np.uint8), cv2.MORPH_OPEN, disk(open_r))
+    # Grow back over the edge band that was removed: the contour lies in the
+    # middle of the band, so dilate by half the closing radius plus one.
+    n_labels, labels = cv2.connectedComponents(interior, connectivity=8)
+    return labels, n_labels, edges
+
+
+def _score_candidate(
+    blob: np.ndarray,
+    depth_proxy: np.ndarray,
+    params: DetectionParams,
+    diag: float,
+) -> tuple[float, float, str]:
+    """(score, depth_contrast, rejection reason or '') for one candidate blob."""
+    h, w = blob.shape
+    area = int(blob.sum())
+    img_area = h * w
+    if area < params.min_area_fraction * img_area:
+        return 0.0, 0.0, "too small"
+    if area > params.max_area_fraction * img_area:
+        return 0.0, 0.0, "too large"
+    m = params.border_margin_px
+    if blob[:m, :].any() or blob[-m:, :].any() or blob[:, :m].any() or blob[:, -m:].any():
+        return 0.0, 0.0, "touches the image border (gap not fully in view)"
+    contours, _ = cv2.findContours(blob.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    hull_area = cv2.contourArea(cv2.convexHull(np.vstack(contours)))
+    solidity = area / max(hull_area, 1.0)
+    if solidity < params.min_solidity:
+        return 0.0, 0.0, f"not solid enough ({solidity:.2f})"
+    ring_r = max(2, int(round(0.02 * diag)))
+    eq_radius = np.sqrt(area / np.pi)
+    ring_r = int(max(ring_r, round(0.25 * eq_radius)))
+    blob8 = blob.astype(np.uint8)
+    outer = cv2.dilate(blob8, disk(ring_r + 2)) > 0
+    inner_rim = cv2.dilate(blob8, disk(2)) > 0
+    ring = outer & ~inner_rim
+    if not ring.any():
+        return 0.0, 0.0, "no rim"
+    core = cv2.erode(blob8, disk(max(1, int(round(0.3 * eq_radius))))) > 0
+    inside = core if core.sum() >= 0.1 * area else blob
+    inside_level = float(np.median(depth_proxy[inside]))
+    rim_level = float(np.median(depth_proxy[ring]))
+    contrast = inside_level / max(rim_level, 1e-6) - 1.0
+    if contrast < params.min_depth_contrast:
+        return 0.0, contrast, f"not farther than its rim (contrast {contrast:.2f})"
+    # Prefer large, solid, clearly farther blobs.
+    score = contrast * solidity * np.sqrt(area / img_area)
+    return float(score), float(contrast), ""
+
+
+def contour_of(mask: np.ndarray) -> np.ndarray:
+    """Outer contour of the largest blob of `mask`, float (K, 2) (x, y) pixels."""
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return np.zeros((0, 2), np.float64)
+    biggest = max(contours, key=cv2.contourArea)
+    return biggest[:, 0, :].astype(np.float64)
+
+
+def detect_gap(
+    reference,
+    frames: Sequence,
+    *,
+    flow: str = DEFAULT_FLOW_METHOD,
+    refine: bool | str = True,
+    params: DetectionParams | None = None,
+    max_workers: int = 2,
+) -> Detection:
+    """Detect the gap seen in `reference` from the parallax in a scan (TS²P).
+
+    Parameters
+    ----------
+    reference : array_like, shape (H, W) or (H, W, 3)
+        Reference frame in which the whole gap is visible, gray or RGB.
+    frames : sequence of array_like, shape (H, W) or (H, W, 3)
+        The N ≥ 1 other scan frames; flow is computed from `reference` to each.
+    flow : str
+        Flow backend (default ``"dis-medium"``).
+    refine : bool or str
+        Refine the boundary of O with the reference image: True for the
+        default method, False for none, or a method name of
+        :func:`gapflyt.refine.refine_opening`.
+    params : DetectionParams, optional
+        Tuning parameters; the defaults are scale-free.
+    max_workers : int
+        Threads for the N flow computations.
+
+    Returns
+    -------
+    Detection
+        ``found`` tells whether an opening was accepted; ``reason`` says why not.
+
+    Raises
+    ------
+    InvalidInputError
+        Fewer than one scan frame, frames of different sizes, unreadable
+        arrays, a textureless reference (:class:`NoTextureError`) or no motion
+        between the frames (:class:`NoMotionError`).
+    """
+    from .refine import DEFAULT_REFINE_METHOD, refine_opening
+
+    params = params or DetectionParams()
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    if isinstance(frames, np.ndarray) and frames.ndim in (2, 3) and frames.dtype != object:
+        if frames.ndim == 2 or (frames.ndim == 3 and frames.shape[2] in (3, 4)):
+            frames = [frames]
+    frames = list(frames)
+    if len(frames) < 1:
+        raise InvalidInputError(
+            "TS²P needs at least two images: a reference frame and one or more scan frames"
+        )
+    ref_color = np.asarray(reference)
+    ref_gray = as_gray_uint8(reference, "reference frame")
+    grays = [as_gray_uint8(f, f"scan frame {i + 1}") for i, f in enumerate(frames)]
+    check_same_shape([ref_gray, *grays], ["reference frame"] + [f"scan frame {i + 1}" for i in range(len(grays))])
+    _check_texture(ref_gray, params.min_texture, "reference frame")
+    h, w = ref_gray.shape
+    diag = float(np.hypot(h, w))
+    timings["validate"] = (time.perf_counter() - t0) * 1e3
+
+    t = time.perf_counter()
+    flows = scan_flows(ref_gray, grays, flow=flow, max_workers=max_workers)
+    mean_mag, medians = stacked_flow_magnitude(flows)
+    timings["flow"] = (time.perf_counter() - t) * 1e3
+    moving = [m for m in medians if m >= params.min_motion_px]
+    if not moving:
+        raise NoMotionError(
+            f"no motion between the reference and the scan frames (median flow "
+            f"{max(medians):.3f} px < {params.min_motion_px} px): the camera must translate "
+            "during the scan"
+        )
+
+    t = time.perf_counter()
+    sigma = max(0.0, params.smoothing_fraction * diag)
+    depth_proxy = depth_proxy_from_flow(mean_mag, smoothing_px=sigma)
+    xi = xi_from_depth_proxy(depth_proxy)
+    timings["xi"] = (time.perf_counter() - t) * 1e3
+
+    t = time.perf_counter()
+    labels, n_labels, _ = _candidate_masks(depth_proxy, params, diag)
+    best, best_score, best_contrast = None, 0.0, 0.0
+    reasons: dict[str, int] = {}
+    for lab in range(1, n_labels):
+        blob = labels == lab
+        score, contrast, why = _score_candidate(blob, depth_proxy, params, diag)
+        if why:
+            key = why.split(" (")[0]
+            reasons[key] = reasons.get(key, 0) + 1
+            continue
+        if score > best_score:
+            best, best_score, best_contrast = blob, score, contrast
+    timings["morphology"] = (time.perf_counter() - t) * 1e3
+
+    record = {
+        "flow": flow,
+        "refine": refine if isinstance(refine, str) else (DEFAULT_REFINE_METHOD if refine else "none"),
+        "n_frames": len(frames),
+        "image_size": [h, w],
+        **asdict(params),
+    }
+    empty = np.zeros((h, w), bool)
+    if best is None:
+        if reasons:
+            detail = ", ".join(f"{n} {k}" for k, n in sorted(reasons.items(), key=lambda kv: -kv[1]))
+            reason = f"no candidate opening passed the checks: {detail}"
+        else:
+            reason = "no closed depth discontinuity found in Ξ"
+        timings["total"] = (time.perf_counter() - t0) * 1e3
+        return Detection(
+            found=False, reason=reason, opening=empty, contour=np.zeros((0, 2)),
+            confidence=0.0, depth_contrast=best_contrast, xi=xi, depth_proxy=depth_proxy,
+            mean_flow_magnitude=mean_mag, unrefined_opening=empty, timings_ms=timings, params=record,
+        )
+
+    # The interior was shrunk by the edge band; grow it back to the band's middle.
+    grow_r = radius_from_fraction(params.close_radius_fraction, diag) // 2 + 1
+    opening = cv2.dilate(best.astype(np.uint8), disk(grow_r)) > 0
+    opening = ndi.binary_fill_holes(opening)
+    unrefined = opening.copy()
+
+    if refine:
+        t = time.perf_counter()
+        method = refine if isinstance(refine, str) else DEFAULT_REFINE_METHOD
+        opening = refine_opening(
+            opening,
+            ref_color if ref_color.ndim == 3 else ref_gray,
+            depth_proxy,
+            method=method,
+            frames=grays,
+            flows=flows,
+        )
+        timings["refine"] = (time.perf_counter() - t) * 1e3
+
+    confidence = float(1.0 - np.exp(-best_contrast / 0.3))
+    timings["total"] = (time.perf_counter() - t0) * 1e3
+    return Detection(
+        found=True, reason="", opening=opening, contour=contour_of(opening),
+        confidence=confidence, depth_contrast=best_contrast, xi=xi, depth_proxy=depth_proxy,
+        mean_flow_magnitude=mean_mag, unrefined_opening=unrefined, timings_ms=timings, params=record,
+    )

@@ -1,0 +1,50 @@
+"""Circular structuring elements whose size scales with the image.
+
+The paper builds its label sets and the contour with circular kernels; every
+radius in gapflyt is given as a fraction of the image diagonal so that the same
+defaults hold from 384×576 down to 32×48 pixels.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+__all__ = ["disk", "radius_from_fraction", "dilate", "erode"]
+
+
+@lru_cache(maxsize=64)
+def _disk_cached(radius_px: int) -> np.ndarray:
+    size = 2 * radius_px + 1
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+    kernel.flags.writeable = False
+    return kernel
+
+
+def disk(radius_px: int) -> np.ndarray:
+    """Circular kernel of radius `radius_px` pixels, uint8 (2r+1, 2r+1); r=0 gives 1×1."""
+    radius_px = int(radius_px)
+    if radius_px < 0:
+        raise ValueError(f"kernel radius must be >= 0 px, got {radius_px}")
+    return _disk_cached(radius_px)
+
+
+def radius_from_fraction(fraction: float, diagonal_px: float, minimum_px: int = 1) -> int:
+    """Kernel radius in whole pixels: `fraction` of the image diagonal, at least `minimum_px`."""
+    return max(int(minimum_px), int(round(fraction * diagonal_px)))
+
+
+def dilate(mask: np.ndarray, radius_px: int) -> np.ndarray:
+    """Binary dilation of a bool mask by a disk of `radius_px` pixels."""
+    if radius_px <= 0:
+        return mask.astype(bool, copy=True)
+    return cv2.dilate(mask.astype(np.uint8), disk(radius_px)) > 0
+
+
+def erode(mask: np.ndarray, radius_px: int) -> np.ndarray:
+    """Binary erosion of a bool mask by a disk of `radius_px` pixels (outside counts as empty)."""
+    if radius_px <= 0:
+        return mask.astype(bool, copy=True)
+    return cv2.erode(mask.astype(np.uint8), disk(radius_px), borderType=cv2.BORDER_CONSTANT, borderValue=0) > 0

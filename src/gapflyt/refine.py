@@ -1,0 +1,260 @@
+"""Boundary refinement of a TS²P opening.
+
+The paper notes that TS²P "almost always results in an eroded version of the
+true gap": flow is smeared across the depth discontinuity, and the Canny edge
+plus morphology leaves a band of uncertainty. The refinements here re-decide
+the pixels of a narrow band around the detected contour:
+
+``"depth"``
+    flow only: each band pixel is assigned to the side whose depth level
+    (foreground rim or opening core) its depth proxy is closer to.
+``"guided"`` (default)
+    the same decision on the depth proxy after an edge-aware guided filter
+    steered by the reference image, so that the boundary snaps to the image
+    edges of the wall where the flow is ambiguous.
+``"grabcut"``
+    an image segmentation (OpenCV GrabCut) seeded by the flow-based mask:
+    the opening's core is sure background-wall, the far rim sure foreground.
+``"layers"``
+    two-layer motion segmentation checked against the images themselves:
+    an affine flow model is fitted to the opening's core (background wall)
+    and one to the rim (foreground wall) in each scan frame; every band pixel
+    goes to the layer whose motion predicts the scan frames from the
+    reference frame with the smaller photometric error. The foreground wall
+    is the occluder, so its pixels are never occluded and its flow is right
+    at the boundary; background pixels next to the contour, which the flow
+    smears with foreground motion (the erosion the paper reports), are
+    predicted better by the background's motion.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from scipy import ndimage as ndi
+
+from ._validation import as_mask
+from .errors import InvalidInputError
+from .morphology import dilate, erode
+
+__all__ = ["REFINE_METHODS", "DEFAULT_REFINE_METHOD", "refine_opening", "band_radius_px"]
+
+REFINE_METHODS = ("layers", "depth", "guided", "grabcut")
+DEFAULT_REFINE_METHOD = "layers"
+
+
+def band_radius_px(opening: np.ndarray, fraction_of_size: float = 0.12, max_fraction_of_diag: float = 0.03) -> int:
+    """Half-width of the band re-decided by refinement, pixels.
+
+    It scales with the opening (a share of its equivalent radius) and is capped
+    by a share of the image diagonal, so small gaps are not swallowed.
+    """
+    h, w = opening.shape
+    eq_radius = np.sqrt(max(int(opening.sum()), 1) / np.pi)
+    cap = max_fraction_of_diag * np.hypot(h, w)
+    return int(max(1, round(min(fraction_of_size * eq_radius, cap))))
+
+
+def layers_band_radius_px(opening: np.ndarray) -> int:
+    """Band half-width for ``"layers"``: ~2 % of the diagonal, at most 40 % of the opening's radius."""
+    h, w = opening.shape
+    eq_radius = np.sqrt(max(int(opening.sum()), 1) / np.pi)
+    return int(max(1, round(min(0.025 * np.hypot(h, w), 0.4 * eq_radius))))
+
+
+def _largest_component(mask: np.ndarray, seed: np.ndarray) -> np.ndarray:
+    """The connected part of `mask` that overlaps `seed` most, holes filled."""
+    n, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return mask
+    counts = np.bincount(labels[seed], minlength=n)
+    counts[0] = 0
+    keep = int(np.argmax(counts)) if counts.max() > 0 else int(np.argmax(np.bincount(labels.ravel())[1:]) + 1)
+    return ndi.binary_fill_holes(labels == keep)
+
+
+def _threshold_band(opening: np.ndarray, level_image: np.ndarray, radius: int) -> np.ndarray:
+    core = erode(opening, radius)
+    outer = dilate(opening, radius)
+    band = outer & ~core
+    rim = dilate(opening, 2 * radius + 1) & ~outer
+    if core.sum() < 4 or rim.sum() < 4:
+        return opening
+    core_level = float(np.median(level_image[core]))
+    rim_level = float(np.median(level_image[rim]))
+    if core_level <= rim_level:
+        return opening
+    threshold = 0.5 * (core_level + rim_level)
+    refined = core | (band & (level_image > threshold))
+    refined = _largest_component(refined, core)
+    # Flow noise leaves a ragged edge; a one-pixel opening smooths it without
+    # moving a straight boundary.
+    smoothed = cv2.morphologyEx(refined.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)) > 0
+    return smoothed if smoothed.any() else refined
+
+
+def _guided(opening, image, depth_proxy, radius):
+    guide = image if image.ndim == 2 else cv2.cvtColor(image[..., :3], cv2.COLOR_RGB2GRAY)
+    guide = guide.astype(np.float32) / 255.0
+    # eps is in squared guide units: edges weaker than ~0.05 gray are smoothed over.
+    filtered = cv2.ximgproc.guidedFilter(guide, depth_proxy.astype(np.float32), max(1, radius), 2.5e-3)
+    return _threshold_band(opening, filtered, radius)
+
+
+def _grabcut(opening, image, radius):
+    h, w = opening.shape
+    rgb = image if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2RGB)
+    bgr = np.ascontiguousarray(rgb[..., :3][..., ::-1])
+    ys, xs = np.nonzero(opening)
+    margin = 4 * radius + 2
+    y0, y1 = max(0, ys.min() - margin), min(h, ys.max() + margin + 1)
+    x0, x1 = max(0, xs.min() - margin), min(w, xs.max() + margin + 1)
+    sub_open = opening[y0:y1, x0:x1]
+    # The opening (what is seen through the gap) plays GrabCut's "foreground".
+    mask = np.full(sub_open.shape, cv2.GC_BGD, np.uint8)
+    mask[dilate(sub_open, 2 * radius)] = cv2.GC_PR_BGD
+    mask[sub_open] = cv2.GC_PR_FGD
+    mask[erode(sub_open, 2 * radius)] = cv2.GC_FGD
+    if not (mask == cv2.GC_FGD).any() or not (mask == cv2.GC_BGD).any():
+        return opening
+    bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+    cv2.grabCut(bgr[y0:y1, x0:x1], mask, None, bgd, fgd, 3, cv2.GC_INIT_WITH_MASK)
+    sub = (mask == cv2.GC_FGD) | (mask == cv2.GC_PR_FGD)
+    refined = np.zeros_like(opening)
+    refined[y0:y1, x0:x1] = sub
+    return _largest_component(refined, erode(opening, 2 * radius))
+
+
+def _fit_affine_flow(flow: np.ndarray, mask: np.ndarray, stride: int) -> np.ndarray | None:
+    """Least-squares affine model flow(x, y) = M @ [x, y, 1] over `mask`, (2, 3), robust to outliers."""
+    ys, xs = np.nonzero(mask[::stride, ::stride])
+    if xs.size < 6:
+        return None
+    ys, xs = ys * stride, xs * stride
+    design = np.column_stack([xs, ys, np.ones_like(xs)]).astype(np.float64)
+    target = flow[ys, xs].astype(np.float64)
+    keep = np.ones(len(xs), bool)
+    for _ in range(2):
+        coef, *_ = np.linalg.lstsq(design[keep], target[keep], rcond=None)
+        resid = np.linalg.norm(design @ coef - target, axis=1)
+        # Flow smeared across the contour is the outlier here: drop the worst.
+        keep = resid <= max(2.5 * np.median(resid[keep]), 0.05)
+        if keep.sum() < 6:
+            break
+    return coef.T
+
+
+def _layer_errors(ref, frame, motion, xs, ys, window):
+    """Box-filtered |ref - frame warped by the affine motion| on a crop."""
+    map_x = (xs + motion[0, 0] * xs + motion[0, 1] * ys + motion[0, 2]).astype(np.float32)
+    map_y = (ys + motion[1, 0] * xs + motion[1, 1] * ys + motion[1, 2]).astype(np.float32)
+    warped = cv2.remap(frame, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    diff = cv2.absdiff(ref, warped).astype(np.float32)
+    return cv2.blur(diff, (window, window))
+
+
+def _layers(opening, reference, frames, flows, radius):
+    core = erode(opening, radius)
+    outer = dilate(opening, radius)
+    rim = dilate(opening, 2 * radius + 2) & ~outer
+    if core.sum() < 12 or rim.sum() < 12:
+        return opening
+    band = outer & ~core
+    h, w = opening.shape
+    ys_idx, xs_idx = np.nonzero(outer)
+    y0, y1 = ys_idx.min(), ys_idx.max() + 1
+    x0, x1 = xs_idx.min(), xs_idx.max() + 1
+    yy, xx = np.mgrid[y0:y1, x0:x1].astype(np.float32)
+    ref_crop = reference[y0:y1, x0:x1]
+    stride = max(1, int(np.sqrt(core.sum() / 4000.0)))
+    # Aggregation window: large enough to carry texture, small against the band.
+    # Decide on (nearly) per-pixel errors: a wide window lets the more strongly
+    # textured layer win pixels of the other near the contour.
+    window = 3
+    err_bg = np.zeros(ref_crop.shape, np.float32)
+    err_fg = np.zeros(ref_crop.shape, np.float32)
+    used = 0
+    for frame, flow in zip(frames, flows):
+        bg_motion = _fit_affine_flow(flow, core, stride)
+        fg_motion = _fit_affine_flow(flow, rim, stride)
+        if bg_motion is None or fg_motion is None:
+            continue
+        # Where the two layers move alike this frame says nothing; skip it.
+        if np.abs(bg_motion[:, 2] - fg_motion[:, 2] + (bg_motion[:, :2] - fg_motion[:, :2]) @ [xx.mean(), yy.mean()]).max() < 0.3:
+            continue
+        err_bg += _layer_errors(ref_crop, frame, bg_motion, xx, yy, window)
+        err_fg += _layer_errors(ref_crop, frame, fg_motion, xx, yy, window)
+        used += 1
+    if used == 0:
+        return opening
+    background_wins = np.zeros_like(opening)
+    background_wins[y0:y1, x0:x1] = err_bg < err_fg
+    refined = core | (band & background_wins)
+    refined = _largest_component(refined, core)
+    smoothed = cv2.morphologyEx(refined.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)) > 0
+    return smoothed if smoothed.any() else refined
+
+
+def refine_opening(
+    opening,
+    image,
+    depth_proxy: np.ndarray | None = None,
+    method: str = DEFAULT_REFINE_METHOD,
+    band_radius: int | None = None,
+    frames=None,
+    flows=None,
+) -> np.ndarray:
+    """Re-decide the pixels near the contour of `opening`.
+
+    Parameters
+    ----------
+    opening : array_like of bool, shape (H, W)
+        Opening O from TS²P.
+    image : ndarray of uint8, shape (H, W) or (H, W, 3)
+        Reference frame (RGB or gray).
+    depth_proxy : ndarray of float32, shape (H, W), optional
+        Inverse stacked flow magnitude (needed by ``"depth"`` and ``"guided"``).
+    method : {"layers", "depth", "guided", "grabcut"}
+    band_radius : int, optional
+        Half-width of the re-decided band, pixels; by default
+        :func:`band_radius_px`.
+    frames : sequence of ndarray of uint8, shape (H, W), optional
+        Gray scan frames (needed by ``"layers"``).
+    flows : sequence of ndarray of float32, shape (H, W, 2), optional
+        Flow from the reference frame to each of `frames` (``"layers"``).
+
+    Returns
+    -------
+    refined : ndarray of bool, shape (H, W)
+    """
+    if method not in REFINE_METHODS:
+        raise InvalidInputError(f"unknown refinement {method!r}; valid: {', '.join(REFINE_METHODS)}")
+    opening = as_mask(opening, "opening")
+    image = np.asarray(image)
+    if image.shape[:2] != opening.shape:
+        raise InvalidInputError(
+            f"image is {image.shape[0]}x{image.shape[1]} but the opening mask is "
+            f"{opening.shape[0]}x{opening.shape[1]}"
+        )
+    if not opening.any():
+        raise InvalidInputError("the opening mask is empty: nothing to refine")
+    radius = band_radius if band_radius is not None else band_radius_px(opening)
+    if method == "grabcut":
+        return _grabcut(opening, image, radius)
+    if method == "layers":
+        if band_radius is None:
+            # The photometric test decides each pixel on its own, so it can
+            # afford a band wide enough to reach the flow's full erosion.
+            radius = layers_band_radius_px(opening)
+        if frames is None or flows is None or len(frames) != len(flows) or not len(frames):
+            raise InvalidInputError("refinement 'layers' needs the scan frames and their flows")
+        gray = image if image.ndim == 2 else cv2.cvtColor(image[..., :3], cv2.COLOR_RGB2GRAY)
+        return _layers(opening, gray, frames, flows, radius)
+    if depth_proxy is None:
+        raise InvalidInputError(f"refinement {method!r} needs the depth proxy of the detection")
+    depth_proxy = np.asarray(depth_proxy, np.float32)
+    if depth_proxy.shape != opening.shape:
+        raise InvalidInputError("depth_proxy and opening differ in size")
+    if method == "depth":
+        return _threshold_band(opening, depth_proxy, radius)
+    return _guided(opening, image, depth_proxy, radius)

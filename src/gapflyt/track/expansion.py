@@ -1,0 +1,430 @@
+"""Focus-of-expansion (FOE) motion model of GapFlyt's label-set propagation.
+
+Algorithm 1 of the paper models the image motion of a (roughly planar, fronto-
+parallel) set of points between frames ``i`` and ``j`` as an expansion about
+the focus of expansion ``(x0, y0)``::
+
+    x_j - x_i = alpha * (x_i - x0)
+    y_j - y_i = alpha * (y_i - y0)
+
+``alpha`` is the divergence (inverse time to contact in frames). Written with
+``beta = alpha * x0`` (and ``beta_y = alpha * y0``) the model is linear in the
+unknowns, ``[x_i, -1] [alpha, beta]^T = x_j - x_i``, which the paper solves
+with a pseudo-inverse, then ``x0 = beta / alpha``.
+
+Translation
+    The model is a similarity without rotation: ``p_j = (1 + alpha) p_i - b``
+    with ``b = (beta, beta_y)``, i.e. a scaling by ``1 + alpha`` about the FOE.
+    The pair ``(beta, beta_y)`` is the (negated) translation term, so lateral
+    drift is part of the model: a camera that translates sideways while it
+    approaches moves the FOE, it does not break the fit. For a pure
+    translation ``alpha -> 0`` and the FOE goes to infinity, but ``alpha`` and
+    ``b`` stay well defined, which is why the fit and the propagation use
+    ``(alpha, beta, beta_y)`` and never divide by ``alpha``.
+
+Line 5 of Algorithm 1
+    The paper writes ``y0 = < C_y^j (1/alpha) (C_y^j - C_y^i) >``, which is not
+    dimensionally consistent with its own model. Solving the y-equation of the
+    model for ``y0`` gives ``y0 = y_i - (y_j - y_i) / alpha``; its least-squares
+    version for a given ``alpha`` is ``beta_y = mean(alpha * y_i - (y_j - y_i))``
+    and ``y0 = beta_y / alpha``. That is what ``alpha_from="x"`` computes. The
+    default ``alpha_from="xy"`` estimates ``alpha`` from both coordinates (the
+    same isotropic model, twice the equations), which halves its variance.
+
+Robustness
+    KLT tracks contain outliers (occlusion boundaries, repeated texture,
+    points of the other depth layer). The fit is LMedS: two-point hypotheses
+    (a pair of points determines the three unknowns), the one with the least
+    median residual wins, its robust scale sets an inlier threshold, and the
+    model is re-estimated by least squares on the inliers (twice).
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from .._validation import as_mask
+from ..errors import InvalidInputError
+
+__all__ = [
+    "FitStatus",
+    "ExpansionFit",
+    "fit_expansion",
+    "propagate_points",
+    "propagate_mask",
+    "expansion_matrix",
+]
+
+
+class FitStatus(str, enum.Enum):
+    """Outcome of :func:`fit_expansion`; the value says it in words."""
+
+    OK = "ok"
+    TOO_FEW_POINTS = "too few points to fit the expansion"
+    SMALL_SPREAD = "points too close together to separate expansion from translation"
+    NO_MOTION = "no motion between the frames"
+    NO_EXPANSION = "no significant expansion: focus of expansion at infinity"
+
+
+@dataclass(frozen=True)
+class ExpansionFit:
+    """Result of :func:`fit_expansion`.
+
+    The model maps a point ``p_i`` of frame ``i`` to ``p_j = (1 + alpha) p_i - (beta, beta_y)``.
+
+    Attributes
+    ----------
+    alpha : float
+        Divergence per frame (dimensionless); > 0 when approaching. NaN when
+        the model could not be determined.
+    beta, beta_y : float
+        ``alpha * x0`` and ``alpha * y0`` in pixels (the negated translation).
+    foe_x, foe_y : float
+        Focus of expansion in pixels; NaN when ``alpha`` is not significant.
+    n_points : int
+        Number of point pairs given.
+    n_inliers : int
+        Number of pairs consistent with the model (used in the final fit).
+    residual_px : float
+        RMS of the 2-D residual over the inliers, in pixels.
+    alpha_std : float
+        Standard error of ``alpha`` from the least-squares fit.
+    degenerate : bool
+        True when the result must not be trusted as an expansion (see `status`).
+    reason : str
+        Empty when not degenerate, otherwise an explanation with numbers.
+    status : FitStatus
+        Machine-readable form of `reason`.
+    inliers : ndarray of bool, shape (n_points,)
+        Which pairs were used in the final fit.
+    """
+
+    alpha: float
+    beta: float
+    foe_x: float
+    foe_y: float
+    n_points: int
+    residual_px: float
+    degenerate: bool
+    reason: str
+    beta_y: float = float("nan")
+    n_inliers: int = 0
+    alpha_std: float = float("nan")
+    status: FitStatus = FitStatus.OK
+    inliers: np.ndarray = field(default_factory=lambda: np.zeros(0, bool), repr=False)
+
+    @property
+    def scale(self) -> float:
+        """Image scale change ``1 + alpha`` between the frames."""
+        return 1.0 + self.alpha
+
+    @property
+    def translation_px(self) -> tuple[float, float]:
+        """Translation ``(tx, ty)`` of the similarity ``p_j = scale * p_i + t``, in pixels."""
+        return (-self.beta, -self.beta_y)
+
+    @property
+    def usable(self) -> bool:
+        """True when the parameters are determined, so the model can propagate points.
+
+        This holds for a proper expansion and also for the degenerate but
+        well-determined cases NO_MOTION (identity) and NO_EXPANSION (translation).
+        """
+        return bool(np.isfinite(self.alpha) and np.isfinite(self.beta) and np.isfinite(self.beta_y))
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """The model as a 2x3 forward affine matrix (for ``cv2.warpAffine``)."""
+        return expansion_matrix(self.alpha, self.beta, self.beta_y)
+
+
+def expansion_matrix(alpha: float, beta: float, beta_y: float) -> np.ndarray:
+    """2x3 affine matrix of ``p -> (1 + alpha) p - (beta, beta_y)``."""
+    s = 1.0 + alpha
+    return np.array([[s, 0.0, -beta], [0.0, s, -beta_y]], dtype=np.float64)
+
+
+def _as_points(points, name: str) -> np.ndarray:
+    arr = np.asarray(points, dtype=np.float64)
+    if arr.ndim == 3 and arr.shape[1] == 1:  # OpenCV's (N, 1, 2)
+        arr = arr[:, 0, :]
+    if arr.ndim == 1 and arr.size == 0:
+        arr = arr.reshape(0, 2)
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise InvalidInputError(f"{name} has shape {arr.shape}, expected (N, 2) pixel coordinates (x, y)")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidInputError(f"{name} contains NaN or infinite coordinates")
+    return arr
+
+
+def _least_squares(p0: np.ndarray, d: np.ndarray, alpha_from: str) -> tuple[float, float, float]:
+    """Pseudo-inverse solution of the stacked model equations, in closed form."""
+    mean_p = p0.mean(axis=0)
+    mean_d = d.mean(axis=0)
+    c = p0 - mean_p
+    e = d - mean_d
+    if alpha_from == "x":
+        den = float(np.dot(c[:, 0], c[:, 0]))
+        num = float(np.dot(c[:, 0], e[:, 0]))
+    else:
+        den = float(np.sum(c * c))
+        num = float(np.sum(c * e))
+    alpha = num / den if den > 0 else 0.0
+    beta = alpha * mean_p[0] - mean_d[0]
+    beta_y = alpha * mean_p[1] - mean_d[1]
+    return alpha, float(beta), float(beta_y)
+
+
+def _residuals(p0, d, alpha, beta, beta_y) -> np.ndarray:
+    rx = d[:, 0] - (alpha * p0[:, 0] - beta)
+    ry = d[:, 1] - (alpha * p0[:, 1] - beta_y)
+    return np.hypot(rx, ry)
+
+
+def fit_expansion(
+    points0,
+    points1,
+    *,
+    alpha_from: str = "xy",
+    robust: bool = True,
+    n_hypotheses: int = 64,
+    min_points: int = 3,
+    min_inlier_px: float = 0.3,
+    min_spread_px: float = 1.0,
+    min_motion_px: float = 0.05,
+    alpha_significance: float = 3.0,
+    rng: np.random.Generator | int | None = 0,
+) -> ExpansionFit:
+    """Fit the FOE expansion model to point correspondences.
+
+    Parameters
+    ----------
+    points0, points1 : array_like, shape (N, 2) or (N, 1, 2)
+        The same N points in frame i and frame j, as (x, y) pixels.
+    alpha_from : {"xy", "x"}
+        Estimate ``alpha`` from both coordinates (default) or, as Algorithm 1
+        does, from the x coordinates only (then ``beta_y`` is the least-squares
+        y-offset for that ``alpha``).
+    robust : bool
+        Use LMedS hypotheses and inlier re-fitting (default). False gives the
+        plain least-squares (pseudo-inverse) solution on all points.
+    n_hypotheses : int
+        Number of random point pairs tried by LMedS.
+    min_points : int
+        Fewer pairs than this give status TOO_FEW_POINTS.
+    min_inlier_px : float
+        Floor of the inlier threshold on the 2-D residual, in pixels.
+    min_spread_px : float
+        RMS distance of the points from their centroid below which expansion
+        and translation cannot be told apart (SMALL_SPREAD), in pixels.
+    min_motion_px : float
+        RMS model displacement below which the frames are taken as not moving
+        (NO_MOTION), in pixels.
+    alpha_significance : float
+        ``|alpha|`` must exceed this many standard errors, otherwise the status
+        is NO_EXPANSION (FOE at infinity; the model is then a translation).
+    rng : numpy Generator, int or None
+        Randomness for LMedS; the default seed makes the fit reproducible.
+
+    Returns
+    -------
+    ExpansionFit
+        Never raises for degenerate data: `degenerate`, `status` and `reason`
+        say what is wrong. For TOO_FEW_POINTS and SMALL_SPREAD the parameters
+        are NaN; NO_MOTION and NO_EXPANSION keep finite parameters (the model
+        is then an identity or a translation) but NaN FOE.
+
+    Raises
+    ------
+    InvalidInputError
+        If the arrays are not (N, 2), differ in length, or hold NaN/inf.
+    """
+    p0 = _as_points(points0, "points0")
+    p1 = _as_points(points1, "points1")
+    if p0.shape != p1.shape:
+        raise InvalidInputError(
+            f"points0 and points1 must hold the same number of points, got {len(p0)} and {len(p1)}"
+        )
+    if alpha_from not in ("xy", "x"):
+        raise InvalidInputError(f'alpha_from must be "xy" or "x", got {alpha_from!r}')
+    n = len(p0)
+    nan = float("nan")
+
+    def failed(status: FitStatus, reason: str, inliers=None, residual=nan) -> ExpansionFit:
+        return ExpansionFit(
+            alpha=nan, beta=nan, foe_x=nan, foe_y=nan, n_points=n, residual_px=residual,
+            degenerate=True, reason=reason, beta_y=nan, n_inliers=0, status=status,
+            inliers=np.zeros(n, bool) if inliers is None else inliers,
+        )
+
+    if n < max(min_points, 2):
+        return failed(FitStatus.TOO_FEW_POINTS, f"too few points: {n} < {max(min_points, 2)}")
+    d = p1 - p0
+
+    def spread(pts: np.ndarray) -> float:
+        coord = pts[:, :1] if alpha_from == "x" else pts
+        return float(np.sqrt(np.mean(np.sum((coord - coord.mean(axis=0)) ** 2, axis=1))))
+
+    if spread(p0) < min_spread_px:
+        return failed(
+            FitStatus.SMALL_SPREAD,
+            f"points too close together: RMS spread {spread(p0):.3g} px < {min_spread_px:g} px",
+        )
+
+    inliers = np.ones(n, bool)
+    if robust and n >= 4:
+        gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        i = gen.integers(0, n, n_hypotheses)
+        k = (i + gen.integers(1, n, n_hypotheses)) % n  # k != i
+        dp = p0[i] - p0[k]
+        dd = d[i] - d[k]
+        if alpha_from == "x":
+            num, den = dp[:, 0] * dd[:, 0], dp[:, 0] ** 2
+        else:
+            num, den = np.sum(dp * dd, axis=1), np.sum(dp * dp, axis=1)
+        good = den > 1e-6
+        if np.any(good):
+            a = num[good] / den[good]
+            mp = 0.5 * (p0[i[good]] + p0[k[good]])
+            md = 0.5 * (d[i[good]] + d[k[good]])
+            bx = a * mp[:, 0] - md[:, 0]
+            by = a * mp[:, 1] - md[:, 1]
+            # Residual of every point under every hypothesis, (H, N).
+            rx = d[None, :, 0] - (a[:, None] * p0[None, :, 0] - bx[:, None])
+            ry = d[None, :, 1] - (a[:, None] * p0[None, :, 1] - by[:, None])
+            med = np.median(np.hypot(rx, ry), axis=1)
+            best = int(np.argmin(med))
+            # Robust per-axis sigma from the median 2-D residual (Rayleigh median
+            # is 1.1774 sigma), with the LMedS small-sample correction.
+            sigma = (1.0 + 5.0 / max(n - 3, 1)) * med[best] / 1.1774
+            threshold = max(min_inlier_px, 3.03 * sigma)  # chi2(2) 99 %
+            r = _residuals(p0, d, a[best], bx[best], by[best])
+            inliers = r <= threshold
+            for _ in range(2):
+                if inliers.sum() < max(min_points, 2):
+                    break
+                alpha, beta, beta_y = _least_squares(p0[inliers], d[inliers], alpha_from)
+                r = _residuals(p0, d, alpha, beta, beta_y)
+                rms = float(np.sqrt(np.mean(r[inliers] ** 2)))
+                threshold = max(min_inlier_px, 3.03 * rms / np.sqrt(2.0))
+                inliers = r <= threshold
+    if inliers.sum() < max(min_points, 2):
+        return failed(
+            FitStatus.TOO_FEW_POINTS,
+            f"too few points agree on one expansion: {int(inliers.sum())} inliers of {n}",
+            inliers=inliers,
+        )
+    if spread(p0[inliers]) < min_spread_px:
+        return failed(
+            FitStatus.SMALL_SPREAD,
+            f"inliers too close together: RMS spread {spread(p0[inliers]):.3g} px < {min_spread_px:g} px",
+            inliers=inliers,
+        )
+
+    alpha, beta, beta_y = _least_squares(p0[inliers], d[inliers], alpha_from)
+    pin, din = p0[inliers], d[inliers]
+    m = len(pin)
+    r = _residuals(pin, din, alpha, beta, beta_y)
+    residual = float(np.sqrt(np.mean(r**2)))
+    sigma_axis = float(np.sqrt(np.sum(r**2) / max(2 * m - 3, 1)))
+    c = pin - pin.mean(axis=0)
+    sxx = float(np.sum(c[:, 0] ** 2)) if alpha_from == "x" else float(np.sum(c * c))
+    alpha_std = sigma_axis / np.sqrt(sxx) if sxx > 0 else float("inf")
+
+    model_disp = np.hypot(alpha * pin[:, 0] - beta, alpha * pin[:, 1] - beta_y)
+    motion = float(np.sqrt(np.mean(model_disp**2)))
+    common = dict(
+        alpha=alpha, beta=beta, beta_y=beta_y, n_points=n, residual_px=residual,
+        n_inliers=m, alpha_std=float(alpha_std), inliers=inliers,
+    )
+    if motion < min_motion_px:
+        return ExpansionFit(
+            foe_x=nan, foe_y=nan, degenerate=True, status=FitStatus.NO_MOTION,
+            reason=f"no motion: RMS displacement {motion:.3g} px < {min_motion_px:g} px", **common,
+        )
+    if not abs(alpha) > alpha_significance * alpha_std or alpha == 0.0:
+        return ExpansionFit(
+            foe_x=nan, foe_y=nan, degenerate=True, status=FitStatus.NO_EXPANSION,
+            reason=(
+                f"no significant expansion: |alpha| = {abs(alpha):.3g} <= "
+                f"{alpha_significance:g} x {alpha_std:.3g} (its standard error); the points "
+                f"translate by {motion:.3g} px RMS, the FOE is at infinity"
+            ),
+            **common,
+        )
+    return ExpansionFit(
+        foe_x=beta / alpha, foe_y=beta_y / alpha, degenerate=False, reason="",
+        status=FitStatus.OK, **common,
+    )
+
+
+def _require_usable(fit: ExpansionFit) -> None:
+    if not isinstance(fit, ExpansionFit):
+        raise InvalidInputError(f"fit must be an ExpansionFit, got {type(fit).__name__}")
+    if not fit.usable:
+        raise InvalidInputError(f"cannot propagate with a degenerate fit: {fit.reason}")
+
+
+def propagate_points(points, fit: ExpansionFit) -> np.ndarray:
+    """Move points from frame i to frame j with the fitted model.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 2)
+        (x, y) pixels in frame i.
+    fit : ExpansionFit
+        A fit whose parameters are determined (``fit.usable``); NO_MOTION and
+        NO_EXPANSION fits are accepted (identity / translation).
+
+    Returns
+    -------
+    ndarray of float64, shape (N, 2)
+
+    Raises
+    ------
+    InvalidInputError
+        If the fit has undetermined (NaN) parameters or `points` is malformed.
+    """
+    _require_usable(fit)
+    p = _as_points(points, "points")
+    return p * fit.scale - np.array([fit.beta, fit.beta_y])
+
+
+def propagate_mask(mask, fit: ExpansionFit) -> np.ndarray:
+    """Warp a label mask from frame i to frame j with the fitted model.
+
+    Parameters
+    ----------
+    mask : array_like of bool, shape (H, W)
+    fit : ExpansionFit
+        A usable fit (see :func:`propagate_points`).
+
+    Returns
+    -------
+    ndarray of bool, shape (H, W)
+        The mask in frame j; what moves in from outside the image is False.
+
+    Notes
+    -----
+    One ``cv2.warpAffine`` with nearest-neighbour sampling. When masks are
+    propagated over many frames, warp the original mask with the composed
+    model instead of warping the previous result, so that rounding does not
+    accumulate.
+    """
+    _require_usable(fit)
+    m = as_mask(mask, "mask")
+    return warp_mask(m, fit.matrix)
+
+
+def warp_mask(mask: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """Warp a bool mask with a forward 2x3 affine matrix (nearest neighbour)."""
+    h, w = mask.shape
+    out = cv2.warpAffine(
+        mask.view(np.uint8), np.asarray(matrix, np.float64), (w, h),
+        flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0,
+    )
+    return out.astype(bool)

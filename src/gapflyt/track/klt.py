@@ -1,0 +1,225 @@
+"""Shi–Tomasi corners and pyramidal KLT tracking with a forward–backward check.
+
+All pixel sizes default to values that scale with the image (its diagonal, or
+the area of the region the corners are sought in), so the same call works on
+384x576 frames and on 32x48 ones; each has an explicit ``*_px`` override.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from .._validation import as_gray_uint8, as_mask, check_same_shape
+from ..errors import InvalidInputError
+
+__all__ = [
+    "detect_corners",
+    "track_corners",
+    "default_window_px",
+    "default_pyramid_levels",
+]
+
+# KLT window as a fraction of the image diagonal: 9 px at 384x576, which keeps
+# a forward+backward pass over ~200 corners near 1 ms; never below 5 px.
+WINDOW_FRACTION_OF_DIAGONAL = 0.013
+MIN_WINDOW_PX = 5
+MAX_WINDOW_PX = 31
+
+
+def _odd(v: float, lo: int, hi: int) -> int:
+    k = int(round(v))
+    k = max(lo, min(hi, k))
+    return k if k % 2 == 1 else k + 1
+
+
+def default_window_px(shape: tuple[int, int]) -> int:
+    """KLT window side (odd, px) for an image of `shape` (H, W)."""
+    diag = math.hypot(shape[0], shape[1])
+    return _odd(WINDOW_FRACTION_OF_DIAGONAL * diag, MIN_WINDOW_PX, MAX_WINDOW_PX)
+
+
+def default_pyramid_levels(shape: tuple[int, int], window_px: int) -> int:
+    """Pyramid levels so that the coarsest level is still >= 4 windows across (0..4)."""
+    levels = math.floor(math.log2(max(min(shape) / (4.0 * window_px), 1.0)))
+    return int(max(0, min(4, levels)))
+
+
+def _as_points(points, name: str) -> np.ndarray:
+    arr = np.asarray(points, dtype=np.float32)
+    if arr.ndim == 3 and arr.shape[1] == 1:
+        arr = arr[:, 0, :]
+    if arr.size == 0:
+        return np.zeros((0, 2), np.float32)
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise InvalidInputError(f"{name} has shape {arr.shape}, expected (N, 2) pixel coordinates (x, y)")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidInputError(f"{name} contains NaN or infinite coordinates")
+    return np.ascontiguousarray(arr)
+
+
+def detect_corners(
+    gray,
+    mask,
+    max_corners: int = 100,
+    min_distance_px: float | None = None,
+    quality: float = 0.01,
+    block_size_px: int | None = None,
+) -> np.ndarray:
+    """Shi–Tomasi corners inside a mask.
+
+    Parameters
+    ----------
+    gray : array_like, shape (H, W) or (H, W, 3)
+        Image (converted to 8-bit gray).
+    mask : array_like of bool, shape (H, W)
+        Where corners may lie.
+    max_corners : int
+        At most this many corners (strongest first).
+    min_distance_px : float, optional
+        Least distance between corners, px. Default spreads `max_corners`
+        over the mask: ``0.5 * sqrt(area / max_corners)``, at least 1 px.
+    quality : float
+        Minimum corner response relative to the strongest one in the mask.
+    block_size_px : int, optional
+        Side of the gradient covariance window, px. Default ``diag / 150``
+        rounded to an odd number in [3, 7].
+
+    Returns
+    -------
+    corners : ndarray of float32, shape (N, 2)
+        (x, y) pixels, N <= `max_corners`; N = 0 for an empty mask or a
+        textureless region (the caller decides whether that is an error).
+
+    Raises
+    ------
+    InvalidInputError
+        If the image or mask is malformed, their sizes differ, or a parameter
+        is out of range.
+    """
+    g = as_gray_uint8(gray, "gray")
+    m = as_mask(mask, "mask", shape=g.shape)
+    if int(max_corners) < 1:
+        raise InvalidInputError(f"max_corners must be >= 1, got {max_corners}")
+    if not 0 < quality < 1:
+        raise InvalidInputError(f"quality must lie in (0, 1), got {quality}")
+    return _detect(g, m, int(max_corners), min_distance_px, quality, block_size_px)
+
+
+def _detect(g, m, max_corners, min_distance_px, quality, block_size_px) -> np.ndarray:
+    ys, xs = np.nonzero(m.any(axis=1))[0], np.nonzero(m.any(axis=0))[0]
+    if len(ys) == 0:
+        return np.zeros((0, 2), np.float32)
+    area = int(np.count_nonzero(m))
+    if min_distance_px is None:
+        min_distance_px = max(1.0, 0.5 * math.sqrt(area / max_corners))
+    if block_size_px is None:
+        block_size_px = _odd(math.hypot(*g.shape) / 150.0, 3, 7)
+    # Work on the bounding box of the mask: the eigenvalue image is the cost.
+    pad = block_size_px
+    y0, y1 = max(0, ys[0] - pad), min(g.shape[0], ys[-1] + pad + 1)
+    x0, x1 = max(0, xs[0] - pad), min(g.shape[1], xs[-1] + pad + 1)
+    sub = np.ascontiguousarray(g[y0:y1, x0:x1])
+    sub_mask = np.ascontiguousarray(m[y0:y1, x0:x1]).view(np.uint8)
+    if min(sub.shape) < 3:
+        return np.zeros((0, 2), np.float32)
+    found = cv2.goodFeaturesToTrack(
+        sub, maxCorners=max_corners, qualityLevel=float(quality),
+        minDistance=float(min_distance_px), mask=sub_mask, blockSize=int(block_size_px),
+    )
+    if found is None:
+        return np.zeros((0, 2), np.float32)
+    pts = found.reshape(-1, 2).astype(np.float32)
+    pts += np.array([x0, y0], np.float32)
+    return pts
+
+
+def track_corners(
+    gray0,
+    gray1,
+    points,
+    window_px: int | None = None,
+    pyramid_levels: int | None = None,
+    fb_max_error_px: float = 1.0,
+    max_iterations: int = 10,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Track points from `gray0` to `gray1` with pyramidal KLT and a forward–backward check.
+
+    Each point is tracked forward, the result tracked back, and the point is
+    kept only when it returns within `fb_max_error_px` of where it started
+    (GapFlyt used a bidirectional error of 1 px) and stays inside the image.
+
+    Parameters
+    ----------
+    gray0, gray1 : array_like, shape (H, W) or (H, W, 3)
+        Consecutive frames of the same size.
+    points : array_like, shape (N, 2)
+        (x, y) pixels in `gray0`.
+    window_px : int, optional
+        Side of the KLT window, px. Default scales with the image diagonal
+        (9 px at 384x576, 5 px at 32x48).
+    pyramid_levels : int, optional
+        Extra pyramid levels (0 = single scale). Default keeps the coarsest
+        level at least four windows across.
+    fb_max_error_px : float
+        Largest forward–backward error accepted, px.
+    max_iterations : int
+        KLT iterations per pyramid level.
+
+    Returns
+    -------
+    points0_kept : ndarray of float32, shape (M, 2)
+        The input points that survived.
+    points1 : ndarray of float32, shape (M, 2)
+        Their positions in `gray1`.
+    keep_mask : ndarray of bool, shape (N,)
+        Which input points survived.
+
+    Raises
+    ------
+    InvalidInputError
+        If the images are malformed or of different sizes, or `points` is not (N, 2).
+    """
+    g0 = as_gray_uint8(gray0, "gray0")
+    g1 = as_gray_uint8(gray1, "gray1")
+    check_same_shape([g0, g1], ["gray0", "gray1"])
+    p0 = _as_points(points, "points")
+    if window_px is not None and int(window_px) < 3:
+        raise InvalidInputError(f"window_px must be >= 3, got {window_px}")
+    if pyramid_levels is not None and int(pyramid_levels) < 0:
+        raise InvalidInputError(f"pyramid_levels must be >= 0, got {pyramid_levels}")
+    if not fb_max_error_px > 0:
+        raise InvalidInputError(f"fb_max_error_px must be > 0, got {fb_max_error_px}")
+    win = default_window_px(g0.shape) if window_px is None else int(window_px)
+    levels = default_pyramid_levels(g0.shape, win) if pyramid_levels is None else int(pyramid_levels)
+    return _track(g0, g1, p0, win, levels, float(fb_max_error_px), int(max_iterations))
+
+
+def _track(g0, g1, p0, win, levels, fb_max, iters):
+    n = len(p0)
+    if n == 0:
+        empty = np.zeros((0, 2), np.float32)
+        return empty, empty.copy(), np.zeros(0, bool)
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, iters, 0.03)
+    p0c = p0.reshape(-1, 1, 2)
+    p1, st1, _ = cv2.calcOpticalFlowPyrLK(
+        g0, g1, p0c, None, winSize=(win, win), maxLevel=levels, criteria=crit
+    )
+    p0b, st2, _ = cv2.calcOpticalFlowPyrLK(
+        g1, g0, p1, None, winSize=(win, win), maxLevel=levels, criteria=crit
+    )
+    p1 = p1.reshape(-1, 2)
+    fb = np.hypot(*(p0b.reshape(-1, 2) - p0).T)
+    h, w = g0.shape
+    keep = (
+        (st1.ravel() == 1)
+        & (st2.ravel() == 1)
+        & (fb <= fb_max)
+        & (p1[:, 0] >= 0)
+        & (p1[:, 1] >= 0)
+        & (p1[:, 0] <= w - 1)
+        & (p1[:, 1] <= h - 1)
+    )
+    return p0[keep], np.ascontiguousarray(p1[keep]), keep
