@@ -167,7 +167,6 @@ def _layers(opening, reference, frames, flows, radius):
     yy, xx = np.mgrid[y0:y1, x0:x1].astype(np.float32)
     ref_crop = reference[y0:y1, x0:x1]
     stride = max(1, int(np.sqrt(core.sum() / 4000.0)))
-    # Aggregation window: large enough to carry texture, small against the band.
     # Decide on (nearly) per-pixel errors: a wide window lets the more strongly
     # textured layer win pixels of the other near the contour.
     window = 3

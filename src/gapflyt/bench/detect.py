@@ -1,0 +1,154 @@
+"""Detection benchmark: the paper's Table II on seeded random scenes.
+
+Each trial renders a random scene (gap shape, textures, Z_F in 1.5–3 m, Z_B in
+4–6 m), flies the paper's diagonal scan in front of it, runs TS²P on the N+1
+frames and scores the opening against the exact ground truth G of the
+reference frame with the paper's DR, AFN and AFP.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ..detect import DetectionParams, detect_gap
+from ..flow import DEFAULT_FLOW_METHOD
+from ..metrics import TrialScore, aggregate, score_detection
+from .executor import run_trials, seed_list
+from .record import machine_record
+
+__all__ = ["DetectionBenchConfig", "render_trial_scan", "detection_trial", "run_detection_benchmark"]
+
+
+@dataclass(frozen=True)
+class DetectionBenchConfig:
+    """Everything a detection trial depends on besides its seed.
+
+    Attributes
+    ----------
+    flow : str
+        Flow backend name.
+    refine : bool or str
+        Boundary refinement (True: default method).
+    image_height, image_width : int
+        Rendered frame size, pixels (the scene is rendered at this size).
+    n_frames : int
+        N, scan frames besides the reference.
+    step_m : float
+        Distance between consecutive scan poses, metres (diagonal in X–Z).
+    hfov_deg : float
+        Horizontal field of view of the camera, degrees.
+    noise_sigma : float
+        Standard deviation of the additive sensor noise, gray levels / 255.
+    z_foreground_range_m, z_background_range_m : tuple of float
+        Ranges the foreground and background distances are drawn from.
+    """
+
+    flow: str = DEFAULT_FLOW_METHOD
+    refine: bool | str = True
+    image_height: int = 384
+    image_width: int = 576
+    n_frames: int = 4
+    step_m: float = 0.03
+    hfov_deg: float = 70.0
+    noise_sigma: float = 0.01
+    z_foreground_range_m: tuple[float, float] = (1.5, 3.0)
+    z_background_range_m: tuple[float, float] = (4.0, 6.0)
+    params: DetectionParams = field(default_factory=DetectionParams)
+
+    def describe(self) -> dict:
+        d = asdict(self)
+        d["params"] = asdict(self.params)
+        return d
+
+
+def render_trial_scan(seed: int, config: DetectionBenchConfig):
+    """Scene, camera and rendered scan frames of one trial.
+
+    Returns
+    -------
+    scene : gapflyt.sim.Scene
+    frames : list of gapflyt.sim.RenderedFrame
+        N + 1 frames; the reference is ``frames[reference_index(N)]``.
+    ref_index : int
+    """
+    from .. import sim
+
+    scene = sim.random_scene(
+        seed,
+        z_foreground_range_m=config.z_foreground_range_m,
+        z_background_range_m=config.z_background_range_m,
+    )
+    camera = sim.PinholeCamera.from_hfov(width=config.image_width, height=config.image_height, hfov_deg=config.hfov_deg)
+    center = sim.Pose.looking_forward(np.zeros(3))
+    poses = sim.scan_poses(center, n_frames=config.n_frames, step_m=config.step_m)
+    effects = sim.Effects(noise_sigma=config.noise_sigma)
+    frames = sim.render_scan(scene, camera, poses, effects=effects, seed=seed)
+    return scene, frames, sim.reference_index(config.n_frames)
+
+
+def detection_trial(seed: int, config: DetectionBenchConfig) -> dict:
+    """Run one seeded trial; JSON-ready dict with the scores and timings."""
+    scene, frames, ref_index = render_trial_scan(seed, config)
+    reference = frames[ref_index]
+    others = [f.image for i, f in enumerate(frames) if i != ref_index]
+    det = detect_gap(reference.image, others, flow=config.flow, refine=config.refine, params=config.params)
+    score = score_detection(reference.gap_mask, det.opening)
+    return {
+        "seed": seed,
+        "shape": scene.to_dict().get("shape", "polygon"),
+        "found": det.found,
+        "reason": det.reason,
+        "coverage": score.coverage,
+        "false_negative": score.false_negative,
+        "false_positive": score.false_positive,
+        "iou": score.iou,
+        "ms": det.timings_ms["total"],
+        "timings_ms": det.timings_ms,
+    }
+
+
+def method_label(flow: str, refine: bool | str) -> str:
+    """Row label like ``TS2P (dis-medium + layers)``."""
+    from ..refine import DEFAULT_REFINE_METHOD
+
+    ref = refine if isinstance(refine, str) else (DEFAULT_REFINE_METHOD if refine else "")
+    return f"TS2P ({flow}{' + ' + ref if ref else ''})"
+
+
+def run_detection_benchmark(
+    trials: int = 150,
+    first_seed: int = 0,
+    config: DetectionBenchConfig | None = None,
+    workers: int = 1,
+    on_result=None,
+) -> dict:
+    """Run the benchmark; returns the JSON object the CLI prints and writes.
+
+    Keys: ``method``, ``trials``, ``seeds``, ``median_ms``, ``dr``, ``afn``,
+    ``afp`` (fractions), plus ``mean_iou``, ``config``, ``machine`` and the
+    per-trial records under ``per_trial``.
+    """
+    config = config or DetectionBenchConfig()
+    seeds = seed_list(first_seed, trials)
+    results = run_trials(functools.partial(detection_trial, config=config), seeds, workers=workers, on_result=on_result)
+    stats = aggregate(
+        TrialScore(r["coverage"], r["false_negative"], r["false_positive"], r["iou"]) for r in results
+    )
+    return {
+        "method": method_label(config.flow, config.refine),
+        "trials": trials,
+        "seeds": seeds,
+        "median_ms": float(np.median([r["ms"] for r in results])),
+        "dr": stats.dr,
+        "afn": stats.afn,
+        "afp": stats.afp,
+        "mean_iou": stats.mean_iou,
+        "workers": workers,
+        "image_size": [config.image_height, config.image_width],
+        "config": config.describe(),
+        "machine": machine_record(),
+        "per_trial": results,
+    }

@@ -1,0 +1,263 @@
+"""The ``gapflyt`` command line tool.
+
+Exit status: 0 success, 2 bad input (with a message naming the problem),
+3 no gap found (with a one-line reason).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Annotated, Optional
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from .errors import GapflytError, InvalidInputError
+
+EXIT_OK = 0
+EXIT_BAD_INPUT = 2
+EXIT_NO_GAP = 3
+
+app = typer.Typer(
+    name="gapflyt",
+    help="Find an unknown gap with one moving camera (TS²P) and fly through it.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+bench_app = typer.Typer(help="Benchmarks that reproduce the paper's tables.", no_args_is_help=True)
+app.add_typer(bench_app, name="bench")
+
+console = Console()
+err_console = Console(stderr=True)
+
+
+def _fail(message: str, code: int = EXIT_BAD_INPUT) -> None:
+    err_console.print(f"[bold red]error:[/] {message}", highlight=False)
+    raise typer.Exit(code)
+
+
+def _json_default(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def _write_json(path: Path, obj) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(obj, indent=2, default=_json_default))
+
+
+def _check_flow_name(flow: str) -> None:
+    from .flow import available_methods
+
+    if flow not in available_methods():
+        _fail(f"unknown flow method {flow!r}; valid: {', '.join(available_methods())}")
+
+
+def _check_refine_name(refine: str) -> str | bool:
+    from .refine import REFINE_METHODS
+
+    if refine == "none":
+        return False
+    if refine not in REFINE_METHODS:
+        _fail(f"unknown refinement {refine!r}; valid: none, {', '.join(REFINE_METHODS)}")
+    return refine
+
+
+@app.command()
+def detect(
+    reference: Annotated[Path, typer.Argument(help="Reference frame (the whole gap in view).", show_default=False)],
+    frames: Annotated[list[Path], typer.Argument(help="One or more scan frames.", show_default=False)],
+    flow: Annotated[str, typer.Option(help="Optical flow backend.")] = "dis-medium",
+    refine: Annotated[str, typer.Option(help="Boundary refinement: layers, depth, guided, grabcut or none.")] = "layers",
+    out_mask: Annotated[Optional[Path], typer.Option(help="Write O as an 8-bit PNG (255 inside).")] = None,
+    out_json: Annotated[Optional[Path], typer.Option(help="Write contour, centroid, median, timings, parameters.")] = None,
+    out_xi: Annotated[Optional[Path], typer.Option(help="Write Ξ as a colour PNG.")] = None,
+    out_overlay: Annotated[Optional[Path], typer.Option(help="Write the opening drawn on the reference frame.")] = None,
+) -> None:
+    """Detect the gap in REFERENCE from the parallax to FRAME [FRAME ...] (TS²P)."""
+    from .detect import detect_gap
+    from .imageio import read_image, write_mask_png
+    from .visualize import overlay_opening, save_png, xi_to_color
+
+    _check_flow_name(flow)
+    refine_method = _check_refine_name(refine)
+    try:
+        ref_img = read_image(reference)
+        frame_imgs = [read_image(p) for p in frames]
+        names = [str(reference)] + [str(p) for p in frames]
+        shapes = {img.shape[:2] for img in [ref_img, *frame_imgs]}
+        if len(shapes) > 1:
+            sizes = ", ".join(f"{n}: {i.shape[0]}x{i.shape[1]}" for n, i in zip(names, [ref_img, *frame_imgs]))
+            raise InvalidInputError(f"frame sizes differ ({sizes})")
+        det = detect_gap(ref_img, frame_imgs, flow=flow, refine=refine_method)
+    except InvalidInputError as exc:
+        _fail(str(exc))
+    except GapflytError as exc:  # pragma: no cover - other library errors
+        _fail(str(exc))
+    if out_xi:
+        save_png(out_xi, xi_to_color(det.xi))
+    if out_json:
+        _write_json(out_json, {"reference": str(reference), "frames": [str(p) for p in frames], **det.summary()})
+    if not det.found:
+        err_console.print(f"no gap found: {det.reason}", highlight=False)
+        raise typer.Exit(EXIT_NO_GAP)
+    if out_mask:
+        write_mask_png(out_mask, det.opening)
+    if out_overlay:
+        save_png(out_overlay, overlay_opening(ref_img, det.opening, contour=det.contour))
+    cx, cy = det.centroid
+    mx, my = det.median_point
+    console.print(
+        f"gap found: {det.area_px} px, centroid ({cx:.1f}, {cy:.1f}), median ({mx:.1f}, {my:.1f}), "
+        f"confidence {det.confidence:.2f}, {det.timings_ms['total']:.1f} ms",
+        highlight=False,
+    )
+
+
+@app.command()
+def scene(
+    seed: Annotated[int, typer.Option(help="Seed of the random scene.")] = 0,
+    out: Annotated[Path, typer.Option(help="Output folder.")] = Path("gapflyt-scene"),
+    n_frames: Annotated[int, typer.Option(help="N, scan frames besides the reference.")] = 4,
+    width: Annotated[int, typer.Option(help="Image width, px.")] = 576,
+    height: Annotated[int, typer.Option(help="Image height, px.")] = 384,
+) -> None:
+    """Render a seeded random scene's scan: frames (PNG), G (PNG mask) and scene.json."""
+    from . import sim
+    from .bench.detect import DetectionBenchConfig, render_trial_scan
+
+    if n_frames < 1:
+        _fail(f"--n-frames must be at least 1, got {n_frames}")
+    try:
+        config = DetectionBenchConfig(image_width=width, image_height=height, n_frames=n_frames)
+        scene_obj, frames, ref_index = render_trial_scan(seed, config)
+        sim.write_scene_files(out, scene_obj, frames[0].camera, frames, [f.pose for f in frames], ref_index, seed)
+    except InvalidInputError as exc:
+        _fail(str(exc))
+    console.print(f"wrote {len(frames)} frames, gt_mask.png and scene.json to {out} (reference: frame_{ref_index:02d}.png)")
+
+
+def _print_detection_rows(rows: list[dict], title: str) -> None:
+    table = Table(title=title)
+    for col in ("Method", "Run time (ms)", "DR", "AFN", "AFP", "mean IoU", "Trials"):
+        table.add_column(col, justify="right" if col != "Method" else "left")
+    for r in rows:
+        table.add_row(
+            r["method"], f"{r['median_ms']:.1f}", f"{r['dr']:.2f}", f"{r['afn']:.3f}", f"{r['afp']:.3f}",
+            f"{r['mean_iou']:.3f}", str(r["trials"]),
+        )
+    console.print(table)
+
+
+@app.command()
+def demo(
+    out: Annotated[Path, typer.Option(help="Output folder for the pictures.")] = Path("gapflyt-demo"),
+    seed: Annotated[int, typer.Option(help="Seed of the sensor noise.")] = 0,
+) -> None:
+    """Render the default scene, scan, detect; write Ξ and the overlay; print DR/AFN/AFP."""
+    from . import sim
+    from .detect import detect_gap
+    from .metrics import aggregate, score_detection
+    from .visualize import overlay_detection, save_png, xi_to_color
+
+    scene_obj = sim.make_scene()
+    camera = sim.PinholeCamera.from_hfov()
+    poses = sim.scan_poses(sim.Pose.looking_forward(np.zeros(3)), n_frames=4, step_m=0.03)
+    frames = sim.render_scan(scene_obj, camera, poses, effects=sim.Effects(noise_sigma=0.01), seed=seed)
+    ref_index = sim.reference_index(4)
+    ref = frames[ref_index]
+    det = detect_gap(ref.image, [f.image for i, f in enumerate(frames) if i != ref_index])
+    out.mkdir(parents=True, exist_ok=True)
+    save_png(out / "reference.png", ref.image)
+    save_png(out / "xi.png", xi_to_color(det.xi))
+    save_png(out / "overlay.png", overlay_detection(ref.image, ref.gap_mask, det.opening, contour=det.contour))
+    score = score_detection(ref.gap_mask, det.opening)
+    stats = aggregate([score])
+    console.print(f"default scene: {scene_obj.to_dict().get('shape', 'gap')} gap, 4 scan frames, 576x384")
+    console.print(
+        f"found={det.found}  coverage={score.coverage:.3f}  DR={stats.dr:.2f}  AFN={score.false_negative:.3f}  "
+        f"AFP={score.false_positive:.3f}  IoU={score.iou:.3f}  time={det.timings_ms['total']:.1f} ms",
+        highlight=False,
+    )
+    console.print(f"wrote {out / 'xi.png'}, {out / 'overlay.png'} (green G∩O, yellow missed, red false)")
+
+
+@bench_app.command("detect")
+def bench_detect(
+    trials: Annotated[int, typer.Option(help="Number of seeded trials.")] = 150,
+    first_seed: Annotated[int, typer.Option(help="Seed of the first trial; trials use consecutive seeds.")] = 0,
+    flow: Annotated[str, typer.Option(help="Optical flow backend.")] = "dis-medium",
+    no_refine: Annotated[bool, typer.Option("--no-refine", help="Skip boundary refinement.")] = False,
+    refine: Annotated[str, typer.Option(help="Refinement method when refining.")] = "layers",
+    width: Annotated[int, typer.Option(help="Image width, px.")] = 576,
+    height: Annotated[int, typer.Option(help="Image height, px.")] = 384,
+    n_frames: Annotated[int, typer.Option(help="N, scan frames besides the reference.")] = 4,
+    workers: Annotated[int, typer.Option(help="Parallel worker processes (timings are cleanest with 1).")] = 1,
+    json_path: Annotated[Optional[Path], typer.Option("--json", help="Write the results as JSON.")] = None,
+) -> None:
+    """TS²P on seeded random scenes: run time, DR, AFN, AFP (the paper's Table II)."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+    from .bench.detect import DetectionBenchConfig, run_detection_benchmark
+
+    _check_flow_name(flow)
+    refine_method = False if no_refine else _check_refine_name(refine)
+    if trials < 1 or workers < 1 or n_frames < 1:
+        _fail("--trials, --workers and --n-frames must be at least 1")
+    config = DetectionBenchConfig(flow=flow, refine=refine_method, image_width=width, image_height=height, n_frames=n_frames)
+    t0 = time.perf_counter()
+    with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=err_console) as progress:
+        task = progress.add_task(f"{flow} {width}x{height}", total=trials)
+        result = run_detection_benchmark(
+            trials=trials, first_seed=first_seed, config=config, workers=workers,
+            on_result=lambda _r: progress.advance(task),
+        )
+    result["wall_s"] = time.perf_counter() - t0
+    _print_detection_rows([result], f"TS²P detection, {trials} trials, {height}x{width}, N={n_frames}")
+    m = result["machine"]
+    console.print(f"seeds {first_seed}..{first_seed + trials - 1}; {m['machine']}; gapflyt {m['gapflyt']}, OpenCV {m['opencv']}; {m['date']}", highlight=False)
+    if json_path:
+        _write_json(json_path, result)
+
+
+@bench_app.command("flow")
+def bench_flow(
+    data_dir: Annotated[Path, typer.Option(help="Folder with FlyingChairs pairN_img0/1.ppm and pairN_flow.flo.")] = Path("../shared/data/flyingchairs-samples"),
+    json_path: Annotated[Optional[Path], typer.Option("--json", help="Write the results as JSON.")] = None,
+) -> None:
+    """End-point error of every flow backend on FlyingChairs samples."""
+    from .flow.accuracy import flyingchairs_epe
+
+    try:
+        rows = flyingchairs_epe(data_dir)
+    except InvalidInputError as exc:
+        _fail(str(exc))
+    table = Table(title=f"Flow accuracy on {data_dir}")
+    for col in ("Method", "Pair", "EPE (px)", "Time (ms)"):
+        table.add_column(col)
+    for r in rows:
+        table.add_row(r["method"], str(r["pair"]), f"{r['epe_px']:.3f}", f"{r['ms']:.1f}")
+    console.print(table)
+    if json_path:
+        from .bench.record import machine_record
+
+        _write_json(json_path, {"rows": rows, "machine": machine_record()})
+
+
+def main() -> None:  # pragma: no cover - entry point
+    app()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
