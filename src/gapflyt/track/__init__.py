@@ -1,0 +1,38 @@
+"""High-speed gap tracking by label-set propagation (GapFlyt Sec. III-B).
+
+``labelsets``  F (wall ring) and B (inside) from a detected opening
+``expansion``  the FOE expansion model of Algorithm 1: fit and propagate
+``klt``        Shi–Tomasi corners and forward–backward-checked pyramidal KLT
+``tracker``    :class:`GapTracker`, the per-frame loop with resets and the safe point
+"""
+
+from .expansion import (
+    ExpansionFit,
+    FitStatus,
+    expansion_matrix,
+    fit_expansion,
+    propagate_mask,
+    propagate_points,
+)
+from .klt import default_pyramid_levels, default_window_px, detect_corners, track_corners
+from .labelsets import LabelSets, equivalent_diameter_px, label_sets
+from .tracker import GapTracker, TrackState, TrackStep
+
+__all__ = [
+    "LabelSets",
+    "label_sets",
+    "equivalent_diameter_px",
+    "ExpansionFit",
+    "FitStatus",
+    "fit_expansion",
+    "propagate_points",
+    "propagate_mask",
+    "expansion_matrix",
+    "detect_corners",
+    "track_corners",
+    "default_window_px",
+    "default_pyramid_levels",
+    "GapTracker",
+    "TrackState",
+    "TrackStep",
+]

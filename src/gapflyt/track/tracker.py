@@ -1,0 +1,491 @@
+"""GapTracker: high-speed tracking of a detected gap by label-set propagation.
+
+This is Sec. III-B of GapFlyt with Algorithm 1. After detection, the opening
+O of the reference frame gives two label sets (see :mod:`.labelsets`): the
+wall ring F and the background core B. Each frame:
+
+1. the Shi–Tomasi corners of F and of B are tracked with pyramidal KLT and a
+   forward–backward check (one KLT call for both sets);
+2. the FOE expansion model is fitted to each set separately (F and B lie at
+   different depths, so they expand at different rates), robustly, and the
+   corners that disagree with their set's model are dropped;
+3. each set is propagated with its own model, the opening O with F's model
+   (its contour lies on the wall); when a set's model cannot be fitted this
+   frame the other set's model stands in;
+4. a set whose corners have dwindled to ``<= k`` (k_F = 40, k_B = 20 as in the
+   paper) is re-seeded: corners are detected anew inside the set as it is
+   propagated to the current frame;
+5. the safe point is ``x_s,F`` when F has at least as many corners as B, else
+   ``x_s,B``, and is smoothed by a constant-velocity Kalman filter.
+
+Propagation is kept as one similarity per set (scale and translation, no
+rotation: the FOE model) that maps the reference frame to the current one.
+Masks are produced only when asked for, by warping the reference mask once
+with that similarity (so nearest-neighbour rounding never accumulates), and
+the safe points need no mask at all: a coordinate-wise median commutes with
+``p -> s p + t`` for ``s > 0``, so ``x_s,F`` is the reference median of O
+mapped by F's similarity, i.e. exactly the median of the propagated opening.
+``x_s,B`` maps the same reference median with B's similarity (the paper
+takes the median of B, which in the reference frame is the median of O up
+to the erosion).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from .._validation import as_gray_uint8, as_mask, check_same_shape
+from ..errors import InvalidInputError, NoTextureError
+from ..safepoint import SafePointFilter
+from .expansion import ExpansionFit, FitStatus, fit_expansion, warp_mask
+from .klt import _detect, _track, default_pyramid_levels, default_window_px
+from .labelsets import label_sets
+
+__all__ = ["TrackState", "TrackStep", "GapTracker"]
+
+
+class TrackState(str, enum.Enum):
+    """What happened in a tracking step; the value says why in words."""
+
+    INITIALISED = "initialised on the reference frame"
+    TRACKING = "tracking"
+    RESET_FOREGROUND = "foreground corners re-seeded"
+    RESET_BACKGROUND = "background corners re-seeded"
+    RESET_BOTH = "foreground and background corners re-seeded"
+    FOREGROUND_ONLY = "tracking with the foreground only: no usable background motion"
+    BACKGROUND_ONLY = "tracking with the background only: no usable foreground motion"
+    NO_EXPANSION = "no expansion between frames: propagated as a translation"
+    NO_MOTION = "no motion between frames: sets kept, safe point held"
+    LOST = "all corners lost: sets and safe point held from the last good frame"
+
+
+def _similarity_matrix(scale: float, tx: float, ty: float) -> np.ndarray:
+    return np.array([[scale, 0.0, tx], [0.0, scale, ty]])
+
+
+@dataclass(eq=False)
+class TrackStep:
+    """Result of :meth:`GapTracker.step` for one frame.
+
+    Attributes
+    ----------
+    frame_index : int
+        0 for the reference frame, then 1, 2, ...
+    state : TrackState
+        The headline outcome; the flags below carry the details.
+    safe_point_raw : (float, float) or None
+        This frame's safe-point measurement (x, y), px; None when there is
+        none (LOST, NO_MOTION).
+    safe_point_filtered : (float, float) or None
+        Kalman-smoothed safe point, px.
+    safe_point_stale : bool
+        True when `safe_point_filtered` was not updated this frame (it is the
+        last good value, not extrapolated).
+    safe_point_source : {"foreground", "background", None}
+        Which label set gave `safe_point_raw`.
+    corners_foreground, corners_background : ndarray of float32, shape (N, 2)
+        Corners (x, y) of F and B to be tracked into the next frame (after any
+        re-seeding).
+    n_foreground_tracked, n_background_tracked : int
+        Corners that survived KLT, the forward–backward check and the fit
+        this frame (before re-seeding); these are compared with k_F, k_B.
+    reset_foreground, reset_background : bool
+        Whether the set was re-seeded this frame.
+    fit_foreground, fit_background : ExpansionFit or None
+        This frame's expansion fits (None on the reference frame).
+    foreground_motion_from, background_motion_from : {"foreground", "background", None}
+        Whose model moved the set this frame (the other set's model stands in
+        when a set's own fit is unusable; None: not moved).
+    foreground_matrix, background_matrix, opening_matrix : ndarray, shape (2, 3)
+        Similarities from the reference frame to this frame.
+    filter_rejected : bool
+        The Kalman gate rejected this frame's measurement as a jump.
+    time_ms : float
+        Wall time of the step, ms (masks are computed lazily, not included).
+    """
+
+    frame_index: int
+    state: TrackState
+    safe_point_raw: tuple[float, float] | None
+    safe_point_filtered: tuple[float, float] | None
+    safe_point_stale: bool
+    safe_point_source: str | None
+    corners_foreground: np.ndarray
+    corners_background: np.ndarray
+    n_foreground_tracked: int
+    n_background_tracked: int
+    reset_foreground: bool
+    reset_background: bool
+    fit_foreground: ExpansionFit | None
+    fit_background: ExpansionFit | None
+    foreground_motion_from: str | None
+    background_motion_from: str | None
+    foreground_matrix: np.ndarray
+    background_matrix: np.ndarray
+    opening_matrix: np.ndarray
+    filter_rejected: bool = False
+    time_ms: float = 0.0
+    _reference_foreground: np.ndarray = field(default=None, repr=False)
+    _reference_background: np.ndarray = field(default=None, repr=False)
+    _reference_opening: np.ndarray = field(default=None, repr=False)
+
+    @property
+    def n_foreground(self) -> int:
+        """Number of F corners carried into the next frame."""
+        return len(self.corners_foreground)
+
+    @property
+    def n_background(self) -> int:
+        """Number of B corners carried into the next frame."""
+        return len(self.corners_background)
+
+    @cached_property
+    def foreground(self) -> np.ndarray:
+        """Propagated F, bool (H, W) (computed on first access)."""
+        return warp_mask(self._reference_foreground, self.foreground_matrix)
+
+    @cached_property
+    def background(self) -> np.ndarray:
+        """Propagated B, bool (H, W) (computed on first access)."""
+        return warp_mask(self._reference_background, self.background_matrix)
+
+    @cached_property
+    def opening(self) -> np.ndarray:
+        """Propagated opening O, bool (H, W) (computed on first access)."""
+        return warp_mask(self._reference_opening, self.opening_matrix)
+
+    @property
+    def message(self) -> str:
+        """The state in words, with the fits' reasons when they failed."""
+        parts = [self.state.value]
+        for name, fit in (("foreground", self.fit_foreground), ("background", self.fit_background)):
+            if fit is not None and fit.degenerate:
+                parts.append(f"{name}: {fit.reason}")
+        return "; ".join(parts)
+
+
+class _LabelSet:
+    """Mutable per-set state: reference mask, corners, similarity to the reference."""
+
+    def __init__(self, name: str, reference_mask: np.ndarray, k: int, max_corners: int):
+        self.name = name
+        self.reference_mask = reference_mask
+        self.k = k
+        self.max_corners = max_corners
+        self.corners = np.zeros((0, 2), np.float32)
+        self.scale = 1.0
+        self.tx = 0.0
+        self.ty = 0.0
+
+    @property
+    def matrix(self) -> np.ndarray:
+        return _similarity_matrix(self.scale, self.tx, self.ty)
+
+    def apply(self, fit: ExpansionFit) -> None:
+        # p_t = s p_0 + t and p_{t+1} = (1 + alpha) p_t - beta compose to
+        # s <- (1 + alpha) s, t <- (1 + alpha) t - beta.
+        sigma = 1.0 + fit.alpha
+        self.scale *= sigma
+        self.tx = sigma * self.tx - fit.beta
+        self.ty = sigma * self.ty - fit.beta_y
+
+    def map_point(self, p: tuple[float, float]) -> tuple[float, float]:
+        return (self.scale * p[0] + self.tx, self.scale * p[1] + self.ty)
+
+    def current_mask(self) -> np.ndarray:
+        return warp_mask(self.reference_mask, self.matrix)
+
+
+class GapTracker:
+    """Track a detected gap through a sequence of frames (GapFlyt Sec. III-B).
+
+    Parameters
+    ----------
+    reference_image : array_like, shape (H, W) or (H, W, 3)
+        The frame in which the opening was detected (gray or RGB).
+    opening : array_like of bool, shape (H, W)
+        The detected opening O in that frame.
+    k_foreground, k_background : int
+        Re-seed a set's corners when no more than this many survive a frame
+        (the paper's k_F = 40, k_B = 20).
+    max_corners_foreground, max_corners_background : int
+        Corners detected per set at (re)seeding; must exceed the k's.
+    fps : float
+        Frame rate, used as the default time step of the Kalman filter.
+    outer_radius_px, inner_radius_px, core_radius_px : float, optional
+        Radii of the label-set kernels, px; see :func:`~.labelsets.label_sets`.
+    window_px, pyramid_levels : int, optional
+        KLT window and pyramid depth; default from the image size.
+    fb_max_error_px : float
+        Forward–backward error bound of KLT, px.
+    min_distance_px : float, optional
+        Least distance between detected corners, px; default from each set's area.
+    corner_quality : float
+        Shi–Tomasi quality level (relative to the strongest corner).
+    safe_point_filter : SafePointFilter, optional
+        Filter to use; default one with noise levels scaled to the image
+        diagonal (measurement std 0.4 %, acceleration std 50 % per s²).
+
+    Attributes
+    ----------
+    shape : (int, int)
+        (H, W) of the frames.
+    label_sets : LabelSets
+        F and B of the reference frame.
+    reference_safe_point : (float, float)
+        Median of the reference opening, px.
+    last_step : TrackStep
+        The most recent result (the reference frame's before any step).
+    frame_index : int
+
+    Raises
+    ------
+    InvalidInputError
+        For malformed or empty inputs, sizes that differ, or inconsistent
+        parameters.
+    NoTextureError
+        If neither label set has enough corners in the reference image.
+
+    Notes
+    -----
+    The state between frames is: the previous gray frame, each set's corners
+    and its similarity to the reference frame, and the Kalman filter.
+    """
+
+    #: Fewest corners with which a set's expansion is fitted at all.
+    MIN_FIT_POINTS = 3
+
+    def __init__(
+        self,
+        reference_image,
+        opening,
+        k_foreground: int = 40,
+        k_background: int = 20,
+        max_corners_foreground: int = 150,
+        max_corners_background: int = 100,
+        fps: float = 30.0,
+        *,
+        outer_radius_px: float | None = None,
+        inner_radius_px: float | None = None,
+        core_radius_px: float | None = None,
+        window_px: int | None = None,
+        pyramid_levels: int | None = None,
+        fb_max_error_px: float = 1.0,
+        min_distance_px: float | None = None,
+        corner_quality: float = 0.01,
+        safe_point_filter: SafePointFilter | None = None,
+    ) -> None:
+        gray = as_gray_uint8(reference_image, "reference_image")
+        o = as_mask(opening, "opening", shape=gray.shape)
+        for name, k, m in (
+            ("foreground", k_foreground, max_corners_foreground),
+            ("background", k_background, max_corners_background),
+        ):
+            if int(k) < 0:
+                raise InvalidInputError(f"k_{name} must be >= 0, got {k}")
+            if int(m) <= int(k):
+                raise InvalidInputError(
+                    f"max_corners_{name} ({m}) must exceed k_{name} ({k}), otherwise the "
+                    f"{name} would be re-seeded on every frame"
+                )
+        if not (np.isfinite(fps) and fps > 0):
+            raise InvalidInputError(f"fps must be a positive number, got {fps}")
+        if not 0 < corner_quality < 1:
+            raise InvalidInputError(f"corner_quality must lie in (0, 1), got {corner_quality}")
+        if not fb_max_error_px > 0:
+            raise InvalidInputError(f"fb_max_error_px must be > 0, got {fb_max_error_px}")
+
+        self.shape = gray.shape
+        self.label_sets = label_sets(o, outer_radius_px, inner_radius_px, core_radius_px)
+        self.fps = float(fps)
+        self.window_px = default_window_px(self.shape) if window_px is None else int(window_px)
+        if self.window_px < 3:
+            raise InvalidInputError(f"window_px must be >= 3, got {window_px}")
+        self.pyramid_levels = (
+            default_pyramid_levels(self.shape, self.window_px)
+            if pyramid_levels is None else int(pyramid_levels)
+        )
+        self.fb_max_error_px = float(fb_max_error_px)
+        self.min_distance_px = min_distance_px
+        self.corner_quality = float(corner_quality)
+        diag = math.hypot(*self.shape)
+        self.filter = safe_point_filter or SafePointFilter(
+            measurement_std_px=max(0.5, 0.004 * diag),
+            acceleration_std_px_s2=0.5 * diag,
+            initial_velocity_std_px_s=0.2 * diag,
+        )
+
+        self._opening = o
+        self._fg = _LabelSet("foreground", self.label_sets.foreground, int(k_foreground),
+                             int(max_corners_foreground))
+        self._bg = _LabelSet("background", self.label_sets.background, int(k_background),
+                             int(max_corners_background))
+        ys, xs = np.nonzero(o)
+        self.reference_safe_point = (float(np.median(xs)), float(np.median(ys)))
+        for s in (self._fg, self._bg):
+            s.corners = self._seed(gray, s.reference_mask, s.max_corners)
+        if max(len(self._fg.corners), len(self._bg.corners)) < self.MIN_FIT_POINTS:
+            raise NoTextureError(
+                f"the reference image has too little texture to track the gap: "
+                f"{len(self._fg.corners)} corners on the wall around the opening and "
+                f"{len(self._bg.corners)} inside it (at least {self.MIN_FIT_POINTS} are needed in one)"
+            )
+        self._prev = gray
+        self._dt_pending = 0.0
+        self.frame_index = 0
+        upd = self.filter.update(self.reference_safe_point, 1.0 / self.fps)
+        self.last_step = self._make_step(
+            TrackState.INITIALISED, self.reference_safe_point, upd.position, False,
+            "foreground" if len(self._fg.corners) >= len(self._bg.corners) else "background",
+            len(self._fg.corners), len(self._bg.corners), False, False, None, None, None, None,
+            0.0,
+        )
+
+    # ------------------------------------------------------------------ helpers
+    def _seed(self, gray: np.ndarray, mask: np.ndarray, max_corners: int) -> np.ndarray:
+        return _detect(gray, mask, max_corners, self.min_distance_px, self.corner_quality, None)
+
+    def _make_step(self, state, raw, filtered, stale, source, n_fg, n_bg, reset_fg, reset_bg,
+                   fit_fg, fit_bg, fg_from, bg_from, t_ms, rejected=False) -> TrackStep:
+        return TrackStep(
+            frame_index=self.frame_index, state=state, safe_point_raw=raw,
+            safe_point_filtered=filtered, safe_point_stale=stale, safe_point_source=source,
+            corners_foreground=self._fg.corners.copy(), corners_background=self._bg.corners.copy(),
+            n_foreground_tracked=n_fg, n_background_tracked=n_bg,
+            reset_foreground=reset_fg, reset_background=reset_bg,
+            fit_foreground=fit_fg, fit_background=fit_bg,
+            foreground_motion_from=fg_from, background_motion_from=bg_from,
+            foreground_matrix=self._fg.matrix, background_matrix=self._bg.matrix,
+            opening_matrix=self._fg.matrix, filter_rejected=rejected, time_ms=t_ms,
+            _reference_foreground=self._fg.reference_mask,
+            _reference_background=self._bg.reference_mask,
+            _reference_opening=self._opening,
+        )
+
+    def _fit(self, p0: np.ndarray, p1: np.ndarray) -> ExpansionFit:
+        return fit_expansion(p0, p1, min_points=self.MIN_FIT_POINTS)
+
+    # --------------------------------------------------------------------- step
+    def step(self, image, dt: float | None = None) -> TrackStep:
+        """Track the gap into the next frame.
+
+        Parameters
+        ----------
+        image : array_like, shape (H, W) or (H, W, 3)
+            The next frame, same size as the reference frame.
+        dt : float, optional
+            Seconds since the previous frame; default ``1 / fps``.
+
+        Returns
+        -------
+        TrackStep
+
+        Raises
+        ------
+        InvalidInputError
+            If the frame is malformed or its size differs from the reference.
+        """
+        t0 = time.perf_counter()
+        gray = as_gray_uint8(image, "image")
+        check_same_shape([self._prev, gray], ["reference_image", "image"])
+        dt = 1.0 / self.fps if dt is None else float(dt)
+        if not (np.isfinite(dt) and dt > 0):
+            raise InvalidInputError(f"dt must be a positive number of seconds, got {dt}")
+        self.frame_index += 1
+        fg, bg = self._fg, self._bg
+
+        # 1. One KLT call for both sets.
+        n_f = len(fg.corners)
+        both = np.concatenate([fg.corners, bg.corners]) if n_f or len(bg.corners) else fg.corners
+        p0, p1, keep = _track(self._prev, gray, both, self.window_px, self.pyramid_levels,
+                              self.fb_max_error_px, 10)
+        n_f_kept = int(np.count_nonzero(keep[:n_f]))
+        tracked = {
+            "foreground": (p0[:n_f_kept], p1[:n_f_kept]),
+            "background": (p0[n_f_kept:], p1[n_f_kept:]),
+        }
+
+        # 2. One expansion fit per set; drop corners that disagree with it.
+        fits: dict[str, ExpansionFit] = {}
+        for s in (fg, bg):
+            q0, q1 = tracked[s.name]
+            fit = self._fit(q0, q1)
+            fits[s.name] = fit
+            s.corners = q1[fit.inliers] if fit.usable else q1
+        fit_fg, fit_bg = fits["foreground"], fits["background"]
+        n_fg, n_bg = len(fg.corners), len(bg.corners)
+
+        # 3. Propagate each set with its own model, or the other's as a stand-in.
+        motion_from: dict[str, str | None] = {}
+        for s, other in ((fg, bg), (bg, fg)):
+            if fits[s.name].usable:
+                s.apply(fits[s.name])
+                motion_from[s.name] = s.name
+            elif fits[other.name].usable:
+                s.apply(fits[other.name])
+                motion_from[s.name] = other.name
+            else:
+                motion_from[s.name] = None
+
+        # 4. Re-seed sets that have dwindled to k corners or fewer.
+        resets = {}
+        for s in (fg, bg):
+            resets[s.name] = len(s.corners) <= s.k
+            if resets[s.name]:
+                s.corners = self._seed(gray, s.current_mask(), s.max_corners)
+        self._prev = gray
+
+        # 5. Safe point from the set with more corners, then the Kalman filter.
+        usable_fg = fit_fg.usable
+        usable_bg = fit_bg.usable
+        if usable_fg and (n_fg >= n_bg or not usable_bg):
+            primary, source, fit = fg, "foreground", fit_fg
+        elif usable_bg:
+            primary, source, fit = bg, "background", fit_bg
+        else:
+            primary, source, fit = None, None, None
+
+        if primary is None:
+            state = TrackState.LOST
+        elif fit.status is FitStatus.NO_MOTION:
+            state = TrackState.NO_MOTION
+        elif resets["foreground"] and resets["background"]:
+            state = TrackState.RESET_BOTH
+        elif resets["foreground"]:
+            state = TrackState.RESET_FOREGROUND
+        elif resets["background"]:
+            state = TrackState.RESET_BACKGROUND
+        elif not usable_bg:
+            state = TrackState.FOREGROUND_ONLY
+        elif not usable_fg:
+            state = TrackState.BACKGROUND_ONLY
+        elif fit.status is FitStatus.NO_EXPANSION:
+            state = TrackState.NO_EXPANSION
+        else:
+            state = TrackState.TRACKING
+
+        self._dt_pending += dt
+        raw = None
+        rejected = False
+        if primary is not None and fit.status is not FitStatus.NO_MOTION:
+            raw = primary.map_point(self.reference_safe_point)
+            upd = self.filter.update(raw, self._dt_pending)
+            self._dt_pending = 0.0
+            filtered, stale, rejected = upd.position, False, upd.rejected
+        else:
+            filtered, stale = self.last_step.safe_point_filtered, True
+
+        t_ms = (time.perf_counter() - t0) * 1e3
+        step = self._make_step(
+            state, raw, filtered, stale, source, n_fg, n_bg, resets["foreground"],
+            resets["background"], fit_fg, fit_bg, motion_from["foreground"],
+            motion_from["background"], t_ms, rejected,
+        )
+        self.last_step = step
+        return step
