@@ -12,7 +12,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-__all__ = ["disk", "radius_from_fraction", "dilate", "erode"]
+__all__ = ["disk", "radius_from_fraction", "dilate", "erode", "fill_holes", "signed_distance", "bounding_slices"]
 
 
 @lru_cache(maxsize=64)
@@ -48,3 +48,39 @@ def erode(mask: np.ndarray, radius_px: int) -> np.ndarray:
     if radius_px <= 0:
         return mask.astype(bool, copy=True)
     return cv2.erode(mask.astype(np.uint8), disk(radius_px), borderType=cv2.BORDER_CONSTANT, borderValue=0) > 0
+
+
+def fill_holes(mask: np.ndarray) -> np.ndarray:
+    """Fill the holes of every blob of a bool mask (outer contours drawn filled).
+
+    Much faster than a flood fill over the whole image for the large masks of
+    a detection; topologically the same as ``scipy.ndimage.binary_fill_holes``
+    with 8-connected blobs.
+    """
+    m8 = np.ascontiguousarray(mask, dtype=np.uint8)
+    contours, _ = cv2.findContours(m8, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    out = np.zeros_like(m8)
+    if contours:
+        cv2.drawContours(out, contours, -1, 1, thickness=cv2.FILLED)
+    return out > 0
+
+
+def signed_distance(mask: np.ndarray) -> np.ndarray:
+    """Euclidean distance to the contour of `mask`: positive inside, negative outside, float32 px."""
+    m8 = np.ascontiguousarray(mask, dtype=np.uint8)
+    inside = cv2.distanceTransform(m8, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    outside = cv2.distanceTransform(1 - m8, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    return inside - outside
+
+
+def bounding_slices(mask: np.ndarray, margin_px: int) -> tuple[slice, slice]:
+    """Row and column slices of the bounding box of `mask`, grown by `margin_px` and clipped."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    cols = np.flatnonzero(mask.any(axis=0))
+    if rows.size == 0:
+        return slice(0, 0), slice(0, 0)
+    h, w = mask.shape
+    return (
+        slice(max(0, rows[0] - margin_px), min(h, rows[-1] + margin_px + 1)),
+        slice(max(0, cols[0] - margin_px), min(w, cols[-1] + margin_px + 1)),
+    )

@@ -31,16 +31,18 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-from scipy import ndimage as ndi
 
 from ._validation import as_mask
 from .errors import InvalidInputError
-from .morphology import dilate, erode
+from .morphology import bounding_slices, dilate, erode, fill_holes, signed_distance
 
 __all__ = ["REFINE_METHODS", "DEFAULT_REFINE_METHOD", "refine_opening", "band_radius_px"]
 
 REFINE_METHODS = ("layers", "depth", "guided", "grabcut")
 DEFAULT_REFINE_METHOD = "layers"
+
+#: Band re-decisions of ``"layers"``; each may move the contour by one band radius.
+LAYERS_MAX_ITERATIONS = 3
 
 
 def band_radius_px(opening: np.ndarray, fraction_of_size: float = 0.12, max_fraction_of_diag: float = 0.03) -> int:
@@ -70,7 +72,7 @@ def _largest_component(mask: np.ndarray, seed: np.ndarray) -> np.ndarray:
     counts = np.bincount(labels[seed], minlength=n)
     counts[0] = 0
     keep = int(np.argmax(counts)) if counts.max() > 0 else int(np.argmax(np.bincount(labels.ravel())[1:]) + 1)
-    return ndi.binary_fill_holes(labels == keep)
+    return fill_holes(labels == keep)
 
 
 def _threshold_band(opening: np.ndarray, level_image: np.ndarray, radius: int) -> np.ndarray:
@@ -125,14 +127,15 @@ def _grabcut(opening, image, radius):
     return _largest_component(refined, erode(opening, 2 * radius))
 
 
-def _fit_affine_flow(flow: np.ndarray, mask: np.ndarray, stride: int) -> np.ndarray | None:
+def _fit_affine_flow(flow, mask, stride, xs_grid, ys_grid) -> np.ndarray | None:
     """Least-squares affine model flow(x, y) = M @ [x, y, 1] over `mask`, (2, 3), robust to outliers."""
-    ys, xs = np.nonzero(mask[::stride, ::stride])
-    if xs.size < 6:
+    sel = np.zeros_like(mask)
+    sel[::stride, ::stride] = mask[::stride, ::stride]
+    if np.count_nonzero(sel) < 6:
         return None
-    ys, xs = ys * stride, xs * stride
-    design = np.column_stack([xs, ys, np.ones_like(xs)]).astype(np.float64)
-    target = flow[ys, xs].astype(np.float64)
+    xs, ys = xs_grid[sel].astype(np.float64), ys_grid[sel].astype(np.float64)
+    design = np.column_stack([xs, ys, np.ones_like(xs)])
+    target = flow[sel].astype(np.float64)
     keep = np.ones(len(xs), bool)
     for _ in range(2):
         coef, *_ = np.linalg.lstsq(design[keep], target[keep], rcond=None)
@@ -153,45 +156,79 @@ def _layer_errors(ref, frame, motion, xs, ys, window):
     return cv2.blur(diff, (window, window))
 
 
-def _layers(opening, reference, frames, flows, radius):
-    core = erode(opening, radius)
-    outer = dilate(opening, radius)
-    rim = dilate(opening, 2 * radius + 2) & ~outer
+def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX_ITERATIONS):
+    # Everything happens on a crop around the opening: the band can move by
+    # `radius` per iteration and the rim lies up to 2·radius + 2 outside it.
+    rows, cols = bounding_slices(opening, (max_iterations + 2) * radius + 4)
+    sub = opening[rows, cols]
+    ref_crop = reference[rows, cols]
+    sd = signed_distance(sub)
+    core = sd > radius
+    rim = (sd <= -radius) & (sd > -(2 * radius + 2))
     if core.sum() < 12 or rim.sum() < 12:
         return opening
-    band = outer & ~core
-    h, w = opening.shape
-    ys_idx, xs_idx = np.nonzero(outer)
-    y0, y1 = ys_idx.min(), ys_idx.max() + 1
-    x0, x1 = xs_idx.min(), xs_idx.max() + 1
-    yy, xx = np.mgrid[y0:y1, x0:x1].astype(np.float32)
-    ref_crop = reference[y0:y1, x0:x1]
-    stride = max(1, int(np.sqrt(core.sum() / 4000.0)))
-    # Decide on (nearly) per-pixel errors: a wide window lets the more strongly
-    # textured layer win pixels of the other near the contour.
+    yy, xx = np.mgrid[rows, cols].astype(np.float32)
+    stride = max(1, int(np.sqrt(core.sum() / 2000.0)))
+    rim_stride = max(1, int(np.sqrt(rim.sum() / 2000.0)))
+    # Near-per-pixel decisions: a wide window would let the more strongly
+    # textured layer win pixels of the other next to the contour.
     window = 3
-    err_bg = np.zeros(ref_crop.shape, np.float32)
-    err_fg = np.zeros(ref_crop.shape, np.float32)
-    used = 0
+    centre = np.array([xx.mean(), yy.mean(), 1.0])
+    x_local = xx - cols.start
+    y_local = yy - rows.start
+    # Per usable frame: (error under background motion) - (error under
+    # foreground motion), and the relative motion that says where the
+    # background point lands with respect to the moving hole.
+    margins, relative = [], []
     for frame, flow in zip(frames, flows):
-        bg_motion = _fit_affine_flow(flow, core, stride)
-        fg_motion = _fit_affine_flow(flow, rim, stride)
+        flow_crop = flow[rows, cols]
+        bg_motion = _fit_affine_flow(flow_crop, core, stride, xx, yy)
+        fg_motion = _fit_affine_flow(flow_crop, rim, rim_stride, xx, yy)
         if bg_motion is None or fg_motion is None:
             continue
-        # Where the two layers move alike this frame says nothing; skip it.
-        if np.abs(bg_motion[:, 2] - fg_motion[:, 2] + (bg_motion[:, :2] - fg_motion[:, :2]) @ [xx.mean(), yy.mean()]).max() < 0.3:
+        rel = bg_motion - fg_motion
+        # Where the two layers move alike this frame cannot tell them apart.
+        if np.abs(rel @ centre).max() < 0.3:
             continue
-        err_bg += _layer_errors(ref_crop, frame, bg_motion, xx, yy, window)
-        err_fg += _layer_errors(ref_crop, frame, fg_motion, xx, yy, window)
-        used += 1
-    if used == 0:
+        margins.append(
+            _layer_errors(ref_crop, frame, bg_motion, xx, yy, window)
+            - _layer_errors(ref_crop, frame, fg_motion, xx, yy, window)
+        )
+        relative.append((
+            (x_local + rel[0, 0] * xx + rel[0, 1] * yy + rel[0, 2]).astype(np.float32),
+            (y_local + rel[1, 0] * xx + rel[1, 1] * yy + rel[1, 2]).astype(np.float32),
+        ))
+    if not margins:
         return opening
-    background_wins = np.zeros_like(opening)
-    background_wins[y0:y1, x0:x1] = err_bg < err_fg
-    refined = core | (band & background_wins)
-    refined = _largest_component(refined, core)
-    smoothed = cv2.morphologyEx(refined.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)) > 0
-    return smoothed if smoothed.any() else refined
+    plain_vote = np.sum(margins, axis=0) < 0
+    current = sub
+    for _ in range(max_iterations):
+        # A background pixel is seen in a scan frame only where it lands
+        # inside the hole, which moves with the foreground; the frames in
+        # which it is occluded would wrongly favour the foreground motion.
+        hole8 = current.astype(np.uint8)
+        vote = np.zeros(sub.shape, np.float32)
+        seen = np.zeros(sub.shape, np.float32)
+        for margin, (mx, my) in zip(margins, relative):
+            visible = cv2.remap(hole8, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+            vote += visible * margin
+            seen += visible
+        background_wins = np.where(seen > 0, vote < 0, plain_vote)
+        sd = signed_distance(current)
+        core_now = sd > radius
+        band = (sd > -radius) & ~core_now
+        candidate = _largest_component(core_now | (band & background_wins), core_now)
+        candidate = cv2.morphologyEx(candidate.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)) > 0
+        if not candidate.any():
+            break
+        changed = np.count_nonzero(candidate ^ current)
+        current = candidate
+        # Stop once the contour has settled (fewer than 0.5 % of pixels move).
+        if changed < 0.005 * max(1, current.sum()):
+            break
+    refined = np.zeros_like(opening)
+    refined[rows, cols] = current
+    return refined
 
 
 def refine_opening(
