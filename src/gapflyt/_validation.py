@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import cv2
 import numpy as np
 
 from .errors import InvalidInputError
@@ -80,9 +81,8 @@ def as_gray_uint8(image, name: str = "image") -> np.ndarray:
             )
         arr = arr.astype(np.uint8)
     if arr.ndim == 3:
-        rgb = arr[:, :, :3].astype(np.float32)
-        # ITU-R BT.601 luma, the weights OpenCV's RGB2GRAY uses.
-        arr = np.round(rgb @ np.array([0.299, 0.587, 0.114], np.float32)).astype(np.uint8)
+        # ITU-R BT.601 luma (0.299 R + 0.587 G + 0.114 B).
+        arr = cv2.cvtColor(np.ascontiguousarray(arr[:, :, :3]), cv2.COLOR_RGB2GRAY)
     return np.ascontiguousarray(arr)
 
 

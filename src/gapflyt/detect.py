@@ -34,12 +34,11 @@ from dataclasses import asdict, dataclass, field
 
 import cv2
 import numpy as np
-from scipy import ndimage as ndi
 
 from ._validation import as_gray_uint8, check_same_shape
 from .errors import InvalidInputError, NoMotionError, NoTextureError
 from .flow import DEFAULT_FLOW_METHOD, compute_flow
-from .morphology import disk, radius_from_fraction
+from .morphology import disk, fill_holes, radius_from_fraction, signed_distance
 
 __all__ = [
     "DetectionParams",
@@ -293,53 +292,52 @@ def _candidate_masks(
     )
     close_r = radius_from_fraction(params.close_radius_fraction, diag)
     closed = cv2.morphologyEx(edges, cv2.MORPH_CLOSE, disk(close_r))
-    filled = ndi.binary_fill_holes(closed > 0)
+    filled = fill_holes(closed > 0)
     # The filled region includes the edge band itself; only keep what is
     # enclosed, then remove the thin band that Canny/closing drew.
     interior = filled & ~(closed > 0)
     open_r = radius_from_fraction(params.open_radius_fraction, diag)
     interior = cv2.morphologyEx(interior.astype(np.uint8), cv2.MORPH_OPEN, disk(open_r))
-    # Grow back over the edge band that was removed: the contour lies in the
-    # middle of the band, so dilate by half the closing radius plus one.
-    n_labels, labels = cv2.connectedComponents(interior, connectivity=8)
-    return labels, n_labels, edges
+    n_labels, labels, stats, _ = cv2.connectedComponentsWithStats(interior, connectivity=8)
+    return labels, n_labels, stats
 
 
 def _score_candidate(
-    blob: np.ndarray,
+    labels: np.ndarray,
+    label: int,
+    stats_row: np.ndarray,
     depth_proxy: np.ndarray,
     params: DetectionParams,
     diag: float,
 ) -> tuple[float, float, str]:
     """(score, depth_contrast, rejection reason or '') for one candidate blob."""
-    h, w = blob.shape
-    area = int(blob.sum())
+    h, w = labels.shape
+    x, y, bw, bh, area = (int(v) for v in stats_row)
     img_area = h * w
     if area < params.min_area_fraction * img_area:
         return 0.0, 0.0, "too small"
     if area > params.max_area_fraction * img_area:
         return 0.0, 0.0, "too large"
     m = params.border_margin_px
-    if blob[:m, :].any() or blob[-m:, :].any() or blob[:, :m].any() or blob[:, -m:].any():
+    if x < m or y < m or x + bw > w - m or y + bh > h - m:
         return 0.0, 0.0, "touches the image border (gap not fully in view)"
+    eq_radius = np.sqrt(area / np.pi)
+    ring_r = int(max(2, round(0.02 * diag), round(0.25 * eq_radius)))
+    rows = slice(max(0, y - ring_r - 3), min(h, y + bh + ring_r + 3))
+    cols = slice(max(0, x - ring_r - 3), min(w, x + bw + ring_r + 3))
+    blob = labels[rows, cols] == label
     contours, _ = cv2.findContours(blob.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     hull_area = cv2.contourArea(cv2.convexHull(np.vstack(contours)))
     solidity = area / max(hull_area, 1.0)
     if solidity < params.min_solidity:
         return 0.0, 0.0, f"not solid enough ({solidity:.2f})"
-    ring_r = max(2, int(round(0.02 * diag)))
-    eq_radius = np.sqrt(area / np.pi)
-    ring_r = int(max(ring_r, round(0.25 * eq_radius)))
-    blob8 = blob.astype(np.uint8)
-    outer = cv2.dilate(blob8, disk(ring_r + 2)) > 0
-    inner_rim = cv2.dilate(blob8, disk(2)) > 0
-    ring = outer & ~inner_rim
-    if not ring.any():
-        return 0.0, 0.0, "no rim"
-    core = cv2.erode(blob8, disk(max(1, int(round(0.3 * eq_radius))))) > 0
+    sd = signed_distance(blob)
+    ring = (sd <= -2) & (sd > -(ring_r + 2))
+    core = sd > 0.3 * eq_radius
     inside = core if core.sum() >= 0.1 * area else blob
-    inside_level = float(np.median(depth_proxy[inside]))
-    rim_level = float(np.median(depth_proxy[ring]))
+    proxy = depth_proxy[rows, cols]
+    inside_level = float(np.median(proxy[inside]))
+    rim_level = float(np.median(proxy[ring]))
     contrast = inside_level / max(rim_level, 1e-6) - 1.0
     if contrast < params.min_depth_contrast:
         return 0.0, contrast, f"not farther than its rim (contrast {contrast:.2f})"
@@ -438,18 +436,17 @@ def detect_gap(
     timings["xi"] = (time.perf_counter() - t) * 1e3
 
     t = time.perf_counter()
-    labels, n_labels, _ = _candidate_masks(depth_proxy, params, diag)
+    labels, n_labels, stats = _candidate_masks(depth_proxy, params, diag)
     best, best_score, best_contrast = None, 0.0, 0.0
     reasons: dict[str, int] = {}
     for lab in range(1, n_labels):
-        blob = labels == lab
-        score, contrast, why = _score_candidate(blob, depth_proxy, params, diag)
+        score, contrast, why = _score_candidate(labels, lab, stats[lab], depth_proxy, params, diag)
         if why:
             key = why.split(" (")[0]
             reasons[key] = reasons.get(key, 0) + 1
             continue
         if score > best_score:
-            best, best_score, best_contrast = blob, score, contrast
+            best, best_score, best_contrast = lab, score, contrast
     timings["morphology"] = (time.perf_counter() - t) * 1e3
 
     record = {
@@ -475,8 +472,8 @@ def detect_gap(
 
     # The interior was shrunk by the edge band; grow it back to the band's middle.
     grow_r = radius_from_fraction(params.close_radius_fraction, diag) // 2 + 1
-    opening = cv2.dilate(best.astype(np.uint8), disk(grow_r)) > 0
-    opening = ndi.binary_fill_holes(opening)
+    opening = cv2.dilate((labels == best).astype(np.uint8), disk(grow_r)) > 0
+    opening = fill_holes(opening)
     unrefined = opening.copy()
 
     if refine:
