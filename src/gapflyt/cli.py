@@ -174,7 +174,7 @@ def demo(
     scene_obj = sim.make_scene()
     camera = sim.PinholeCamera.from_hfov()
     poses = sim.scan_poses(sim.Pose.looking_forward(np.zeros(3)), n_frames=4, step_m=0.03)
-    frames = sim.render_scan(scene_obj, camera, poses, effects=sim.Effects(noise_sigma=0.01), seed=seed)
+    frames = sim.render_scan(scene_obj, camera, poses, effects=sim.Effects(noise_sigma=2.0), seed=seed)
     ref_index = sim.reference_index(4)
     ref = frames[ref_index]
     det = detect_gap(ref.image, [f.image for i, f in enumerate(frames) if i != ref_index])

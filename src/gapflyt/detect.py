@@ -38,6 +38,7 @@ import numpy as np
 from ._validation import as_gray_uint8, check_same_shape
 from .errors import InvalidInputError, NoMotionError, NoTextureError
 from .flow import DEFAULT_FLOW_METHOD, compute_flow
+from .parallax import inverse_depth_from_flows, photometric_weights
 from .morphology import disk, fill_holes, radius_from_fraction, signed_distance
 
 __all__ = [
@@ -84,6 +85,10 @@ class DetectionParams:
     min_texture : float
         Smallest accepted standard deviation of the reference frame's
         Laplacian (gray levels); below it the frame is called textureless.
+    min_working_side_px : int
+        Frames whose shorter side is smaller are upsampled to it before the
+        flow: the flow's patch size is fixed in pixels, and at 32×48 a patch
+        would cover the whole gap. Results come back at the input size.
     """
 
     smoothing_fraction: float = 0.002
@@ -98,6 +103,10 @@ class DetectionParams:
     border_margin_px: int = 1
     min_motion_px: float = 0.15
     min_texture: float = 2.0
+    min_working_side_px: int = 192
+    parallax_model: str = "translation"
+    photometric_weighting: bool = True
+    min_relative_frame_quality: float = 0.8
 
 
 @dataclass
@@ -202,13 +211,17 @@ def scan_flows(
     return [compute_flow(reference, f, method=flow) for f in frames]
 
 
-def stacked_flow_magnitude(flows: Sequence[np.ndarray]) -> tuple[np.ndarray, list[float]]:
+def stacked_flow_magnitude(
+    flows: Sequence[np.ndarray], weights: Sequence[np.ndarray] | None = None
+) -> tuple[np.ndarray, list[float]]:
     """Mean flow magnitude over the scan frames (the "temporal stack").
 
     Parameters
     ----------
     flows : sequence of ndarray of float32, shape (H, W, 2)
         Flow from the reference frame to each scan frame, pixels.
+    weights : sequence of ndarray of float32, shape (H, W), optional
+        Per-pixel weight of each frame; the plain mean when omitted.
 
     Returns
     -------
@@ -218,7 +231,10 @@ def stacked_flow_magnitude(flows: Sequence[np.ndarray]) -> tuple[np.ndarray, lis
         Median flow magnitude of each frame, pixels (a motion check).
     """
     mags = [cv2.magnitude(f[..., 0], f[..., 1]) for f in flows]
-    stack = np.mean(mags, axis=0, dtype=np.float32)
+    if weights is None:
+        stack = np.mean(mags, axis=0, dtype=np.float32)
+    else:
+        stack = (sum(w * m for w, m in zip(weights, mags)) / np.maximum(sum(weights), 1e-6)).astype(np.float32)
     return stack, [float(np.median(m)) for m in mags]
 
 
@@ -398,6 +414,8 @@ def detect_gap(
     from .refine import DEFAULT_REFINE_METHOD, refine_opening
 
     params = params or DetectionParams()
+    if params.parallax_model not in ("translation", "lateral"):
+        raise InvalidInputError(f"unknown parallax_model {params.parallax_model!r}; valid: translation, lateral")
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     if isinstance(frames, np.ndarray) and frames.ndim in (2, 3) and frames.dtype != object:
@@ -408,30 +426,59 @@ def detect_gap(
         raise InvalidInputError(
             "TS²P needs at least two images: a reference frame and one or more scan frames"
         )
-    ref_color = np.asarray(reference)
     ref_gray = as_gray_uint8(reference, "reference frame")
     grays = [as_gray_uint8(f, f"scan frame {i + 1}") for i, f in enumerate(frames)]
     check_same_shape([ref_gray, *grays], ["reference frame"] + [f"scan frame {i + 1}" for i in range(len(grays))])
     _check_texture(ref_gray, params.min_texture, "reference frame")
+    ref_arr = np.asarray(reference)
+    # GrabCut uses colour when there is any; the other stages work on gray.
+    ref_image = ref_arr[..., :3] if ref_arr.ndim == 3 and ref_arr.dtype == np.uint8 else ref_gray
     h, w = ref_gray.shape
-    diag = float(np.hypot(h, w))
+    # Below `min_working_side_px` the flow's patches would span the whole
+    # gap: work on an upsampled copy and bring the results back.
+    scale = max(1.0, params.min_working_side_px / min(h, w))
+    if scale > 1.0:
+        size = (int(round(w * scale)), int(round(h * scale)))
+        ref_gray = cv2.resize(ref_gray, size, interpolation=cv2.INTER_LINEAR)
+        grays = [cv2.resize(g, size, interpolation=cv2.INTER_LINEAR) for g in grays]
+        ref_image = cv2.resize(np.ascontiguousarray(ref_image), size, interpolation=cv2.INTER_LINEAR)
+    wh, ww = ref_gray.shape
+    diag = float(np.hypot(wh, ww))
     timings["validate"] = (time.perf_counter() - t0) * 1e3
 
     t = time.perf_counter()
     flows = scan_flows(ref_gray, grays, flow=flow, max_workers=max_workers)
     mean_mag, medians = stacked_flow_magnitude(flows)
     timings["flow"] = (time.perf_counter() - t) * 1e3
-    moving = [m for m in medians if m >= params.min_motion_px]
+    moving = [m for m in medians if m >= params.min_motion_px * scale]
     if not moving:
         raise NoMotionError(
             f"no motion between the reference and the scan frames (median flow "
-            f"{max(medians):.3f} px < {params.min_motion_px} px): the camera must translate "
+            f"{max(medians) / scale:.3f} px < {params.min_motion_px} px): the camera must translate "
             "during the scan"
         )
 
     t = time.perf_counter()
     sigma = max(0.0, params.smoothing_fraction * diag)
-    depth_proxy = depth_proxy_from_flow(mean_mag, smoothing_px=sigma)
+    weights = None
+    frames_used = list(range(len(grays)))
+    if params.photometric_weighting or params.min_relative_frame_quality > 0:
+        weights = [photometric_weights(ref_gray, g, f) for g, f in zip(grays, flows)]
+        quality = [float(wk.mean()) for wk in weights]
+        # A frame whose flow fails over much of the image (too large a
+        # displacement, motion blur) would only add noise to the stack.
+        best_quality = max(quality)
+        frames_used = [k for k, q in enumerate(quality) if q >= params.min_relative_frame_quality * best_quality]
+        flows = [flows[k] for k in frames_used]
+        grays = [grays[k] for k in frames_used]
+        weights = [weights[k] for k in frames_used] if params.photometric_weighting else None
+    if params.parallax_model == "translation":
+        parallax, _, _ = inverse_depth_from_flows(flows, weights)
+    elif weights is not None:
+        parallax = stacked_flow_magnitude(flows, weights)[0]
+    else:
+        parallax = mean_mag
+    depth_proxy = depth_proxy_from_flow(parallax, smoothing_px=sigma)
     xi = xi_from_depth_proxy(depth_proxy)
     timings["xi"] = (time.perf_counter() - t) * 1e3
 
@@ -453,10 +500,20 @@ def detect_gap(
         "flow": flow,
         "refine": refine if isinstance(refine, str) else (DEFAULT_REFINE_METHOD if refine else "none"),
         "n_frames": len(frames),
+        "frames_used": [k + 1 for k in frames_used],
         "image_size": [h, w],
+        "working_size": [wh, ww],
         **asdict(params),
     }
-    empty = np.zeros((h, w), bool)
+
+    def to_input_size(img: np.ndarray) -> np.ndarray:
+        if scale == 1.0:
+            return img
+        return cv2.resize(img.astype(np.float32), (w, h), interpolation=cv2.INTER_AREA)
+
+    xi_out = to_input_size(xi) * scale  # a gradient per working pixel → per input pixel
+    proxy_out = to_input_size(depth_proxy)
+    mag_out = to_input_size(mean_mag) / scale
     if best is None:
         if reasons:
             detail = ", ".join(f"{n} {k}" for k, n in sorted(reasons.items(), key=lambda kv: -kv[1]))
@@ -464,35 +521,34 @@ def detect_gap(
         else:
             reason = "no closed depth discontinuity found in Ξ"
         timings["total"] = (time.perf_counter() - t0) * 1e3
+        empty = np.zeros((h, w), bool)
         return Detection(
             found=False, reason=reason, opening=empty, contour=np.zeros((0, 2)),
-            confidence=0.0, depth_contrast=best_contrast, xi=xi, depth_proxy=depth_proxy,
-            mean_flow_magnitude=mean_mag, unrefined_opening=empty, timings_ms=timings, params=record,
+            confidence=0.0, depth_contrast=best_contrast, xi=xi_out, depth_proxy=proxy_out,
+            mean_flow_magnitude=mag_out, unrefined_opening=empty, timings_ms=timings, params=record,
         )
 
     # The interior was shrunk by the edge band; grow it back to the band's middle.
     grow_r = radius_from_fraction(params.close_radius_fraction, diag) // 2 + 1
     opening = cv2.dilate((labels == best).astype(np.uint8), disk(grow_r)) > 0
     opening = fill_holes(opening)
-    unrefined = opening.copy()
+    unrefined = opening
 
     if refine:
         t = time.perf_counter()
         method = refine if isinstance(refine, str) else DEFAULT_REFINE_METHOD
         opening = refine_opening(
-            opening,
-            ref_color if ref_color.ndim == 3 else ref_gray,
-            depth_proxy,
-            method=method,
-            frames=grays,
-            flows=flows,
+            opening, ref_image, depth_proxy, method=method, frames=grays, flows=flows
         )
         timings["refine"] = (time.perf_counter() - t) * 1e3
 
+    if scale > 1.0:
+        opening = to_input_size(opening) >= 0.5
+        unrefined = to_input_size(unrefined) >= 0.5
     confidence = float(1.0 - np.exp(-best_contrast / 0.3))
     timings["total"] = (time.perf_counter() - t0) * 1e3
     return Detection(
         found=True, reason="", opening=opening, contour=contour_of(opening),
-        confidence=confidence, depth_contrast=best_contrast, xi=xi, depth_proxy=depth_proxy,
-        mean_flow_magnitude=mean_mag, unrefined_opening=unrefined, timings_ms=timings, params=record,
+        confidence=confidence, depth_contrast=best_contrast, xi=xi_out, depth_proxy=proxy_out,
+        mean_flow_magnitude=mag_out, unrefined_opening=unrefined, timings_ms=timings, params=record,
     )

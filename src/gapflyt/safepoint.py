@@ -376,6 +376,7 @@ class SafePointFilter:
         self.kf.R = np.eye(2) * self.measurement_std_px**2
         self.initialised = False
         self.consecutive_rejections = 0
+        self._model_dt = None
 
     @property
     def position(self) -> tuple[float, float] | None:
@@ -440,12 +441,14 @@ class SafePointFilter:
             self._start(z)
             return FilterUpdate(self.position, self.velocity, True, False, False, True, 0.0)
 
-        self.kf.F = np.array(
-            [[1, 0, dt, 0], [0, 1, 0, dt], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float
-        )
-        self.kf.Q = Q_discrete_white_noise(
-            dim=2, dt=dt, var=self.acceleration_std_px_s2**2, block_size=2, order_by_dim=False
-        )
+        if dt != self._model_dt:  # frames usually come at a fixed rate: reuse F and Q
+            self.kf.F = np.array(
+                [[1, 0, dt, 0], [0, 1, 0, dt], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float
+            )
+            self.kf.Q = Q_discrete_white_noise(
+                dim=2, dt=dt, var=self.acceleration_std_px_s2**2, block_size=2, order_by_dim=False
+            )
+            self._model_dt = dt
         self.kf.predict()
         if z is None:
             return FilterUpdate(self.position, self.velocity, False, False, True, False, float("nan"))

@@ -41,7 +41,7 @@ class DetectionBenchConfig:
     hfov_deg : float
         Horizontal field of view of the camera, degrees.
     noise_sigma : float
-        Standard deviation of the additive sensor noise, gray levels / 255.
+        Standard deviation of the additive sensor noise, gray levels (0-255).
     z_foreground_range_m, z_background_range_m : tuple of float
         Ranges the foreground and background distances are drawn from.
     """
@@ -53,7 +53,7 @@ class DetectionBenchConfig:
     n_frames: int = 4
     step_m: float = 0.03
     hfov_deg: float = 70.0
-    noise_sigma: float = 0.01
+    noise_sigma: float = 2.0
     z_foreground_range_m: tuple[float, float] = (1.5, 3.0)
     z_background_range_m: tuple[float, float] = (4.0, 6.0)
     params: DetectionParams = field(default_factory=DetectionParams)
@@ -76,14 +76,19 @@ def render_trial_scan(seed: int, config: DetectionBenchConfig):
     """
     from .. import sim
 
+    # Scenes are drawn for the full-size camera so that a trial's scene is the
+    # same at every image size; only the rendering resolution changes.
+    full_camera = sim.PinholeCamera.from_hfov(width=576, height=384, hfov_deg=config.hfov_deg)
+    camera = full_camera.scaled(config.image_width, config.image_height)
+    center = sim.Pose.looking_forward(np.zeros(3))
+    poses = sim.scan_poses(center, n_frames=config.n_frames, step_m=config.step_m)
     scene = sim.random_scene(
         seed,
         z_foreground_range_m=config.z_foreground_range_m,
         z_background_range_m=config.z_background_range_m,
+        camera=full_camera,
+        poses=poses,
     )
-    camera = sim.PinholeCamera.from_hfov(width=config.image_width, height=config.image_height, hfov_deg=config.hfov_deg)
-    center = sim.Pose.looking_forward(np.zeros(3))
-    poses = sim.scan_poses(center, n_frames=config.n_frames, step_m=config.step_m)
     effects = sim.Effects(noise_sigma=config.noise_sigma)
     frames = sim.render_scan(scene, camera, poses, effects=effects, seed=seed)
     return scene, frames, sim.reference_index(config.n_frames)

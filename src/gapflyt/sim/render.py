@@ -31,6 +31,9 @@ COVERAGE_SUBROWS = 8
 CLIP_MARGIN_PX = 2.0
 #: Texel coordinates that warpPerspective can address (it stores them as int16).
 _MAX_TEXEL_COORD = 30000.0
+#: Largest texture window cut for one warp; obliquely seen walls need more and
+#: take the slower per-pixel path instead.
+_MAX_WINDOW_TEXELS = 4 * 1024 * 1024
 
 
 @dataclass(frozen=True)
@@ -215,7 +218,9 @@ def polygon_coverage(rings, bbox, subrows: int = COVERAGE_SUBROWS) -> np.ndarray
     with np.errstate(divide="ignore", invalid="ignore"):
         x = p[None, :, 0] + (yy - ya) * (q[None, :, 0] - p[None, :, 0]) / (yb - ya)
     x = np.sort(np.where(crosses, x, np.inf), axis=1)
-    starts, ends = x[:, 0::2], x[:, 1::2][:, : x[:, 0::2].shape[1]]
+    if x.shape[1] % 2:  # an odd edge count still has an even number of crossings per row
+        x = np.concatenate([x, np.full((x.shape[0], 1), np.inf)], axis=1)
+    starts, ends = x[:, 0::2], x[:, 1::2]
     valid = np.isfinite(starts) & np.isfinite(ends)
     sub, _ = np.nonzero(valid)
     # Local column coordinates: pixel j covers [j, j + 1].
@@ -270,7 +275,8 @@ def render_wall(wall: Wall, camera: PinholeCamera, pose: Pose, bbox=None) -> np.
     # Mip level from the texel footprint of one pixel at the middle of the region.
     c = np.array([[out_w / 2.0, out_h / 2.0], [out_w / 2.0 + 1, out_h / 2.0], [out_w / 2.0, out_h / 2.0 + 1]])
     t = _apply_h(tex_from_img0, c)
-    texels_per_px = math.sqrt(abs(np.cross(t[1] - t[0], t[2] - t[0])))
+    (ax, ay), (bx, by) = t[1] - t[0], t[2] - t[0]
+    texels_per_px = math.sqrt(abs(ax * by - ay * bx))
     pyramid = wall.texture.pyramid()
     level = 0 if texels_per_px <= 1.19 else int(math.ceil(math.log2(texels_per_px) - 0.25))
     level = min(level, len(pyramid) - 1)
@@ -284,7 +290,15 @@ def render_wall(wall: Wall, camera: PinholeCamera, pose: Pose, bbox=None) -> np.
                       [0.0, 1.0, -2 * th * math.floor(tc[1] / (2 * th))], [0.0, 0.0, 1.0]])
     m = shift @ m
     corners = _apply_h(m, np.array([[-1.0, -1.0], [out_w, -1.0], [out_w, out_h], [-1.0, out_h]]))
-    if np.all(np.isfinite(corners)) and np.abs(corners).max() < _MAX_TEXEL_COORD:
+    lo, hi = np.floor(corners.min(axis=0)) - 2, np.ceil(corners.max(axis=0)) + 3
+    if (np.all(np.isfinite(corners)) and np.abs(corners).max() < _MAX_TEXEL_COORD
+            and np.prod(hi - lo) < _MAX_WINDOW_TEXELS):
+        # OpenCV samples outside the source per pixel (slow), so cut the
+        # reflected window the warp needs and warp from that instead.
+        (lx, ly), (hx, hy) = lo, hi
+        if lx < 0 or ly < 0 or hx > tw or hy > th:
+            src = reflected_window(src, int(ly), int(hy), int(lx), int(hx))
+            m = np.array([[1.0, 0.0, -lx], [0.0, 1.0, -ly], [0.0, 0.0, 1.0]]) @ m
         return cv2.warpPerspective(src, m, (out_w, out_h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                    borderMode=cv2.BORDER_REFLECT)
     # Very oblique wall: fold the coordinates into one period per pixel.
@@ -296,6 +310,30 @@ def render_wall(wall: Wall, camera: PinholeCamera, pose: Pose, bbox=None) -> np.
         s = np.mod(t + 0.5, 2 * size)
         maps.append((np.where(s < size, s, 2 * size - s) - 0.5).astype(np.float32))
     return cv2.remap(src, maps[0], maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+
+
+def _reflected_slices(lo: int, hi: int, size: int) -> list[slice]:
+    """Slices of one axis of length `size` that, concatenated, give indices lo..hi-1 of its reflection tiling."""
+    out = []
+    i = lo
+    while i < hi:
+        k = i // size  # which copy; odd copies are mirrored
+        end = min(hi, (k + 1) * size)
+        a, b = i - k * size, end - k * size
+        if k % 2 == 0:
+            out.append(slice(a, b))
+        else:
+            out.append(slice(size - 1 - a, size - 1 - b if size - 1 - b >= 0 else None, -1))
+        i = end
+    return out
+
+
+def reflected_window(src: np.ndarray, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
+    """Rows y0:y1 and columns x0:x1 of the infinite reflection tiling of `src` (BORDER_REFLECT)."""
+    rows = [src[s] for s in _reflected_slices(y0, y1, src.shape[0])]
+    band = rows[0] if len(rows) == 1 else np.concatenate(rows, axis=0)
+    cols = [band[:, s] for s in _reflected_slices(x0, x1, src.shape[1])]
+    return np.ascontiguousarray(cols[0] if len(cols) == 1 else np.concatenate(cols, axis=1))
 
 
 # --------------------------------------------------------------------------- public API
@@ -322,7 +360,8 @@ def render(scene: Scene, camera: PinholeCamera, pose: Pose, effects: Effects | N
     effects : Effects, optional
         Blur, brightness and noise applied to the image only (not the ground truth).
     rng : None, int or numpy.random.Generator
-        Noise source (None means seed 0).
+        Noise source. None derives a seed from `pose`, so frames rendered
+        from different poses get different but reproducible noise.
 
     Returns
     -------
@@ -366,6 +405,9 @@ def render(scene: Scene, camera: PinholeCamera, pose: Pose, effects: Effects | N
         bg_depth = _depth_from(bg_coef, xs[:, x0:x1], ys[y0:y1])
         depth[y0:y1, x0:x1] = np.where(inside, bg_depth, depth[y0:y1, x0:x1])
     if effects is not None and not effects.is_identity:
+        if rng is None:
+            entropy = np.frombuffer(np.concatenate([pose.position, pose.rotation.ravel()]).tobytes(), np.uint32)
+            rng = np.random.default_rng(np.random.SeedSequence(entropy.tolist()))
         image = apply_effects(image, effects, rng)
     return RenderedFrame(image, gap_mask, depth, pose, camera, coverage_full)
 

@@ -31,6 +31,8 @@ MIN_TEXTURE_SIDE = 1024
 TEXTURE_SIDE_MULTIPLE = 32
 #: Physical width of a photo texture on the wall, metres (before mirror tiling).
 PHOTO_WIDTH_M = 2.0
+#: Close-up material photos look right at a smaller size, metres.
+PHOTO_WIDTH_M_BY_NAME = {"brick": 1.5, "grass": 1.0, "gravel": 1.0}
 #: Metres per texel of the procedural textures.
 PROCEDURAL_METRES_PER_TEXEL = {"newsprint": 0.002, "low-texture": 0.004, "noise": 0.003}
 
@@ -135,12 +137,15 @@ def mirror_tile(image: np.ndarray, min_side: int = MIN_TEXTURE_SIDE,
                 multiple: int = TEXTURE_SIDE_MULTIPLE) -> np.ndarray:
     """Tile `image` by reflection until each side is >= `min_side`, then crop to a multiple of `multiple`."""
     h, w = image.shape[:2]
-    ny = -(-min_side // h) if h < min_side else 1
-    nx = -(-min_side // w) if w < min_side else 1
-    if ny > 1 or nx > 1:
-        image = cv2.copyMakeBorder(image, 0, (ny - 1) * h, 0, (nx - 1) * w, cv2.BORDER_REFLECT)
+    # Pad symmetrically so the original sits in the middle (where walls put
+    # their centre) and no mirror seam crosses the centre of the view.
+    pad_y = max(0, -(-(min_side - h) // 2))
+    pad_x = max(0, -(-(min_side - w) // 2))
+    if pad_y or pad_x:
+        image = cv2.copyMakeBorder(image, pad_y, pad_y, pad_x, pad_x, cv2.BORDER_REFLECT)
     h, w = image.shape[:2]
-    return np.ascontiguousarray(image[: h - h % multiple, : w - w % multiple])
+    cy, cx = (h % multiple) // 2, (w % multiple) // 2
+    return np.ascontiguousarray(image[cy: cy + h - h % multiple, cx: cx + w - w % multiple])
 
 
 def _photo(name: str) -> np.ndarray:
@@ -230,7 +235,7 @@ def _noise(rng: np.random.Generator, size: int = 1024) -> np.ndarray:
 def _cached(name: str, seed: int, metres_per_texel: float | None) -> Texture:
     rng = np.random.default_rng(seed)
     if name == "newsprint":
-        img = _newsprint(rng)
+        img = _newsprint(rng, size=2048)  # 4 m of paper: mirror seams rarely in view
     elif name == "low-texture":
         img = _low_texture(rng)
     elif name == "noise":
@@ -238,7 +243,8 @@ def _cached(name: str, seed: int, metres_per_texel: float | None) -> Texture:
     else:
         img = _photo(name)
     if metres_per_texel is None:
-        metres_per_texel = PROCEDURAL_METRES_PER_TEXEL.get(name, PHOTO_WIDTH_M / img.shape[1])
+        metres_per_texel = PROCEDURAL_METRES_PER_TEXEL.get(
+            name, PHOTO_WIDTH_M_BY_NAME.get(name, PHOTO_WIDTH_M) / img.shape[1])
     img = mirror_tile(img.astype(np.float32))
     img.flags.writeable = False  # shared between callers through the cache
     return Texture(img, metres_per_texel, name=name, seed=seed)
@@ -259,7 +265,8 @@ def load_texture(name: str, rng=None, metres_per_texel: float | None = None) -> 
         ``Texture.seed``). Photos ignore it.
     metres_per_texel : float, optional
         Physical texel size, metres; default: photos span 2 m, procedural
-        textures use :data:`PROCEDURAL_METRES_PER_TEXEL`.
+        textures use :data:`PROCEDURAL_METRES_PER_TEXEL`, brick, grass and gravel
+        span about 1 m.
 
     Returns
     -------

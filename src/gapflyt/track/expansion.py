@@ -42,6 +42,7 @@ Robustness
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 
 import cv2
@@ -134,7 +135,7 @@ class ExpansionFit:
         This holds for a proper expansion and also for the degenerate but
         well-determined cases NO_MOTION (identity) and NO_EXPANSION (translation).
         """
-        return bool(np.isfinite(self.alpha) and np.isfinite(self.beta) and np.isfinite(self.beta_y))
+        return math.isfinite(self.alpha) and math.isfinite(self.beta) and math.isfinite(self.beta_y)
 
     @property
     def matrix(self) -> np.ndarray:
@@ -162,21 +163,26 @@ def _as_points(points, name: str) -> np.ndarray:
 
 
 def _least_squares(p0: np.ndarray, d: np.ndarray, alpha_from: str) -> tuple[float, float, float]:
-    """Pseudo-inverse solution of the stacked model equations, in closed form."""
-    mean_p = p0.mean(axis=0)
-    mean_d = d.mean(axis=0)
+    """Pseudo-inverse solution of the stacked model equations, in closed form.
+
+    For ``alpha_from="xy"`` the system is ``[[x_i, -1, 0], [y_i, 0, -1]] [alpha,
+    beta, beta_y]^T = [dx_i, dy_i]`` over all points; eliminating the offsets
+    gives ``alpha = sum(c . e) / sum(c . c)`` with ``c``, ``e`` the centred points
+    and displacements. For ``"x"`` only the x rows determine ``alpha``.
+    """
+    n = len(p0)
+    mean_p = p0.sum(axis=0) / n
+    mean_d = d.sum(axis=0) / n
     c = p0 - mean_p
     e = d - mean_d
     if alpha_from == "x":
         den = float(np.dot(c[:, 0], c[:, 0]))
         num = float(np.dot(c[:, 0], e[:, 0]))
     else:
-        den = float(np.sum(c * c))
-        num = float(np.sum(c * e))
+        den = float(np.vdot(c, c))
+        num = float(np.vdot(c, e))
     alpha = num / den if den > 0 else 0.0
-    beta = alpha * mean_p[0] - mean_d[0]
-    beta_y = alpha * mean_p[1] - mean_d[1]
-    return alpha, float(beta), float(beta_y)
+    return alpha, float(alpha * mean_p[0] - mean_d[0]), float(alpha * mean_p[1] - mean_d[1])
 
 
 def _residuals(p0, d, alpha, beta, beta_y) -> np.ndarray:
@@ -191,7 +197,7 @@ def fit_expansion(
     *,
     alpha_from: str = "xy",
     robust: bool = True,
-    n_hypotheses: int = 64,
+    n_hypotheses: int = 24,
     min_points: int = 3,
     min_inlier_px: float = 0.3,
     min_spread_px: float = 1.0,
@@ -267,76 +273,45 @@ def fit_expansion(
 
     def spread(pts: np.ndarray) -> float:
         coord = pts[:, :1] if alpha_from == "x" else pts
-        return float(np.sqrt(np.mean(np.sum((coord - coord.mean(axis=0)) ** 2, axis=1))))
+        c = coord - coord.sum(axis=0) / len(coord)
+        return math.sqrt(float(np.vdot(c, c)) / len(coord))
 
-    if spread(p0) < min_spread_px:
+    spread_all = spread(p0)
+    if spread_all < min_spread_px:
         return failed(
             FitStatus.SMALL_SPREAD,
-            f"points too close together: RMS spread {spread(p0):.3g} px < {min_spread_px:g} px",
+            f"points too close together: RMS spread {spread_all:.3g} px < {min_spread_px:g} px",
         )
 
     inliers = np.ones(n, bool)
     if robust and n >= 4:
-        gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-        i = gen.integers(0, n, n_hypotheses)
-        k = (i + gen.integers(1, n, n_hypotheses)) % n  # k != i
-        dp = p0[i] - p0[k]
-        dd = d[i] - d[k]
-        if alpha_from == "x":
-            num, den = dp[:, 0] * dd[:, 0], dp[:, 0] ** 2
-        else:
-            num, den = np.sum(dp * dd, axis=1), np.sum(dp * dp, axis=1)
-        good = den > 1e-6
-        if np.any(good):
-            a = num[good] / den[good]
-            mp = 0.5 * (p0[i[good]] + p0[k[good]])
-            md = 0.5 * (d[i[good]] + d[k[good]])
-            bx = a * mp[:, 0] - md[:, 0]
-            by = a * mp[:, 1] - md[:, 1]
-            # Residual of every point under every hypothesis, (H, N).
-            rx = d[None, :, 0] - (a[:, None] * p0[None, :, 0] - bx[:, None])
-            ry = d[None, :, 1] - (a[:, None] * p0[None, :, 1] - by[:, None])
-            med = np.median(np.hypot(rx, ry), axis=1)
-            best = int(np.argmin(med))
-            # Robust per-axis sigma from the median 2-D residual (Rayleigh median
-            # is 1.1774 sigma), with the LMedS small-sample correction.
-            sigma = (1.0 + 5.0 / max(n - 3, 1)) * med[best] / 1.1774
-            threshold = max(min_inlier_px, 3.03 * sigma)  # chi2(2) 99 %
-            r = _residuals(p0, d, a[best], bx[best], by[best])
-            inliers = r <= threshold
-            for _ in range(2):
-                if inliers.sum() < max(min_points, 2):
-                    break
-                alpha, beta, beta_y = _least_squares(p0[inliers], d[inliers], alpha_from)
-                r = _residuals(p0, d, alpha, beta, beta_y)
-                rms = float(np.sqrt(np.mean(r[inliers] ** 2)))
-                threshold = max(min_inlier_px, 3.03 * rms / np.sqrt(2.0))
-                inliers = r <= threshold
-    if inliers.sum() < max(min_points, 2):
+        inliers = _lmeds_inliers(p0, d, n_hypotheses, min_points, min_inlier_px, alpha_from, rng)
+    m = int(np.count_nonzero(inliers))
+    if m < max(min_points, 2):
         return failed(
             FitStatus.TOO_FEW_POINTS,
-            f"too few points agree on one expansion: {int(inliers.sum())} inliers of {n}",
+            f"too few points agree on one expansion: {m} inliers of {n}",
             inliers=inliers,
         )
-    if spread(p0[inliers]) < min_spread_px:
+    pin, din = (p0, d) if m == n else (p0[inliers], d[inliers])
+    spread_in = spread_all if m == n else spread(pin)
+    if spread_in < min_spread_px:
         return failed(
             FitStatus.SMALL_SPREAD,
-            f"inliers too close together: RMS spread {spread(p0[inliers]):.3g} px < {min_spread_px:g} px",
+            f"inliers too close together: RMS spread {spread_in:.3g} px < {min_spread_px:g} px",
             inliers=inliers,
         )
 
-    alpha, beta, beta_y = _least_squares(p0[inliers], d[inliers], alpha_from)
-    pin, din = p0[inliers], d[inliers]
-    m = len(pin)
-    r = _residuals(pin, din, alpha, beta, beta_y)
-    residual = float(np.sqrt(np.mean(r**2)))
-    sigma_axis = float(np.sqrt(np.sum(r**2) / max(2 * m - 3, 1)))
-    c = pin - pin.mean(axis=0)
-    sxx = float(np.sum(c[:, 0] ** 2)) if alpha_from == "x" else float(np.sum(c * c))
-    alpha_std = sigma_axis / np.sqrt(sxx) if sxx > 0 else float("inf")
-
-    model_disp = np.hypot(alpha * pin[:, 0] - beta, alpha * pin[:, 1] - beta_y)
-    motion = float(np.sqrt(np.mean(model_disp**2)))
+    alpha, beta, beta_y = _least_squares(pin, din, alpha_from)
+    model = alpha * pin - np.array([beta, beta_y])  # model displacement, (m, 2)
+    res = din - model
+    ss_res = float(np.vdot(res, res))
+    residual = math.sqrt(ss_res / m)
+    sigma_axis = math.sqrt(ss_res / max(2 * m - 3, 1))
+    # Var(alpha) = sigma^2 / sum |p - mean p|^2 (over the coordinates used).
+    sxx = len(pin) * (spread_in**2)
+    alpha_std = sigma_axis / math.sqrt(sxx) if sxx > 0 else float("inf")
+    motion = math.sqrt(float(np.vdot(model, model)) / m)
     common = dict(
         alpha=alpha, beta=beta, beta_y=beta_y, n_points=n, residual_px=residual,
         n_inliers=m, alpha_std=float(alpha_std), inliers=inliers,
@@ -360,6 +335,55 @@ def fit_expansion(
         foe_x=beta / alpha, foe_y=beta_y / alpha, degenerate=False, reason="",
         status=FitStatus.OK, **common,
     )
+
+
+def _lmeds_inliers(p0, d, n_hypotheses, min_points, min_inlier_px, alpha_from, rng) -> np.ndarray:
+    """Inlier mask from LMedS over two-point hypotheses, refined by least squares.
+
+    Written with few, larger array operations: on small arrays the per-call
+    overhead of NumPy, not the arithmetic, sets the cost.
+    """
+    n = len(p0)
+    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    (x, y), (u, v) = p0.T, d.T  # coordinates and displacements as 1-D arrays
+    i, k = gen.integers(0, n, (2, n_hypotheses))
+    ex, ey = x[i] - x[k], y[i] - y[k]
+    eu, ev = u[i] - u[k], v[i] - v[k]
+    if alpha_from == "x":
+        num, den = ex * eu, ex * ex
+    else:
+        num, den = ex * eu + ey * ev, ex * ex + ey * ey
+    # Pairs of (nearly) coincident points give a wild alpha; they lose the
+    # median contest below, so they need no special case.
+    a = num / np.maximum(den, 1e-9)
+    bx = 0.5 * (a * (x[i] + x[k]) - (u[i] + u[k]))
+    by = 0.5 * (a * (y[i] + y[k]) - (v[i] + v[k]))
+    # Score the hypotheses on an evenly strided subsample of <= 48 points: the
+    # median of 48 residuals ranks them well and keeps the cost flat in N.
+    step = max(1, n // 48)
+    xs, ys, us, vs = x[::step], y[::step], u[::step], v[::step]
+    rx = us - (a[:, None] * xs - bx[:, None])  # (H, S)
+    ry = vs - (a[:, None] * ys - by[:, None])
+    r2 = rx * rx + ry * ry
+    kth = r2.shape[1] // 2
+    med2 = np.partition(r2, kth, axis=1)[:, kth]
+    best = int(np.argmin(med2))
+    # Robust per-axis sigma from the median 2-D residual (the Rayleigh median
+    # is 1.1774 sigma), with the LMedS small-sample correction.
+    sigma = (1.0 + 5.0 / max(r2.shape[1] - 3, 1)) * math.sqrt(float(med2[best])) / 1.1774
+    threshold2 = max(min_inlier_px, 3.03 * sigma) ** 2  # chi2(2) at 99 %
+    rx = u - (a[best] * x - bx[best])
+    ry = v - (a[best] * y - by[best])
+    inliers = rx * rx + ry * ry <= threshold2
+    if np.count_nonzero(inliers) >= max(min_points, 2):
+        # One least-squares refinement: re-select with the fitted model's RMS.
+        alpha, beta, beta_y = _least_squares(p0[inliers], d[inliers], alpha_from)
+        rx = u - (alpha * x - beta)
+        ry = v - (alpha * y - beta_y)
+        r2_all = rx * rx + ry * ry
+        sigma2 = float(r2_all[inliers].mean()) / 2.0
+        inliers = r2_all <= max(min_inlier_px**2, 3.03**2 * sigma2)
+    return inliers
 
 
 def _require_usable(fit: ExpansionFit) -> None:

@@ -27,6 +27,9 @@ __all__ = [
 WINDOW_FRACTION_OF_DIAGONAL = 0.013
 MIN_WINDOW_PX = 5
 MAX_WINDOW_PX = 31
+#: In fb_mode "seeded", drop tracks whose patch difference exceeds this many
+#: times the median over all tracks of the call.
+PHOTOMETRIC_GATE = 3.0
 
 
 def _odd(v: float, lo: int, hi: int) -> int:
@@ -42,8 +45,12 @@ def default_window_px(shape: tuple[int, int]) -> int:
 
 
 def default_pyramid_levels(shape: tuple[int, int], window_px: int) -> int:
-    """Pyramid levels so that the coarsest level is still >= 4 windows across (0..4)."""
-    levels = math.floor(math.log2(max(min(shape) / (4.0 * window_px), 1.0)))
+    """Pyramid levels so that the coarsest level is still >= 8 windows across (0..4).
+
+    Two levels at 384x576 (9 px window) follow motions of about 20 px per
+    frame, more than a 3 % zoom moves a point 300 px from the FOE.
+    """
+    levels = math.floor(math.log2(max(min(shape) / (8.0 * window_px), 1.0)))
     return int(max(0, min(4, levels)))
 
 
@@ -144,6 +151,7 @@ def track_corners(
     pyramid_levels: int | None = None,
     fb_max_error_px: float = 1.0,
     max_iterations: int = 10,
+    fb_mode: str = "independent",
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Track points from `gray0` to `gray1` with pyramidal KLT and a forward–backward check.
 
@@ -167,6 +175,18 @@ def track_corners(
         Largest forward–backward error accepted, px.
     max_iterations : int
         KLT iterations per pyramid level.
+    fb_mode : {"seeded", "independent"}
+        How the backward pass runs. "independent" (default) tracks back from
+        scratch through the full pyramid (the textbook forward–backward
+        check). "seeded" starts the backward pass at the original point
+        and refines it on the finest level only, which costs about a third
+        of an independent pass (it matters for the 2 ms budget). Started
+        there, LK can stay put even for a wrong track, so this mode also
+        gates on appearance: a track whose mean absolute patch difference
+        (KLT's error) exceeds ``PHOTOMETRIC_GATE`` (3) times the median over
+        all tracks is dropped. That rejects most tracks onto different
+        texture, but in tests a few wrong tracks still pass (left to the
+        robust FOE fit to remove); use it only when time is short.
 
     Returns
     -------
@@ -192,31 +212,53 @@ def track_corners(
         raise InvalidInputError(f"pyramid_levels must be >= 0, got {pyramid_levels}")
     if not fb_max_error_px > 0:
         raise InvalidInputError(f"fb_max_error_px must be > 0, got {fb_max_error_px}")
+    if fb_mode not in ("seeded", "independent"):
+        raise InvalidInputError(f'fb_mode must be "seeded" or "independent", got {fb_mode!r}')
     win = default_window_px(g0.shape) if window_px is None else int(window_px)
     levels = default_pyramid_levels(g0.shape, win) if pyramid_levels is None else int(pyramid_levels)
-    return _track(g0, g1, p0, win, levels, float(fb_max_error_px), int(max_iterations))
+    return _track(g0, g1, p0, win, levels, float(fb_max_error_px), int(max_iterations), fb_mode)
 
 
-def _track(g0, g1, p0, win, levels, fb_max, iters):
+def _track(g0, g1, p0, win, levels, fb_max, iters, fb_mode="independent"):
     n = len(p0)
     if n == 0:
         empty = np.zeros((0, 2), np.float32)
         return empty, empty.copy(), np.zeros(0, bool)
     crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, iters, 0.03)
-    p0c = p0.reshape(-1, 1, 2)
-    p1, st1, _ = cv2.calcOpticalFlowPyrLK(
-        g0, g1, p0c, None, winSize=(win, win), maxLevel=levels, criteria=crit
-    )
-    p0b, st2, _ = cv2.calcOpticalFlowPyrLK(
-        g1, g0, p1, None, winSize=(win, win), maxLevel=levels, criteria=crit
-    )
-    p1 = p1.reshape(-1, 2)
-    fb = np.hypot(*(p0b.reshape(-1, 2) - p0).T)
     h, w = g0.shape
+    # Both KLT passes build image pyramids with derivatives, which costs as
+    # much as tracking a few hundred corners: restrict them to the corners'
+    # bounding box plus the reach of the coarsest pyramid level.
+    margin = (win // 2 + 2) * (1 << levels)
+    x0 = max(int(p0[:, 0].min()) - margin, 0)
+    y0 = max(int(p0[:, 1].min()) - margin, 0)
+    x1 = min(int(p0[:, 0].max()) + margin + 2, w)
+    y1 = min(int(p0[:, 1].max()) + margin + 2, h)
+    offset = np.array([x0, y0], np.float32)
+    a, b = g0[y0:y1, x0:x1], g1[y0:y1, x0:x1]
+    p0c = (p0 - offset).reshape(-1, 1, 2)
+    p1, st1, err1 = cv2.calcOpticalFlowPyrLK(
+        a, b, p0c, None, winSize=(win, win), maxLevel=levels, criteria=crit
+    )
+    photometric_ok = True
+    if fb_mode == "seeded":
+        p0b, st2, _ = cv2.calcOpticalFlowPyrLK(
+            b, a, p1, p0c.copy(), winSize=(win, win), maxLevel=0, criteria=crit,
+            flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+        )
+        err = err1.ravel()
+        photometric_ok = err <= PHOTOMETRIC_GATE * max(float(np.median(err)), 1.0)
+    else:
+        p0b, st2, _ = cv2.calcOpticalFlowPyrLK(
+            b, a, p1, None, winSize=(win, win), maxLevel=levels, criteria=crit
+        )
+    fb = np.hypot(*(p0b - p0c).reshape(-1, 2).T)
+    p1 = p1.reshape(-1, 2) + offset
     keep = (
         (st1.ravel() == 1)
         & (st2.ravel() == 1)
         & (fb <= fb_max)
+        & photometric_ok
         & (p1[:, 0] >= 0)
         & (p1[:, 1] >= 0)
         & (p1[:, 0] <= w - 1)

@@ -24,10 +24,11 @@ Masks are produced only when asked for, by warping the reference mask once
 with that similarity (so nearest-neighbour rounding never accumulates), and
 the safe points need no mask at all: a coordinate-wise median commutes with
 ``p -> s p + t`` for ``s > 0``, so ``x_s,F`` is the reference median of O
-mapped by F's similarity, i.e. exactly the median of the propagated opening.
-``x_s,B`` maps the same reference median with B's similarity (the paper
-takes the median of B, which in the reference frame is the median of O up
-to the erosion).
+mapped by F's similarity, i.e. exactly the median of the propagated opening
+(restricted to its part inside the image once it outgrows the frame, see
+``GapTracker._visible_median``). ``x_s,B`` maps the same reference median
+with B's similarity (the paper takes the median of B, which in the reference
+frame is the median of O up to the erosion).
 """
 
 from __future__ import annotations
@@ -179,6 +180,7 @@ class _LabelSet:
         self.k = k
         self.max_corners = max_corners
         self.corners = np.zeros((0, 2), np.float32)
+        self.n_seeded = 0
         self.scale = 1.0
         self.tx = 0.0
         self.ty = 0.0
@@ -186,6 +188,17 @@ class _LabelSet:
     @property
     def matrix(self) -> np.ndarray:
         return _similarity_matrix(self.scale, self.tx, self.ty)
+
+    @property
+    def reset_threshold(self) -> int:
+        # The paper's k, but never more than half of what the last seeding
+        # found: a small image (or a plain wall) may never offer k corners, and
+        # re-seeding on every frame would then be pointless work.
+        return min(self.k, self.n_seeded // 2)
+
+    def seed(self, corners: np.ndarray) -> None:
+        self.corners = corners
+        self.n_seeded = len(corners)
 
     def apply(self, fit: ExpansionFit) -> None:
         # p_t = s p_0 + t and p_{t+1} = (1 + alpha) p_t - beta compose to
@@ -213,7 +226,9 @@ class GapTracker:
         The detected opening O in that frame.
     k_foreground, k_background : int
         Re-seed a set's corners when no more than this many survive a frame
-        (the paper's k_F = 40, k_B = 20).
+        (the paper's k_F = 40, k_B = 20). When the last seeding found fewer
+        than 2k corners (small images), the threshold is half of what it
+        found instead, so that a set is not re-seeded on every frame.
     max_corners_foreground, max_corners_background : int
         Corners detected per set at (re)seeding; must exceed the k's.
     fps : float
@@ -224,6 +239,8 @@ class GapTracker:
         KLT window and pyramid depth; default from the image size.
     fb_max_error_px : float
         Forward–backward error bound of KLT, px.
+    fb_mode : {"seeded", "independent"}
+        Backward pass of the check; see :func:`~.klt.track_corners`.
     min_distance_px : float, optional
         Least distance between detected corners, px; default from each set's area.
     corner_quality : float
@@ -267,8 +284,8 @@ class GapTracker:
         opening,
         k_foreground: int = 40,
         k_background: int = 20,
-        max_corners_foreground: int = 150,
-        max_corners_background: int = 100,
+        max_corners_foreground: int = 120,
+        max_corners_background: int = 80,
         fps: float = 30.0,
         *,
         outer_radius_px: float | None = None,
@@ -277,6 +294,7 @@ class GapTracker:
         window_px: int | None = None,
         pyramid_levels: int | None = None,
         fb_max_error_px: float = 1.0,
+        fb_mode: str = "independent",
         min_distance_px: float | None = None,
         corner_quality: float = 0.01,
         safe_point_filter: SafePointFilter | None = None,
@@ -312,6 +330,9 @@ class GapTracker:
             if pyramid_levels is None else int(pyramid_levels)
         )
         self.fb_max_error_px = float(fb_max_error_px)
+        if fb_mode not in ("seeded", "independent"):
+            raise InvalidInputError(f'fb_mode must be "seeded" or "independent", got {fb_mode!r}')
+        self.fb_mode = fb_mode
         self.min_distance_px = min_distance_px
         self.corner_quality = float(corner_quality)
         diag = math.hypot(*self.shape)
@@ -322,14 +343,21 @@ class GapTracker:
         )
 
         self._opening = o
+        self._rng = np.random.default_rng(0)  # LMedS sampling, reproducible per tracker
         self._fg = _LabelSet("foreground", self.label_sets.foreground, int(k_foreground),
                              int(max_corners_foreground))
         self._bg = _LabelSet("background", self.label_sets.background, int(k_background),
                              int(max_corners_background))
         ys, xs = np.nonzero(o)
         self.reference_safe_point = (float(np.median(xs)), float(np.median(ys)))
+        self._opening_bbox = (int(xs.min()), int(xs.max()), int(ys.min()), int(ys.max()))
+        # Running counts of O along each axis: the median of O within any
+        # axis-aligned rectangle then costs O(H + W) (see _visible_median).
+        o32 = o.astype(np.int32)
+        self._cum_down = np.vstack([np.zeros((1, o.shape[1]), np.int32), np.cumsum(o32, axis=0)])
+        self._cum_right = np.hstack([np.zeros((o.shape[0], 1), np.int32), np.cumsum(o32, axis=1)])
         for s in (self._fg, self._bg):
-            s.corners = self._seed(gray, s.reference_mask, s.max_corners)
+            s.seed(self._seed(gray, s.reference_mask, s.max_corners))
         if max(len(self._fg.corners), len(self._bg.corners)) < self.MIN_FIT_POINTS:
             raise NoTextureError(
                 f"the reference image has too little texture to track the gap: "
@@ -368,8 +396,42 @@ class GapTracker:
             _reference_opening=self._opening,
         )
 
+    def _visible_median(self, s: _LabelSet) -> tuple[float, float]:
+        """Median of the propagated opening's visible part, mapped into the current frame.
+
+        The similarity maps the image rectangle back to an axis-aligned
+        rectangle of the reference frame, so the median of the propagated and
+        image-clipped opening is the median of the reference opening inside
+        that rectangle, mapped forward (the median commutes with ``s p + t``).
+        Once the opening outgrows the image this differs from the median of
+        the whole opening, and it is the visible part the camera must aim at.
+        """
+        h, w = self.shape
+        x0 = max(0, math.ceil((-0.5 - s.tx) / s.scale))
+        x1 = min(w - 1, math.floor((w - 0.5 - s.tx) / s.scale))
+        y0 = max(0, math.ceil((-0.5 - s.ty) / s.scale))
+        y1 = min(h - 1, math.floor((h - 0.5 - s.ty) / s.scale))
+        bx0, bx1, by0, by1 = self._opening_bbox
+        if x0 <= bx0 and x1 >= bx1 and y0 <= by0 and y1 >= by1:
+            return s.map_point(self.reference_safe_point)
+        if x0 > x1 or y0 > y1:
+            return s.map_point(self.reference_safe_point)  # out of view: whole-set median
+        cols = self._cum_down[y1 + 1, x0 : x1 + 1] - self._cum_down[y0, x0 : x1 + 1]
+        rows = self._cum_right[y0 : y1 + 1, x1 + 1] - self._cum_right[y0 : y1 + 1, x0]
+        n = int(cols.sum())
+        if n == 0:
+            return s.map_point(self.reference_safe_point)
+
+        def median_of(counts: np.ndarray, start: int) -> float:
+            c = np.cumsum(counts)
+            lo = int(np.searchsorted(c, (n - 1) // 2 + 1))
+            hi = int(np.searchsorted(c, n // 2 + 1))
+            return start + 0.5 * (lo + hi)
+
+        return s.map_point((median_of(cols, x0), median_of(rows, y0)))
+
     def _fit(self, p0: np.ndarray, p1: np.ndarray) -> ExpansionFit:
-        return fit_expansion(p0, p1, min_points=self.MIN_FIT_POINTS)
+        return fit_expansion(p0, p1, min_points=self.MIN_FIT_POINTS, rng=self._rng)
 
     # --------------------------------------------------------------------- step
     def step(self, image, dt: float | None = None) -> TrackStep:
@@ -404,7 +466,7 @@ class GapTracker:
         n_f = len(fg.corners)
         both = np.concatenate([fg.corners, bg.corners]) if n_f or len(bg.corners) else fg.corners
         p0, p1, keep = _track(self._prev, gray, both, self.window_px, self.pyramid_levels,
-                              self.fb_max_error_px, 10)
+                              self.fb_max_error_px, 10, self.fb_mode)
         n_f_kept = int(np.count_nonzero(keep[:n_f]))
         tracked = {
             "foreground": (p0[:n_f_kept], p1[:n_f_kept]),
@@ -436,9 +498,9 @@ class GapTracker:
         # 4. Re-seed sets that have dwindled to k corners or fewer.
         resets = {}
         for s in (fg, bg):
-            resets[s.name] = len(s.corners) <= s.k
+            resets[s.name] = len(s.corners) <= s.reset_threshold
             if resets[s.name]:
-                s.corners = self._seed(gray, s.current_mask(), s.max_corners)
+                s.seed(self._seed(gray, s.current_mask(), s.max_corners))
         self._prev = gray
 
         # 5. Safe point from the set with more corners, then the Kalman filter.
@@ -474,7 +536,7 @@ class GapTracker:
         raw = None
         rejected = False
         if primary is not None and fit.status is not FitStatus.NO_MOTION:
-            raw = primary.map_point(self.reference_safe_point)
+            raw = self._visible_median(primary)
             upd = self.filter.update(raw, self._dt_pending)
             self._dt_pending = 0.0
             filtered, stale, rejected = upd.position, False, upd.rejected

@@ -1,0 +1,198 @@
+"""Relative inverse depth from the flows of a translating camera.
+
+With Ω ≈ 0 the flow at image point x (coordinates centred on the image) is
+
+    ṗ(x) = ρ(x) · a(x),   a(x) = (x V_z − V_x, y V_z − V_y),   ρ = 1/Z,
+
+so every flow vector points along the translation field a(x), radially from
+the focus of expansion (FOE). The paper's active scan keeps V_z ≪ V_x, V_y,
+where a(x) is constant and ρ ∝ |ṗ|: TS²P's stacked flow magnitude. A real
+vehicle also drifts forwards (the authors' own frames do), and then |ṗ|
+shrinks towards the FOE whatever the depth, so the inverse flow magnitude
+shows a false "far" blob at the FOE. Estimating a(x) from the flow itself
+(its direction V up to scale, by least squares on the epipolar constraint
+ṗ × a(x) = 0) and dividing it out gives ρ for any translation; for a purely
+lateral scan it is exactly the paper's flow magnitude.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+__all__ = ["TranslationEstimate", "estimate_translation", "photometric_weights", "inverse_depth_from_flows"]
+
+
+@dataclass(frozen=True)
+class TranslationEstimate:
+    """Direction of the camera's translation between two frames, from their flow.
+
+    Attributes
+    ----------
+    direction : ndarray, shape (3,)
+        (V_x, V_y, V_z) up to a positive scale, unit norm, in image coordinates
+        centred on the image and divided by `scale_px` (so V_z is comparable
+        to V_x, V_y for a focal length near the image diagonal).
+    foe_xy : tuple of float or None
+        Focus of expansion in pixel coordinates, or None when V_z ≈ 0.
+    inlier_fraction : float
+        Share of the sampled flow vectors consistent with a pure translation.
+    scale_px : float
+        Coordinate normalisation, pixels.
+    """
+
+    direction: np.ndarray
+    foe_xy: tuple[float, float] | None
+    inlier_fraction: float
+    scale_px: float
+
+
+def _centred_grid(h: int, w: int, scale: float):
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+    return (xs - (w - 1) / 2.0) / scale, (ys - (h - 1) / 2.0) / scale
+
+
+def estimate_translation(flow: np.ndarray, samples: int = 3000, iterations: int = 4) -> TranslationEstimate:
+    """Fit the translation direction that best explains `flow` (Ω ≈ 0).
+
+    Solves ṗ × a(x) = 0, i.e. ``[v, -u, u·y - v·x] · V = 0`` for every
+    sampled pixel, by the smallest right singular vector, reweighting away
+    vectors that disagree (independently moving or badly matched pixels).
+
+    Parameters
+    ----------
+    flow : ndarray of float32, shape (H, W, 2)
+        Pixels.
+    samples : int
+        Number of pixels sampled on a regular grid.
+    iterations : int
+        Reweighting rounds.
+    """
+    h, w = flow.shape[:2]
+    scale = float(np.hypot(h, w))
+    step = max(1, int(np.sqrt(h * w / samples)))
+    xs, ys = _centred_grid(h, w, scale)
+    xs, ys = xs[::step, ::step].ravel(), ys[::step, ::step].ravel()
+    u = flow[::step, ::step, 0].ravel() / scale
+    v = flow[::step, ::step, 1].ravel() / scale
+    mag = np.hypot(u, v)
+    ok = mag > np.percentile(mag, 10) * 0.5 + 1e-9
+    rows = np.column_stack([v, -u, u * ys - v * xs])[ok]
+    norms = mag[ok]
+    weights = np.ones(len(rows))
+    direction = np.array([1.0, 0.0, 0.0])
+    for _ in range(iterations):
+        # Normalise each constraint by its flow magnitude: the residual is
+        # then the sine of the angle between flow and translation field.
+        a = rows / norms[:, None] * weights[:, None]
+        _, _, vt = np.linalg.svd(a, full_matrices=False)
+        direction = vt[-1]
+        resid = np.abs(rows @ direction) / norms
+        cutoff = max(3.0 * np.median(resid), 1e-3)
+        weights = (resid <= cutoff).astype(float)
+        if weights.sum() < 10:
+            weights[:] = 1.0
+            break
+    # V is defined up to sign: flow must point along +ρ·a with ρ > 0.
+    ax = xs[ok] * direction[2] - direction[0]
+    ay = ys[ok] * direction[2] - direction[1]
+    if np.median(u[ok] * ax + v[ok] * ay) < 0:
+        direction = -direction
+    direction = direction / np.linalg.norm(direction)
+    foe = None
+    if abs(direction[2]) > 1e-6:
+        fx = direction[0] / direction[2] * scale + (w - 1) / 2.0
+        fy = direction[1] / direction[2] * scale + (h - 1) / 2.0
+        if np.isfinite(fx) and np.isfinite(fy) and abs(fx) < 1e6 and abs(fy) < 1e6:
+            foe = (float(fx), float(fy))
+    return TranslationEstimate(direction, foe, float(weights.mean()), scale)
+
+
+def photometric_weights(
+    reference: np.ndarray, frame: np.ndarray, flow: np.ndarray, sigma: float = 12.0, window: int = 5
+) -> np.ndarray:
+    """Per-pixel confidence in `flow`: 1 where it maps `reference` onto `frame`, → 0 where not.
+
+    The residual |I_ref(x) − I_frame(x + ṗ(x))|, box-filtered over `window`
+    pixels, is turned into a Cauchy weight 1 / (1 + (r/σ)²). Pixels occluded
+    in that frame and flow that failed (large displacements, no texture) get
+    small weights.
+
+    Parameters
+    ----------
+    reference, frame : ndarray of uint8, shape (H, W)
+    flow : ndarray of float32, shape (H, W, 2)
+    sigma : float
+        Residual (gray levels) at which the weight is 1/2.
+    window : int
+        Box filter size, pixels.
+    """
+    h, w = reference.shape
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+    warped = cv2.remap(frame, xs + flow[..., 0], ys + flow[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    resid = cv2.blur(cv2.absdiff(reference, warped).astype(np.float32), (window, window))
+    return 1.0 / (1.0 + (resid / sigma) ** 2)
+
+
+def inverse_depth_from_flows(
+    flows: Sequence[np.ndarray],
+    weights: Sequence[np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray, list[TranslationEstimate]]:
+    """Stacked relative inverse depth ρ from flows of one reference to N frames.
+
+    Per frame, ρ_k = (ṗ_k · a_k) / |a_k|²; the stack is the least-squares
+    combination ρ = Σ w_k ṗ_k·a_k / Σ w_k |a_k|², which weights each frame by
+    how much parallax it carries at that pixel and by the confidence `w_k` in
+    its flow there (and reduces to the mean flow magnitude of the paper for
+    lateral scans of equal baselines and unit weights).
+
+    Parameters
+    ----------
+    flows : sequence of ndarray of float32, shape (H, W, 2)
+    weights : sequence of ndarray of float32, shape (H, W), optional
+        Per-frame, per-pixel confidence in the flow (see
+        :func:`photometric_weights`); uniform when omitted.
+
+    Returns
+    -------
+    inverse_depth : ndarray of float32, shape (H, W)
+        ρ in flow pixels per unit of translation field; only ratios matter.
+    reliability : ndarray of float32, shape (H, W)
+        Σ |a_k|² relative to its median: near 0 at a FOE, where the flow
+        carries no depth information.
+    translations : list of TranslationEstimate
+    """
+    h, w = flows[0].shape[:2]
+    estimates = [estimate_translation(f) for f in flows]
+    scale = estimates[0].scale_px
+    xs, ys = _centred_grid(h, w, scale)
+    num = np.zeros((h, w), np.float32)
+    den = np.zeros((h, w), np.float32)
+    if weights is None:
+        weights = [None] * len(flows)
+    for flow, est, wk in zip(flows, estimates, weights):
+        vx, vy, vz = est.direction.astype(np.float32)
+        # Flow magnitude along the field: scale a so that its typical length is
+        # the flow's, keeping frames of different baselines comparable.
+        ax = xs * vz - vx
+        ay = ys * vz - vy
+        if wk is None:
+            num += flow[..., 0] * ax + flow[..., 1] * ay
+            den += ax * ax + ay * ay
+        else:
+            num += wk * (flow[..., 0] * ax + flow[..., 1] * ay)
+            den += wk * (ax * ax + ay * ay)
+    typical = float(np.median(den)) or 1.0
+    # Near a FOE the field vanishes and the flow says nothing about depth:
+    # shrink ρ there towards the scene's median instead of towards 0, which
+    # would read as "infinitely far" and fake an opening at the FOE.
+    prior_weight = 0.05 * typical
+    reliable = den > typical * 0.25
+    prior = float(np.median(num[reliable] / den[reliable])) if reliable.any() else 0.0
+    inverse_depth = (num + prior_weight * prior) / (den + prior_weight)
+    # ρ·|a| has units of pixels: bring ρ back to "flow pixels at a typical field".
+    inverse_depth *= np.sqrt(typical / len(flows))
+    return inverse_depth.astype(np.float32), (den / typical).astype(np.float32), estimates

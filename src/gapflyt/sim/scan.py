@@ -1,0 +1,89 @@
+"""Active scan: the camera translates along a straight line and renders each stop."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..errors import InvalidInputError
+from .camera import PinholeCamera, Pose, _finite_vector
+from .render import Effects, RenderedFrame, render
+from .scene import Scene, check_gap_in_view
+
+#: The paper's scan direction: diagonal in the world X-Z plane (right and up).
+DIAGONAL_XZ = (1.0, 0.0, 1.0)
+
+
+def reference_index(n_frames: int) -> int:
+    """Index of the reference (middle) frame among the ``n_frames + 1`` scan frames."""
+    if isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer)) or n_frames < 1:
+        raise InvalidInputError(f"n_frames must be a positive integer, got {n_frames!r}")
+    return int(n_frames) // 2
+
+
+def scan_poses(center_pose: Pose, n_frames: int = 4, step_m: float = 0.04,
+               direction=DIAGONAL_XZ) -> list[Pose]:
+    """Poses of an active scan: ``n_frames + 1`` stops equally spaced along `direction`.
+
+    Stop ``k`` sits at ``center + (k - reference_index(n_frames)) * step_m * d``
+    with ``d`` the normalised `direction`, so the reference stop is
+    `center_pose` itself. Orientation stays that of `center_pose` (the
+    quadrotor holds its attitude while it translates).
+
+    Parameters
+    ----------
+    center_pose : Pose
+    n_frames : int
+        Number of frames besides the reference; ``n_frames + 1`` poses are returned.
+    step_m : float
+        Distance between consecutive stops, metres (> 0).
+    direction : array_like, shape (3,)
+        Scan direction in world coordinates (need not be unit length).
+
+    Returns
+    -------
+    list of Pose
+    """
+    if not isinstance(center_pose, Pose):
+        raise InvalidInputError(f"center_pose must be a Pose, got {type(center_pose).__name__}")
+    ref = reference_index(n_frames)
+    if not isinstance(step_m, (int, float, np.integer, np.floating)) or not (np.isfinite(step_m) and step_m > 0):
+        raise InvalidInputError(f"step_m must be a positive number of metres, got {step_m!r}")
+    d = _finite_vector(direction, "direction")
+    norm = float(np.linalg.norm(d))
+    if norm < 1e-12:
+        raise InvalidInputError("direction must not be the zero vector")
+    d = d / norm
+    return [center_pose.translated((k - ref) * float(step_m) * d) for k in range(int(n_frames) + 1)]
+
+
+def render_scan(scene: Scene, camera: PinholeCamera, poses: Sequence[Pose], effects: Effects | None = None,
+                seed: int = 0, *, require_gap_in_view: bool = True) -> list[RenderedFrame]:
+    """Render every pose of a scan.
+
+    Parameters
+    ----------
+    scene : Scene
+    camera : PinholeCamera
+    poses : sequence of Pose
+    effects : Effects, optional
+    seed : int
+        Frame ``i`` draws its noise from ``SeedSequence(seed).spawn(...)[i]``,
+        so frames get independent but reproducible noise.
+    require_gap_in_view : bool
+        Raise :class:`InvalidInputError` unless the whole gap is visible in every frame.
+
+    Returns
+    -------
+    list of RenderedFrame
+    """
+    poses = list(poses)
+    if not poses:
+        raise InvalidInputError("poses is empty")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InvalidInputError(f"seed must be a non-negative integer, got {seed!r}")
+    if require_gap_in_view and scene.gap_polygon is not None:
+        check_gap_in_view(scene, camera, poses)
+    rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(len(poses))]
+    return [render(scene, camera, pose, effects, rng) for pose, rng in zip(poses, rngs)]

@@ -1,0 +1,128 @@
+"""TS²P detection against the renderer's exact ground truth."""
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import render_scan_frames, shared_path
+from gapflyt import sim
+from gapflyt.detect import Detection, detect_gap
+from gapflyt.errors import InvalidInputError, NoMotionError, NoTextureError
+from gapflyt.metrics import score_detection
+
+# Tolerances of the issue: coverage |G∩O|/|G| >= 0.75 and false positives <= 5 % of |G|.
+MIN_COVERAGE = 0.75
+MAX_FALSE_POSITIVE = 0.05
+
+
+@pytest.mark.parametrize("shape", sim.GAP_SHAPES)
+def test_every_shape_is_detected(shape):
+    scene = sim.make_scene(shape=shape, gap_size_m=(0.9, 0.75), seed=3)
+    ref, others = render_scan_frames(scene, seed=3)
+    det = detect_gap(ref.image, others)
+    assert det.found, det.reason
+    s = score_detection(ref.gap_mask, det.opening)
+    assert s.coverage >= MIN_COVERAGE, s
+    assert s.false_positive <= MAX_FALSE_POSITIVE, s
+
+
+def test_refinement_recovers_the_erosion():
+    scene = sim.make_scene(shape="triangle", z_foreground_m=2.2, seed=1)
+    ref, others = render_scan_frames(scene, seed=1)
+    raw = detect_gap(ref.image, others, refine=False)
+    refined = detect_gap(ref.image, others)
+    s_raw = score_detection(ref.gap_mask, raw.opening)
+    s_ref = score_detection(ref.gap_mask, refined.opening)
+    # TS²P alone returns an eroded gap (paper Sec. IV); refinement must win
+    # back a clear share of it without adding false positives.
+    assert s_ref.coverage >= s_raw.coverage + 0.03
+    assert s_ref.coverage >= 0.9
+    assert s_ref.false_positive <= 0.03
+
+
+@pytest.mark.parametrize("size", [(96, 144), (48, 72), (32, 48)])
+def test_small_images_use_the_same_defaults(size):
+    h, w = size
+    scene = sim.make_scene(shape="rectangle", gap_size_m=(1.0, 0.8), z_foreground_m=2.0, seed=5)
+    ref, others = render_scan_frames(scene, width=w, height=h, seed=5)
+    det = detect_gap(ref.image, others)
+    assert det.found, det.reason
+    s = score_detection(ref.gap_mask, det.opening)
+    assert s.coverage >= MIN_COVERAGE, s
+    assert s.false_positive <= 0.15, s
+
+
+def test_no_gap_is_reported_not_invented():
+    tex_f = sim.load_texture("newsprint", rng=np.random.default_rng(0))
+    tex_b = sim.load_texture("brick")
+    scene = sim.Scene(foreground=sim.Wall.facing_camera(2.6, tex_f, hole=None),
+                      background=sim.Wall.facing_camera(5.7, tex_b))
+    ref, others = render_scan_frames(scene)
+    det = detect_gap(ref.image, others)
+    assert not det.found
+    assert det.reason
+    assert not det.opening.any()
+
+
+def test_detection_result_is_complete():
+    scene = sim.make_scene(seed=2)
+    ref, others = render_scan_frames(scene, seed=2)
+    det = detect_gap(ref.image, others)
+    assert isinstance(det, Detection)
+    h, w = ref.gap_mask.shape
+    assert det.xi.shape == (h, w) and det.depth_proxy.shape == (h, w)
+    assert det.contour.ndim == 2 and det.contour.shape[1] == 2 and len(det.contour) > 10
+    assert 0 < det.confidence <= 1
+    gx, gy = np.nonzero(ref.gap_mask)[1].mean(), np.nonzero(ref.gap_mask)[0].mean()
+    cx, cy = det.centroid
+    assert abs(cx - gx) < 3 and abs(cy - gy) < 3
+    for stage in ("flow", "xi", "morphology", "refine", "total"):
+        assert det.timings_ms[stage] >= 0
+    summary = json.loads(json.dumps(det.summary()))
+    assert summary["params"]["flow"] == "dis-medium" and summary["found"]
+
+
+def test_xi_peaks_on_the_contour():
+    scene = sim.make_scene(seed=4)
+    ref, others = render_scan_frames(scene, seed=4)
+    det = detect_gap(ref.image, others, refine=False)
+    from gapflyt.morphology import signed_distance
+
+    near = np.abs(signed_distance(ref.gap_mask)) <= 8
+    assert det.xi[near].mean() > 5 * det.xi[~near].mean()
+
+
+def test_bad_inputs_are_named():
+    scene = sim.make_scene()
+    ref, others = render_scan_frames(scene)
+    with pytest.raises(InvalidInputError, match="at least two images"):
+        detect_gap(ref.image, [])
+    with pytest.raises(InvalidInputError, match="frame sizes differ"):
+        detect_gap(ref.image, [others[0][:-1]])
+    with pytest.raises(NoMotionError, match="no motion"):
+        detect_gap(ref.image, [ref.image, ref.image])
+    flat = np.full_like(ref.image, 128)
+    with pytest.raises(NoTextureError, match="no texture"):
+        detect_gap(flat, [flat])
+    with pytest.raises(InvalidInputError, match="NaN"):
+        detect_gap(np.full(ref.image.shape, np.nan), others)
+    with pytest.raises(InvalidInputError, match="unknown"):
+        detect_gap(ref.image, others, flow="flownet9")
+
+
+def test_real_bebop_frames_find_the_window():
+    """Frames 13..17 of the authors' scene B: the window lies at x 360..500, y 230..400."""
+    from gapflyt.imageio import read_image
+
+    folder = shared_path("data", "gapflyt-real", "scene-b")
+    files = sorted(folder.glob("*.png")) + sorted(folder.glob("*.jpg"))
+    assert len(files) >= 2
+    ref = read_image(files[0])
+    det = detect_gap(ref, [read_image(f) for f in files[1:]])
+    assert det.found, det.reason
+    ys, xs = np.nonzero(det.opening)
+    inside = (xs >= 340) & (xs <= 520) & (ys >= 210) & (ys <= 420)
+    assert inside.mean() >= 0.9, "the opening must lie on the window and nowhere else"
+    cx, cy = det.centroid
+    assert 360 <= cx <= 500 and 230 <= cy <= 400
