@@ -105,6 +105,7 @@ class DetectionParams:
     min_texture: float = 2.0
     min_working_side_px: int = 192
     parallax_model: str = "translation"
+    level_fractions: tuple[float, ...] = (0.25, 0.5)
     photometric_weighting: bool = True
     min_relative_frame_quality: float = 0.8
 
@@ -285,7 +286,7 @@ def _check_texture(gray: np.ndarray, min_texture: float, name: str) -> None:
 
 def _candidate_masks(
     depth_proxy: np.ndarray, params: DetectionParams, diag: float
-) -> tuple[np.ndarray, int, np.ndarray]:
+):
     """Edges of the depth proxy → closed → filled → opened → labelled blobs."""
     hi_level = float(np.percentile(depth_proxy, 99.5))
     span = max(hi_level - 1.0, 1e-3)
@@ -315,7 +316,26 @@ def _candidate_masks(
     open_r = radius_from_fraction(params.open_radius_fraction, diag)
     interior = cv2.morphologyEx(interior.astype(np.uint8), cv2.MORPH_OPEN, disk(open_r))
     n_labels, labels, stats, _ = cv2.connectedComponentsWithStats(interior, connectivity=8)
-    return labels, n_labels, stats
+    # The edge interior lies inside the edge band: grow it back to the band's middle.
+    grow = radius_from_fraction(params.close_radius_fraction, diag) // 2 + 1
+    return labels, n_labels, stats, grow
+
+
+def _level_candidates(depth_proxy: np.ndarray, fraction: float, params: DetectionParams, diag: float):
+    """Blobs of the depth proxy above 1 + `fraction` of its far-side span.
+
+    Thresholding the depth proxy is the region-based dual of the edge
+    pipeline: where Ξ's edges break up (small images, low texture behind the
+    gap), the level set at the middle of the depth step still closes around
+    the opening, and it lies on the step's midpoint, the contour itself.
+    """
+    hi_level = float(np.percentile(depth_proxy, 99.5))
+    level = 1.0 + fraction * max(hi_level - 1.0, 1e-3)
+    above = (depth_proxy > level).astype(np.uint8)
+    open_r = radius_from_fraction(params.open_radius_fraction, diag)
+    above = cv2.morphologyEx(above, cv2.MORPH_OPEN, disk(open_r))
+    n_labels, labels, stats, _ = cv2.connectedComponentsWithStats(above, connectivity=8)
+    return labels, n_labels, stats, 0
 
 
 def _score_candidate(
@@ -483,17 +503,19 @@ def detect_gap(
     timings["xi"] = (time.perf_counter() - t) * 1e3
 
     t = time.perf_counter()
-    labels, n_labels, stats = _candidate_masks(depth_proxy, params, diag)
+    sources = [_candidate_masks(depth_proxy, params, diag)]
+    sources += [_level_candidates(depth_proxy, f, params, diag) for f in params.level_fractions]
     best, best_score, best_contrast = None, 0.0, 0.0
     reasons: dict[str, int] = {}
-    for lab in range(1, n_labels):
-        score, contrast, why = _score_candidate(labels, lab, stats[lab], depth_proxy, params, diag)
-        if why:
-            key = why.split(" (")[0]
-            reasons[key] = reasons.get(key, 0) + 1
-            continue
-        if score > best_score:
-            best, best_score, best_contrast = lab, score, contrast
+    for labels, n_labels, stats, grow in sources:
+        for lab in range(1, n_labels):
+            score, contrast, why = _score_candidate(labels, lab, stats[lab], depth_proxy, params, diag)
+            if why:
+                key = why.split(" (")[0]
+                reasons[key] = reasons.get(key, 0) + 1
+                continue
+            if score > best_score:
+                best, best_score, best_contrast = (labels, lab, grow), score, contrast
     timings["morphology"] = (time.perf_counter() - t) * 1e3
 
     record = {
@@ -528,10 +550,8 @@ def detect_gap(
             mean_flow_magnitude=mag_out, unrefined_opening=empty, timings_ms=timings, params=record,
         )
 
-    # The interior was shrunk by the edge band; grow it back to the band's middle.
-    grow_r = radius_from_fraction(params.close_radius_fraction, diag) // 2 + 1
-    opening = cv2.dilate((labels == best).astype(np.uint8), disk(grow_r)) > 0
-    opening = fill_holes(opening)
+    labels, lab, grow = best
+    opening = fill_holes(cv2.dilate((labels == lab).astype(np.uint8), disk(grow)) > 0)
     unrefined = opening
 
     if refine:

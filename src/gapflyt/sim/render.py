@@ -36,6 +36,10 @@ _MAX_TEXEL_COORD = 30000.0
 _MAX_WINDOW_TEXELS = 4 * 1024 * 1024
 
 
+#: Sensors whose shorter side is below this many pixels are rendered
+#: supersampled and area-averaged (see :func:`_render_sensor`).
+SUPERSAMPLE_BELOW_PX = 160
+
 @dataclass(frozen=True)
 class Effects:
     """Image degradations, applied in this order: blur, brightness, noise.
@@ -376,6 +380,38 @@ def render(scene: Scene, camera: PinholeCamera, pose: Pose, effects: Effects | N
     """
     if effects is not None and not isinstance(effects, Effects):
         raise InvalidInputError(f"effects must be an Effects or None, got {type(effects).__name__}")
+    image, gap_mask, depth, coverage_full = _render_sensor(scene, camera, pose)
+    if effects is not None and not effects.is_identity:
+        if rng is None:
+            entropy = np.frombuffer(np.concatenate([pose.position, pose.rotation.ravel()]).tobytes(), np.uint32)
+            rng = np.random.default_rng(np.random.SeedSequence(entropy.tolist()))
+        image = apply_effects(image, effects, rng)
+    return RenderedFrame(image, gap_mask, depth, pose, camera, coverage_full)
+
+
+def _render_sensor(scene: Scene, camera: PinholeCamera, pose: Pose):
+    """Noise-free image, gap mask, depth and gap coverage; small sensors are supersampled.
+
+    A sensor pixel integrates the light over its area (a box filter). Mip
+    levels of the textures approximate that with a Gaussian, which is right
+    for large images but blurs tiny ones (48×72) far more than a real low
+    resolution camera would; below ``SUPERSAMPLE_BELOW_PX`` the frame is
+    rendered at an odd multiple of the size and area-averaged.
+    """
+    factor = int(math.ceil(SUPERSAMPLE_BELOW_PX / min(camera.shape)))
+    if factor <= 1:
+        return _render_exact(scene, camera, pose)
+    factor += 1 - factor % 2  # odd: the central sub-pixel is the pixel centre
+    fine = camera.scaled(camera.width * factor, camera.height * factor)
+    image, _, depth, coverage = _render_exact(scene, fine, pose)
+    size = (camera.width, camera.height)
+    image = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+    coverage = cv2.resize(coverage, size, interpolation=cv2.INTER_AREA)
+    depth = np.ascontiguousarray(depth[factor // 2::factor, factor // 2::factor])
+    return image, coverage >= 0.5, depth, coverage
+
+
+def _render_exact(scene: Scene, camera: PinholeCamera, pose: Pose):
     geo = _frame_geometry(scene, camera, pose)
     image = render_wall(scene.foreground, camera, pose)
     xs, ys = _pixel_grid(camera)
@@ -404,12 +440,7 @@ def render(scene: Scene, camera: PinholeCamera, pose: Pose, effects: Effects | N
         coverage_full[y0:y1, x0:x1] = alpha
         bg_depth = _depth_from(bg_coef, xs[:, x0:x1], ys[y0:y1])
         depth[y0:y1, x0:x1] = np.where(inside, bg_depth, depth[y0:y1, x0:x1])
-    if effects is not None and not effects.is_identity:
-        if rng is None:
-            entropy = np.frombuffer(np.concatenate([pose.position, pose.rotation.ravel()]).tobytes(), np.uint32)
-            rng = np.random.default_rng(np.random.SeedSequence(entropy.tolist()))
-        image = apply_effects(image, effects, rng)
-    return RenderedFrame(image, gap_mask, depth, pose, camera, coverage_full)
+    return image, gap_mask, depth, coverage_full
 
 
 def apply_effects(image: np.ndarray, effects: Effects, rng=None) -> np.ndarray:

@@ -15,8 +15,10 @@ wall ring F and the background core B. Each frame:
 4. a set whose corners have dwindled to ``<= k`` (k_F = 40, k_B = 20 as in the
    paper) is re-seeded: corners are detected anew inside the set as it is
    propagated to the current frame;
-5. the safe point is ``x_s,F`` when F has at least as many corners as B, else
-   ``x_s,B``, and is smoothed by a constant-velocity Kalman filter.
+5. the safe point is ``x_s,F`` when the label set F is at least as large as B
+   (``|F| >= |B|``, areas of the propagated sets inside the image, as in the
+   paper; the set's motion must have been fitted this frame), else ``x_s,B``,
+   and is smoothed by a constant-velocity Kalman filter.
 
 Propagation is kept as one similarity per set (scale and translation, no
 rotation: the FOE model) that maps the reference frame to the current one.
@@ -39,6 +41,7 @@ import time
 from dataclasses import dataclass, field
 from functools import cached_property
 
+import cv2
 import numpy as np
 
 from .._validation import as_gray_uint8, as_mask, check_same_shape
@@ -181,6 +184,8 @@ class _LabelSet:
         self.max_corners = max_corners
         self.corners = np.zeros((0, 2), np.float32)
         self.n_seeded = 0
+        # Integral image of the reference mask: visible area in O(1).
+        self.integral = cv2.integral(reference_mask.view(np.uint8))
         self.scale = 1.0
         self.tx = 0.0
         self.ty = 0.0
@@ -370,7 +375,8 @@ class GapTracker:
         upd = self.filter.update(self.reference_safe_point, 1.0 / self.fps)
         self.last_step = self._make_step(
             TrackState.INITIALISED, self.reference_safe_point, upd.position, False,
-            "foreground" if len(self._fg.corners) >= len(self._bg.corners) else "background",
+            "foreground" if self._fg.reference_mask.sum() >= self._bg.reference_mask.sum()
+            else "background",
             len(self._fg.corners), len(self._bg.corners), False, False, None, None, None, None,
             0.0,
         )
@@ -396,6 +402,30 @@ class GapTracker:
             _reference_opening=self._opening,
         )
 
+    def _visible_rect(self, s: _LabelSet) -> tuple[int, int, int, int] | None:
+        """The image rectangle mapped back into the reference frame by `s`'s similarity.
+
+        Returns inclusive integer bounds ``(x0, x1, y0, y1)`` of the reference
+        pixels that land inside the current image, or None if none do.
+        """
+        h, w = self.shape
+        x0 = max(0, math.ceil((-0.5 - s.tx) / s.scale))
+        x1 = min(w - 1, math.floor((w - 0.5 - s.tx) / s.scale))
+        y0 = max(0, math.ceil((-0.5 - s.ty) / s.scale))
+        y1 = min(h - 1, math.floor((h - 0.5 - s.ty) / s.scale))
+        return None if x0 > x1 or y0 > y1 else (x0, x1, y0, y1)
+
+    @staticmethod
+    def _area(integral: np.ndarray, rect) -> int:
+        x0, x1, y0, y1 = rect
+        return int(integral[y1 + 1, x1 + 1] - integral[y0, x1 + 1] - integral[y1 + 1, x0]
+                   + integral[y0, x0])
+
+    def _visible_area(self, s: _LabelSet) -> float:
+        """Area of the propagated label set inside the current image, px²."""
+        rect = self._visible_rect(s)
+        return 0.0 if rect is None else self._area(s.integral, rect) * s.scale**2
+
     def _visible_median(self, s: _LabelSet) -> tuple[float, float]:
         """Median of the propagated opening's visible part, mapped into the current frame.
 
@@ -406,16 +436,13 @@ class GapTracker:
         Once the opening outgrows the image this differs from the median of
         the whole opening, and it is the visible part the camera must aim at.
         """
-        h, w = self.shape
-        x0 = max(0, math.ceil((-0.5 - s.tx) / s.scale))
-        x1 = min(w - 1, math.floor((w - 0.5 - s.tx) / s.scale))
-        y0 = max(0, math.ceil((-0.5 - s.ty) / s.scale))
-        y1 = min(h - 1, math.floor((h - 0.5 - s.ty) / s.scale))
+        rect = self._visible_rect(s)
         bx0, bx1, by0, by1 = self._opening_bbox
+        if rect is None:
+            return s.map_point(self.reference_safe_point)  # out of view: whole-set median
+        x0, x1, y0, y1 = rect
         if x0 <= bx0 and x1 >= bx1 and y0 <= by0 and y1 >= by1:
             return s.map_point(self.reference_safe_point)
-        if x0 > x1 or y0 > y1:
-            return s.map_point(self.reference_safe_point)  # out of view: whole-set median
         cols = self._cum_down[y1 + 1, x0 : x1 + 1] - self._cum_down[y0, x0 : x1 + 1]
         rows = self._cum_right[y0 : y1 + 1, x1 + 1] - self._cum_right[y0 : y1 + 1, x0]
         n = int(cols.sum())
@@ -503,10 +530,13 @@ class GapTracker:
                 s.seed(self._seed(gray, s.current_mask(), s.max_corners))
         self._prev = gray
 
-        # 5. Safe point from the set with more corners, then the Kalman filter.
+        # 5. Safe point from the larger label set (visible area, the paper's
+        #    |F| >= |B|) among those whose motion was fitted; then the filter.
         usable_fg = fit_fg.usable
         usable_bg = fit_bg.usable
-        if usable_fg and (n_fg >= n_bg or not usable_bg):
+        area_fg = self._visible_area(fg) if usable_fg else 0.0
+        area_bg = self._visible_area(bg) if usable_bg else 0.0
+        if usable_fg and (area_fg >= area_bg or not usable_bg):
             primary, source, fit = fg, "foreground", fit_fg
         elif usable_bg:
             primary, source, fit = bg, "background", fit_bg

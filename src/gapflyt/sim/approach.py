@@ -1,0 +1,171 @@
+"""Approach sequences: the camera flies towards the gap, with ground truth.
+
+Used to measure the tracker (:class:`gapflyt.track.GapTracker`) on rendered
+sequences: each frame comes with the true opening mask and the true safe
+point, the median of the true opening (the paper's safe-point approximation).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InvalidInputError
+from .camera import PinholeCamera, Pose, rotation_about_axis
+from .render import Effects, render
+from .scene import Scene
+
+__all__ = ["approach_poses", "ApproachSequence", "render_approach"]
+
+
+def approach_poses(
+    start_pose: Pose,
+    n_frames: int,
+    forward_speed_mps: float,
+    fps: float = 30.0,
+    lateral_amplitude_m: float = 0.0,
+    vertical_amplitude_m: float = 0.0,
+    rotation_noise_deg: float = 0.0,
+    seed: int = 0,
+    *,
+    sway_frequency_hz: float = 0.5,
+) -> list[Pose]:
+    """Poses of a camera approaching along its optical axis, with sway and jitter.
+
+    Frame ``k`` (time ``t = k / fps``) is at ``start + v t z_c + A_x sin(2 pi f t
+    + phi_x) x_c - A_z sin(2 pi f t + phi_z) y_c`` where ``x_c, y_c, z_c`` are
+    the start pose's camera axes (right, down, forward), so the sway starts at
+    a random phase. The attitude is the start attitude perturbed by a smooth
+    random rotation (an AR(1) process per axis, correlation 0.8 per frame)
+    whose per-axis standard deviation is `rotation_noise_deg`.
+
+    Parameters
+    ----------
+    start_pose : Pose
+    n_frames : int
+        Number of poses returned (>= 1); the first is `start_pose` plus sway.
+    forward_speed_mps : float
+        Speed along the optical axis, m/s (>= 0).
+    fps : float
+        Frame rate, Hz.
+    lateral_amplitude_m, vertical_amplitude_m : float
+        Amplitudes of the sideways and up-down sway, metres (>= 0).
+    rotation_noise_deg : float
+        Standard deviation of the attitude jitter per axis, degrees (>= 0).
+    seed : int
+        Seed for the sway phases and the jitter.
+    sway_frequency_hz : float
+        Frequency of the sway, Hz.
+
+    Returns
+    -------
+    list of Pose
+    """
+    if not isinstance(start_pose, Pose):
+        raise InvalidInputError(f"start_pose must be a Pose, got {type(start_pose).__name__}")
+    if int(n_frames) < 1:
+        raise InvalidInputError(f"n_frames must be >= 1, got {n_frames}")
+    for name, val in (
+        ("forward_speed_mps", forward_speed_mps), ("lateral_amplitude_m", lateral_amplitude_m),
+        ("vertical_amplitude_m", vertical_amplitude_m), ("rotation_noise_deg", rotation_noise_deg),
+        ("sway_frequency_hz", sway_frequency_hz),
+    ):
+        if not (np.isfinite(val) and val >= 0):
+            raise InvalidInputError(f"{name} must be a finite number >= 0, got {val!r}")
+    if not (np.isfinite(fps) and fps > 0):
+        raise InvalidInputError(f"fps must be > 0, got {fps!r}")
+    rng = np.random.default_rng(seed)
+    phase_x, phase_z = rng.uniform(0, 2 * math.pi, 2)
+    r0 = start_pose.rotation
+    x_c, y_c, z_c = r0[:, 0], r0[:, 1], r0[:, 2]
+    rho = 0.8
+    jitter = np.zeros(3)
+    poses = []
+    for k in range(int(n_frames)):
+        t = k / fps
+        w = 2 * math.pi * sway_frequency_hz * t
+        position = (
+            start_pose.position + forward_speed_mps * t * z_c
+            + lateral_amplitude_m * math.sin(w + phase_x) * x_c
+            - vertical_amplitude_m * math.sin(w + phase_z) * y_c
+        )
+        if rotation_noise_deg > 0:
+            step = rng.normal(0.0, rotation_noise_deg * math.sqrt(1 - rho**2), 3)
+            jitter = rho * jitter + step if k else rng.normal(0.0, rotation_noise_deg, 3)
+            rot = r0
+            for axis, angle in zip((x_c, y_c, z_c), jitter):
+                rot = rotation_about_axis(axis, float(angle)) @ rot
+        else:
+            rot = r0
+        poses.append(Pose(position, rot))
+    return poses
+
+
+@dataclass(frozen=True)
+class ApproachSequence:
+    """Rendered approach with ground truth.
+
+    Attributes
+    ----------
+    images : list of ndarray of uint8, shape (H, W, 3)
+    gap_masks : list of ndarray of bool, shape (H, W)
+        True opening per frame.
+    safe_points : ndarray of float, shape (N, 2)
+        Median (x, y) of the true opening per frame, px; NaN where the gap is
+        out of view.
+    poses : list of Pose
+    camera : PinholeCamera
+    """
+
+    images: list
+    gap_masks: list
+    safe_points: np.ndarray
+    poses: list
+    camera: PinholeCamera
+
+
+def render_approach(
+    scene: Scene, camera: PinholeCamera, poses, seed: int = 0, effects: Effects | None = None
+) -> ApproachSequence:
+    """Render `poses` of `scene` with the true opening and safe point per frame.
+
+    Parameters
+    ----------
+    scene : Scene
+    camera : PinholeCamera
+    poses : sequence of Pose
+    seed : int
+        Seed of the image noise (when `effects` add noise); frame ``k`` uses
+        ``seed + k``.
+    effects : Effects, optional
+        Blur, brightness and noise for the images (not the ground truth).
+
+    Returns
+    -------
+    ApproachSequence
+
+    Raises
+    ------
+    InvalidInputError
+        If `poses` is empty or a pose cannot be rendered (e.g. the camera has
+        reached the wall, so it no longer covers the view).
+    """
+    poses = list(poses)
+    if not poses:
+        raise InvalidInputError("poses is empty: nothing to render")
+    images, masks, safe = [], [], []
+    for k, pose in enumerate(poses):
+        try:
+            frame = render(scene, camera, pose, effects=effects, rng=seed + k)
+        except InvalidInputError as exc:
+            raise InvalidInputError(f"cannot render approach frame {k}: {exc}") from exc
+        images.append(frame.image)
+        masks.append(frame.gap_mask)
+        if frame.gap_mask.any():
+            ys, xs = np.nonzero(frame.gap_mask)
+            safe.append((float(np.median(xs)), float(np.median(ys))))
+        else:
+            safe.append((math.nan, math.nan))
+    return ApproachSequence(images, masks, np.array(safe, float), poses, camera)
