@@ -77,7 +77,7 @@ def _check_refine_name(refine: str) -> str | bool:
 @app.command()
 def detect(
     reference: Annotated[Path, typer.Argument(help="Reference frame (the whole gap in view).", show_default=False)],
-    frames: Annotated[list[Path], typer.Argument(help="One or more scan frames.", show_default=False)],
+    frames: Annotated[Optional[list[Path]], typer.Argument(help="One or more scan frames.", show_default=False)] = None,
     flow: Annotated[str, typer.Option(help="Optical flow backend.")] = "dis-medium",
     refine: Annotated[str, typer.Option(help="Boundary refinement: layers, depth, guided, grabcut or none.")] = "layers",
     out_mask: Annotated[Optional[Path], typer.Option(help="Write O as an 8-bit PNG (255 inside).")] = None,
@@ -92,6 +92,9 @@ def detect(
 
     _check_flow_name(flow)
     refine_method = _check_refine_name(refine)
+    frames = frames or []
+    if not frames:
+        _fail("fewer than two images: give the reference frame and at least one scan frame")
     try:
         ref_img = read_image(reference)
         frame_imgs = [read_image(p) for p in frames]
@@ -234,13 +237,16 @@ def bench_detect(
 @bench_app.command("flow")
 def bench_flow(
     data_dir: Annotated[Path, typer.Option(help="Folder with FlyingChairs pairN_img0/1.ppm and pairN_flow.flo.")] = Path("../shared/data/flyingchairs-samples"),
+    methods: Annotated[Optional[list[str]], typer.Option("--method", help="Backend to measure (repeat); all available by default.")] = None,
     json_path: Annotated[Optional[Path], typer.Option("--json", help="Write the results as JSON.")] = None,
 ) -> None:
     """End-point error of every flow backend on FlyingChairs samples."""
     from .flow.accuracy import flyingchairs_epe
 
+    for m in methods or []:
+        _check_flow_name(m)
     try:
-        rows = flyingchairs_epe(data_dir)
+        rows = flyingchairs_epe(data_dir, methods=methods or None)
     except InvalidInputError as exc:
         _fail(str(exc))
     table = Table(title=f"Flow accuracy on {data_dir}")

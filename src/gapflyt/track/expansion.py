@@ -185,12 +185,6 @@ def _least_squares(p0: np.ndarray, d: np.ndarray, alpha_from: str) -> tuple[floa
     return alpha, float(alpha * mean_p[0] - mean_d[0]), float(alpha * mean_p[1] - mean_d[1])
 
 
-def _residuals(p0, d, alpha, beta, beta_y) -> np.ndarray:
-    rx = d[:, 0] - (alpha * p0[:, 0] - beta)
-    ry = d[:, 1] - (alpha * p0[:, 1] - beta_y)
-    return np.hypot(rx, ry)
-
-
 def fit_expansion(
     points0,
     points1,
