@@ -79,7 +79,7 @@ def detect(
     reference: Annotated[Path, typer.Argument(help="Reference frame (the whole gap in view).", show_default=False)],
     frames: Annotated[Optional[list[Path]], typer.Argument(help="One or more scan frames.", show_default=False)] = None,
     flow: Annotated[str, typer.Option(help="Optical flow backend.")] = "dis-medium",
-    refine: Annotated[str, typer.Option(help="Boundary refinement: layers, depth, guided, grabcut or none.")] = "layers",
+    refine: Annotated[str, typer.Option(help="Boundary refinement: auto, layers, layers+grabcut, depth, guided, grabcut or none.")] = "auto",
     out_mask: Annotated[Optional[Path], typer.Option(help="Write O as an 8-bit PNG (255 inside).")] = None,
     out_json: Annotated[Optional[Path], typer.Option(help="Write contour, centroid, median, timings, parameters.")] = None,
     out_xi: Annotated[Optional[Path], typer.Option(help="Write Ξ as a colour PNG.")] = None,
@@ -202,7 +202,7 @@ def bench_detect(
     first_seed: Annotated[int, typer.Option(help="Seed of the first trial; trials use consecutive seeds.")] = 0,
     flow: Annotated[str, typer.Option(help="Optical flow backend.")] = "dis-medium",
     no_refine: Annotated[bool, typer.Option("--no-refine", help="Skip boundary refinement.")] = False,
-    refine: Annotated[str, typer.Option(help="Refinement method when refining.")] = "layers",
+    refine: Annotated[str, typer.Option(help="Refinement method when refining.")] = "auto",
     width: Annotated[int, typer.Option(help="Image width, px.")] = 576,
     height: Annotated[int, typer.Option(help="Image height, px.")] = 384,
     n_frames: Annotated[int, typer.Option(help="N, scan frames besides the reference.")] = 4,
@@ -259,6 +259,11 @@ def bench_flow(
         from .bench.record import machine_record
 
         _write_json(json_path, {"rows": rows, "machine": machine_record()})
+
+
+# Commands of the later pipeline stages live in their own modules and register
+# themselves on `app` / `bench_app` when imported here.
+# (add one import line per module below)
 
 
 def main() -> None:  # pragma: no cover - entry point

@@ -36,6 +36,7 @@ import cv2
 import numpy as np
 
 from ._validation import as_gray_uint8, check_same_shape
+from ._imgutil import image_median, image_percentile
 from .errors import InvalidInputError, NoMotionError, NoTextureError
 from .flow import DEFAULT_FLOW_METHOD, compute_flow
 from .parallax import inverse_depth_from_flows, photometric_weights
@@ -236,7 +237,7 @@ def stacked_flow_magnitude(
         stack = np.mean(mags, axis=0, dtype=np.float32)
     else:
         stack = (sum(w * m for w, m in zip(weights, mags)) / np.maximum(sum(weights), 1e-6)).astype(np.float32)
-    return stack, [float(np.median(m)) for m in mags]
+    return stack, [image_median(m) for m in mags]
 
 
 def depth_proxy_from_flow(mean_magnitude: np.ndarray, smoothing_px: float = 0.0) -> np.ndarray:
@@ -260,7 +261,7 @@ def depth_proxy_from_flow(mean_magnitude: np.ndarray, smoothing_px: float = 0.0)
     mag = mean_magnitude.astype(np.float32)
     if smoothing_px > 0:
         mag = cv2.GaussianBlur(mag, (0, 0), smoothing_px)
-    median = float(np.median(mag))
+    median = image_median(mag)
     # Floor at a small share of the median so that flow dropouts do not
     # become infinitely far points.
     floor = max(0.05 * median, 1e-3)
@@ -288,7 +289,7 @@ def _candidate_masks(
     depth_proxy: np.ndarray, params: DetectionParams, diag: float
 ):
     """Edges of the depth proxy → closed → filled → opened → labelled blobs."""
-    hi_level = float(np.percentile(depth_proxy, 99.5))
+    hi_level = image_percentile(depth_proxy, 99.5)
     span = max(hi_level - 1.0, 1e-3)
     # Canny works on 8-bit images: map [1 - span/4, 1 + span] to [0, 255] so the
     # thresholds are fractions of the fore/background contrast.
@@ -299,7 +300,7 @@ def _candidate_masks(
     # thresholds are shares of the steepest gradients actually present.
     gx = cv2.Sobel(img8, cv2.CV_32F, 1, 0, ksize=3)
     gy = cv2.Sobel(img8, cv2.CV_32F, 0, 1, ksize=3)
-    strongest = float(np.percentile(cv2.magnitude(gx, gy), 99.7))
+    strongest = image_percentile(cv2.magnitude(gx, gy), 99.7)
     edges = cv2.Canny(
         img8,
         max(params.canny_low * strongest, 4.0),
@@ -329,7 +330,7 @@ def _level_candidates(depth_proxy: np.ndarray, fraction: float, params: Detectio
     gap), the level set at the middle of the depth step still closes around
     the opening, and it lies on the step's midpoint, the contour itself.
     """
-    hi_level = float(np.percentile(depth_proxy, 99.5))
+    hi_level = image_percentile(depth_proxy, 99.5)
     level = 1.0 + fraction * max(hi_level - 1.0, 1e-3)
     above = (depth_proxy > level).astype(np.uint8)
     open_r = radius_from_fraction(params.open_radius_fraction, diag)

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ._imgutil import STATS_STRIDE, image_median, pixel_grid
+
 __all__ = ["TranslationEstimate", "estimate_translation", "photometric_weights", "inverse_depth_from_flows"]
 
 
@@ -51,8 +53,10 @@ class TranslationEstimate:
 
 
 def _centred_grid(h: int, w: int, scale: float):
-    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
-    return (xs - (w - 1) / 2.0) / scale, (ys - (h - 1) / 2.0) / scale
+    """Row (1, W) and column (H, 1) vectors of centred, normalised coordinates (broadcast)."""
+    xs = (np.arange(w, dtype=np.float32)[None, :] - (w - 1) / 2.0) / scale
+    ys = (np.arange(h, dtype=np.float32)[:, None] - (h - 1) / 2.0) / scale
+    return xs, ys
 
 
 def estimate_translation(flow: np.ndarray, samples: int = 3000, iterations: int = 4) -> TranslationEstimate:
@@ -75,7 +79,8 @@ def estimate_translation(flow: np.ndarray, samples: int = 3000, iterations: int 
     scale = float(np.hypot(h, w))
     step = max(1, int(np.sqrt(h * w / samples)))
     xs, ys = _centred_grid(h, w, scale)
-    xs, ys = xs[::step, ::step].ravel(), ys[::step, ::step].ravel()
+    xs, ys = np.broadcast_arrays(xs[:, ::step], ys[::step, :])
+    xs, ys = xs.ravel(), ys.ravel()
     u = flow[::step, ::step, 0].ravel() / scale
     v = flow[::step, ::step, 1].ravel() / scale
     mag = np.hypot(u, v)
@@ -130,8 +135,7 @@ def photometric_weights(
     window : int
         Box filter size, pixels.
     """
-    h, w = reference.shape
-    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+    xs, ys = pixel_grid(*reference.shape)
     warped = cv2.remap(frame, xs + flow[..., 0], ys + flow[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     resid = cv2.blur(cv2.absdiff(reference, warped).astype(np.float32), (window, window))
     return 1.0 / (1.0 + (resid / sigma) ** 2)
@@ -185,13 +189,15 @@ def inverse_depth_from_flows(
         else:
             num += wk * (flow[..., 0] * ax + flow[..., 1] * ay)
             den += wk * (ax * ax + ay * ay)
-    typical = float(np.median(den)) or 1.0
+    typical = image_median(den) or 1.0
     # Near a FOE the field vanishes and the flow says nothing about depth:
     # shrink ρ there towards the scene's median instead of towards 0, which
     # would read as "infinitely far" and fake an opening at the FOE.
     prior_weight = 0.05 * typical
     reliable = den > typical * 0.25
-    prior = float(np.median(num[reliable] / den[reliable])) if reliable.any() else 0.0
+    sub = (slice(None, None, STATS_STRIDE), slice(None, None, STATS_STRIDE))
+    ratio = num[sub][reliable[sub]] / den[sub][reliable[sub]]
+    prior = float(np.median(ratio)) if ratio.size else 0.0
     inverse_depth = (num + prior_weight * prior) / (den + prior_weight)
     # ρ·|a| has units of pixels: bring ρ back to "flow pixels at a typical field".
     inverse_depth *= np.sqrt(typical / len(flows))

@@ -15,6 +15,15 @@ the pixels of a narrow band around the detected contour:
 ``"grabcut"``
     an image segmentation (OpenCV GrabCut) seeded by the flow-based mask:
     the opening's core is sure background-wall, the far rim sure foreground.
+``"auto"`` (default)
+    ``"grabcut"`` where the wall and what is seen through the gap differ in
+    colour (:func:`appearance_separation`), ``"layers"`` where they do not.
+    Colour is decisive when the textures differ, even at 48×72 where motion
+    evidence is weak, and misleading when they do not (a newspaper-covered
+    wall in front of another, as in the paper's experiments), where the
+    motion test still places the contour.
+``"layers+grabcut"``
+    ``"layers"``, then GrabCut in a narrow band around its contour.
 ``"layers"``
     two-layer motion segmentation checked against the images themselves:
     an affine flow model is fitted to the opening's core (background wall)
@@ -32,14 +41,22 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from ._imgutil import pixel_grid
 from ._validation import as_mask
 from .errors import InvalidInputError
 from .morphology import bounding_slices, dilate, erode, fill_holes, signed_distance
 
-__all__ = ["REFINE_METHODS", "DEFAULT_REFINE_METHOD", "refine_opening", "band_radius_px"]
+__all__ = ["REFINE_METHODS", "DEFAULT_REFINE_METHOD", "refine_opening", "band_radius_px", "appearance_separation"]
 
-REFINE_METHODS = ("layers", "depth", "guided", "grabcut")
-DEFAULT_REFINE_METHOD = "layers"
+REFINE_METHODS = ("auto", "layers", "layers+grabcut", "depth", "guided", "grabcut")
+DEFAULT_REFINE_METHOD = "auto"
+
+#: ``"auto"`` lets colour decide the contour only when the two walls look this
+#: different: Bhattacharyya distance of their colour histograms (0 alike, 1 disjoint).
+MIN_APPEARANCE_SEPARATION = 0.4
+
+#: Half-width of the GrabCut band of ``"layers+grabcut"``, as a share of the layers band.
+GRABCUT_SNAP_FRACTION = 0.25
 
 #: Band re-decisions of ``"layers"``; each may move the contour by one band radius.
 LAYERS_MAX_ITERATIONS = 3
@@ -103,28 +120,59 @@ def _guided(opening, image, depth_proxy, radius):
     return _threshold_band(opening, filtered, radius)
 
 
-def _grabcut(opening, image, radius):
-    h, w = opening.shape
-    rgb = image if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2RGB)
-    bgr = np.ascontiguousarray(rgb[..., :3][..., ::-1])
-    ys, xs = np.nonzero(opening)
-    margin = 4 * radius + 2
-    y0, y1 = max(0, ys.min() - margin), min(h, ys.max() + margin + 1)
-    x0, x1 = max(0, xs.min() - margin), min(w, xs.max() + margin + 1)
-    sub_open = opening[y0:y1, x0:x1]
+def _grabcut(opening, image, radius, iterations=3):
+    """GrabCut in a band of ±2·`radius` around the contour of `opening` (crop only)."""
+    rows, cols = bounding_slices(opening, 2 * radius + 4)
+    sub_open = opening[rows, cols]
+    sd = signed_distance(sub_open)
     # The opening (what is seen through the gap) plays GrabCut's "foreground".
     mask = np.full(sub_open.shape, cv2.GC_BGD, np.uint8)
-    mask[dilate(sub_open, 2 * radius)] = cv2.GC_PR_BGD
+    mask[sd > -2 * radius] = cv2.GC_PR_BGD
     mask[sub_open] = cv2.GC_PR_FGD
-    mask[erode(sub_open, 2 * radius)] = cv2.GC_FGD
+    mask[sd > 2 * radius] = cv2.GC_FGD
     if not (mask == cv2.GC_FGD).any() or not (mask == cv2.GC_BGD).any():
         return opening
+    rgb = image if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2RGB)
+    bgr = np.ascontiguousarray(rgb[rows, cols, :3][..., ::-1])
     bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
-    cv2.grabCut(bgr[y0:y1, x0:x1], mask, None, bgd, fgd, 3, cv2.GC_INIT_WITH_MASK)
+    cv2.grabCut(bgr, mask, None, bgd, fgd, iterations, cv2.GC_INIT_WITH_MASK)
     sub = (mask == cv2.GC_FGD) | (mask == cv2.GC_PR_FGD)
     refined = np.zeros_like(opening)
-    refined[y0:y1, x0:x1] = sub
-    return _largest_component(refined, erode(opening, 2 * radius))
+    refined[rows, cols] = _largest_component(sub, sd > 2 * radius)
+    return refined
+
+
+def appearance_separation(image, opening, radius: int) -> float:
+    """Bhattacharyya distance between the colours inside the opening and on its rim.
+
+    Parameters
+    ----------
+    image : ndarray of uint8, shape (H, W) or (H, W, 3)
+    opening : ndarray of bool, shape (H, W)
+    radius : int
+        The core is `radius` px inside the contour, the rim from `radius` to
+        ``3·radius`` px outside it.
+
+    Returns
+    -------
+    float
+        0 for identical colour distributions, 1 for disjoint ones.
+    """
+    rows, cols = bounding_slices(opening, 3 * radius + 2)
+    sd = signed_distance(opening[rows, cols])
+    core = (sd > radius).astype(np.uint8)
+    rim = ((sd < -radius) & (sd > -3 * radius)).astype(np.uint8)
+    if core.sum() < 10 or rim.sum() < 10:
+        return 0.0
+    crop = np.ascontiguousarray(image[rows, cols])
+    if crop.ndim == 2:
+        channels, bins, ranges = [0], [32], [0, 256]
+    else:
+        channels, bins, ranges = [0, 1, 2], [8, 8, 8], [0, 256] * 3
+    hists = [cv2.calcHist([crop], channels, m, bins, ranges) for m in (core, rim)]
+    for h in hists:
+        cv2.normalize(h, h, 1, 0, cv2.NORM_L1)
+    return float(cv2.compareHist(hists[0], hists[1], cv2.HISTCMP_BHATTACHARYYA))
 
 
 def _fit_affine_flow(flow, mask, stride, xs_grid, ys_grid) -> np.ndarray | None:
@@ -167,7 +215,8 @@ def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX
     rim = (sd <= -radius) & (sd > -(2 * radius + 2))
     if core.sum() < 12 or rim.sum() < 12:
         return opening
-    yy, xx = np.mgrid[rows, cols].astype(np.float32)
+    grid_x, grid_y = pixel_grid(*opening.shape)
+    xx, yy = grid_x[rows, cols], grid_y[rows, cols]
     stride = max(1, int(np.sqrt(core.sum() / 2000.0)))
     rim_stride = max(1, int(np.sqrt(rim.sum() / 2000.0)))
     # Near-per-pixel decisions: a wide window would let the more strongly
@@ -250,7 +299,7 @@ def refine_opening(
         Reference frame (RGB or gray).
     depth_proxy : ndarray of float32, shape (H, W), optional
         Inverse stacked flow magnitude (needed by ``"depth"`` and ``"guided"``).
-    method : {"layers", "depth", "guided", "grabcut"}
+    method : {"auto", "layers", "layers+grabcut", "depth", "guided", "grabcut"}
     band_radius : int, optional
         Half-width of the re-decided band, pixels; by default
         :func:`band_radius_px`.
@@ -277,7 +326,7 @@ def refine_opening(
     radius = band_radius if band_radius is not None else band_radius_px(opening)
     if method == "grabcut":
         return _grabcut(opening, image, radius)
-    if method == "layers":
+    if method in ("auto", "layers", "layers+grabcut"):
         if band_radius is None:
             # The photometric test decides each pixel on its own, so it can
             # afford a band wide enough to reach the flow's full erosion.
@@ -285,7 +334,18 @@ def refine_opening(
         if frames is None or flows is None or len(frames) != len(flows) or not len(frames):
             raise InvalidInputError("refinement 'layers' needs the scan frames and their flows")
         gray = image if image.ndim == 2 else cv2.cvtColor(image[..., :3], cv2.COLOR_RGB2GRAY)
-        return _layers(opening, gray, frames, flows, radius)
+        if method == "auto":
+            snap = band_radius_px(opening)
+            if appearance_separation(image, opening, snap) >= MIN_APPEARANCE_SEPARATION:
+                return _grabcut(opening, image, snap)
+        layered = _layers(opening, gray, frames, flows, radius)
+        if method in ("layers", "auto") or not layered.any():
+            return layered
+        # Motion has put the contour within a few pixels; colour and image
+        # edges then place it exactly, in a band too narrow to go astray
+        # where both walls look alike.
+        snap = max(1, int(round(GRABCUT_SNAP_FRACTION * radius)))
+        return _grabcut(layered, image, snap, iterations=2)
     if depth_proxy is None:
         raise InvalidInputError(f"refinement {method!r} needs the depth proxy of the detection")
     depth_proxy = np.asarray(depth_proxy, np.float32)
