@@ -17,11 +17,13 @@ the pixels of a narrow band around the detected contour:
     the opening's core is sure background-wall, the far rim sure foreground.
 ``"auto"`` (default)
     ``"grabcut"`` where the wall and what is seen through the gap differ in
-    colour (:func:`appearance_separation`), ``"layers"`` where they do not.
-    Colour is decisive when the textures differ, even at 48×72 where motion
-    evidence is weak, and misleading when they do not (a newspaper-covered
-    wall in front of another, as in the paper's experiments), where the
-    motion test still places the contour.
+    colour (:func:`appearance_separation`) and the gap spans few enough
+    pixels for GrabCut to be cheap (``GRABCUT_MAX_PIXELS``), ``"layers"``
+    otherwise. Colour is decisive when the textures differ, even at 48×72
+    where motion evidence is weak, and misleading when they do not (a
+    newspaper-covered wall in front of another, as in the paper's
+    experiments), where the motion test still places the contour; on large
+    gaps the motion test alone is accurate and much faster than GrabCut.
 ``"layers+grabcut"``
     ``"layers"``, then GrabCut in a narrow band around its contour.
 ``"layers"``
@@ -54,6 +56,9 @@ DEFAULT_REFINE_METHOD = "auto"
 #: ``"auto"`` lets colour decide the contour only when the two walls look this
 #: different: Bhattacharyya distance of their colour histograms (0 alike, 1 disjoint).
 MIN_APPEARANCE_SEPARATION = 0.4
+
+#: GrabCut works on at most this many pixels (larger crops are reduced).
+GRABCUT_MAX_PIXELS = 12000
 
 #: Half-width of the GrabCut band of ``"layers+grabcut"``, as a share of the layers band.
 GRABCUT_SNAP_FRACTION = 0.25
@@ -120,25 +125,47 @@ def _guided(opening, image, depth_proxy, radius):
     return _threshold_band(opening, filtered, radius)
 
 
-def _grabcut(opening, image, radius, iterations=3):
-    """GrabCut in a band of ±2·`radius` around the contour of `opening` (crop only)."""
+def _grabcut(opening, image, radius, iterations=3, max_pixels=GRABCUT_MAX_PIXELS):
+    """GrabCut in a band of ±2·`radius` around the contour of `opening` (crop only).
+
+    A crop larger than `max_pixels` is segmented at a reduced scale (GrabCut's
+    cost grows with the pixel count); the result is brought back and only the
+    band is taken from it, so the loss is sub-pixel at the reduced scale.
+    """
     rows, cols = bounding_slices(opening, 2 * radius + 4)
     sub_open = opening[rows, cols]
     sd = signed_distance(sub_open)
-    # The opening (what is seen through the gap) plays GrabCut's "foreground".
-    mask = np.full(sub_open.shape, cv2.GC_BGD, np.uint8)
-    mask[sd > -2 * radius] = cv2.GC_PR_BGD
-    mask[sub_open] = cv2.GC_PR_FGD
-    mask[sd > 2 * radius] = cv2.GC_FGD
-    if not (mask == cv2.GC_FGD).any() or not (mask == cv2.GC_BGD).any():
+    core = sd > 2 * radius
+    band = sd > -2 * radius
+    if not core.any() or band.all():
         return opening
     rgb = image if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2RGB)
     bgr = np.ascontiguousarray(rgb[rows, cols, :3][..., ::-1])
+    h, w = sub_open.shape
+    shrink = min(1.0, float(np.sqrt(max_pixels / (h * w))))
+    size = (max(8, int(round(w * shrink))), max(8, int(round(h * shrink))))
+    if shrink < 1.0:
+        bgr = cv2.resize(bgr, size, interpolation=cv2.INTER_AREA)
+        # Distances shrink with the image.
+        sd_small = cv2.resize(sd, size, interpolation=cv2.INTER_LINEAR) * shrink
+        radius_small = 2 * radius * shrink
+    else:
+        sd_small, radius_small = sd, 2 * radius
+    # The opening (what is seen through the gap) plays GrabCut's "foreground".
+    mask = np.full(sd_small.shape, cv2.GC_BGD, np.uint8)
+    mask[sd_small > -radius_small] = cv2.GC_PR_BGD
+    mask[sd_small > 0] = cv2.GC_PR_FGD
+    mask[sd_small > radius_small] = cv2.GC_FGD
+    if not (mask == cv2.GC_FGD).any() or not (mask == cv2.GC_BGD).any():
+        return opening
     bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
     cv2.grabCut(bgr, mask, None, bgd, fgd, iterations, cv2.GC_INIT_WITH_MASK)
-    sub = (mask == cv2.GC_FGD) | (mask == cv2.GC_PR_FGD)
+    inside = ((mask == cv2.GC_FGD) | (mask == cv2.GC_PR_FGD)).astype(np.float32)
+    if shrink < 1.0:
+        inside = cv2.resize(inside, (w, h), interpolation=cv2.INTER_LINEAR)
+    sub = np.where(band & ~core, inside >= 0.5, core)
     refined = np.zeros_like(opening)
-    refined[rows, cols] = _largest_component(sub, sd > 2 * radius)
+    refined[rows, cols] = _largest_component(sub, core)
     return refined
 
 
@@ -336,8 +363,10 @@ def refine_opening(
         gray = image if image.ndim == 2 else cv2.cvtColor(image[..., :3], cv2.COLOR_RGB2GRAY)
         if method == "auto":
             snap = band_radius_px(opening)
-            if appearance_separation(image, opening, snap) >= MIN_APPEARANCE_SEPARATION:
-                return _grabcut(opening, image, snap)
+            rows, cols = bounding_slices(opening, 2 * snap + 4)
+            affordable = (rows.stop - rows.start) * (cols.stop - cols.start) <= GRABCUT_MAX_PIXELS
+            if affordable and appearance_separation(image, opening, snap) >= MIN_APPEARANCE_SEPARATION:
+                return _grabcut(opening, image, snap, iterations=2)
         layered = _layers(opening, gray, frames, flows, radius)
         if method in ("layers", "auto") or not layered.any():
             return layered
@@ -354,3 +383,7 @@ def refine_opening(
     if method == "depth":
         return _threshold_band(opening, depth_proxy, radius)
     return _guided(opening, image, depth_proxy, radius)
+
+
+
+
