@@ -79,7 +79,7 @@ def detect(
     reference: Annotated[Path, typer.Argument(help="Reference frame (the whole gap in view).", show_default=False)],
     frames: Annotated[Optional[list[Path]], typer.Argument(help="One or more scan frames.", show_default=False)] = None,
     flow: Annotated[str, typer.Option(help="Optical flow backend.")] = "dis-medium",
-    refine: Annotated[str, typer.Option(help="Boundary refinement: auto, layers, layers+grabcut, depth, guided, grabcut or none.")] = "auto",
+    refine: Annotated[str, typer.Option(help="Boundary refinement: auto, layers, layers+grabcut, grabcut or none.")] = "auto",
     out_mask: Annotated[Optional[Path], typer.Option(help="Write O as an 8-bit PNG (255 inside).")] = None,
     out_json: Annotated[Optional[Path], typer.Option(help="Write contour, centroid, median, timings, parameters.")] = None,
     out_xi: Annotated[Optional[Path], typer.Option(help="Write Ξ as a colour PNG.")] = None,

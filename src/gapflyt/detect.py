@@ -558,9 +558,7 @@ def detect_gap(
     if refine:
         t = time.perf_counter()
         method = refine if isinstance(refine, str) else DEFAULT_REFINE_METHOD
-        opening = refine_opening(
-            opening, ref_image, depth_proxy, method=method, frames=grays, flows=flows
-        )
+        opening = refine_opening(opening, ref_image, method=method, frames=grays, flows=flows)
         timings["refine"] = (time.perf_counter() - t) * 1e3
 
     if scale > 1.0:

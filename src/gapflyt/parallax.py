@@ -25,6 +25,10 @@ import numpy as np
 
 from ._imgutil import STATS_STRIDE, image_median, pixel_grid
 
+#: Share of its typical strength below which the translation field is too weak
+#: (near a FOE) for the flow to measure depth.
+RELIABLE_FIELD_SHARE = 0.25
+
 __all__ = ["TranslationEstimate", "estimate_translation", "photometric_weights", "inverse_depth_from_flows"]
 
 
@@ -192,12 +196,14 @@ def inverse_depth_from_flows(
     typical = image_median(den) or 1.0
     # Near a FOE the field vanishes and the flow says nothing about depth:
     # shrink ρ there towards the scene's median instead of towards 0, which
-    # would read as "infinitely far" and fake an opening at the FOE.
-    prior_weight = 0.05 * typical
-    reliable = den > typical * 0.25
+    # would read as "infinitely far" and fake an opening at the FOE. Where
+    # the field is strong enough (a quarter of its typical strength) ρ is
+    # left exact.
+    reliable = den >= RELIABLE_FIELD_SHARE * typical
     sub = (slice(None, None, STATS_STRIDE), slice(None, None, STATS_STRIDE))
     ratio = num[sub][reliable[sub]] / den[sub][reliable[sub]]
     prior = float(np.median(ratio)) if ratio.size else 0.0
+    prior_weight = np.maximum(RELIABLE_FIELD_SHARE * typical - den, 0.0)
     inverse_depth = (num + prior_weight * prior) / (den + prior_weight)
     # ρ·|a| has units of pixels: bring ρ back to "flow pixels at a typical field".
     inverse_depth *= np.sqrt(typical / len(flows))

@@ -5,13 +5,6 @@ true gap": flow is smeared across the depth discontinuity, and the Canny edge
 plus morphology leaves a band of uncertainty. The refinements here re-decide
 the pixels of a narrow band around the detected contour:
 
-``"depth"``
-    flow only: each band pixel is assigned to the side whose depth level
-    (foreground rim or opening core) its depth proxy is closer to.
-``"guided"`` (default)
-    the same decision on the depth proxy after an edge-aware guided filter
-    steered by the reference image, so that the boundary snaps to the image
-    edges of the wall where the flow is ambiguous.
 ``"grabcut"``
     an image segmentation (OpenCV GrabCut) seeded by the flow-based mask:
     the opening's core is sure background-wall, the far rim sure foreground.
@@ -50,7 +43,7 @@ from .morphology import bounding_slices, dilate, erode, fill_holes, signed_dista
 
 __all__ = ["REFINE_METHODS", "DEFAULT_REFINE_METHOD", "refine_opening", "band_radius_px", "appearance_separation"]
 
-REFINE_METHODS = ("auto", "layers", "layers+grabcut", "depth", "guided", "grabcut")
+REFINE_METHODS = ("auto", "layers", "layers+grabcut", "grabcut")
 DEFAULT_REFINE_METHOD = "auto"
 
 #: ``"auto"`` lets colour decide the contour only when the two walls look this
@@ -95,34 +88,6 @@ def _largest_component(mask: np.ndarray, seed: np.ndarray) -> np.ndarray:
     counts[0] = 0
     keep = int(np.argmax(counts)) if counts.max() > 0 else int(np.argmax(np.bincount(labels.ravel())[1:]) + 1)
     return fill_holes(labels == keep)
-
-
-def _threshold_band(opening: np.ndarray, level_image: np.ndarray, radius: int) -> np.ndarray:
-    core = erode(opening, radius)
-    outer = dilate(opening, radius)
-    band = outer & ~core
-    rim = dilate(opening, 2 * radius + 1) & ~outer
-    if core.sum() < 4 or rim.sum() < 4:
-        return opening
-    core_level = float(np.median(level_image[core]))
-    rim_level = float(np.median(level_image[rim]))
-    if core_level <= rim_level:
-        return opening
-    threshold = 0.5 * (core_level + rim_level)
-    refined = core | (band & (level_image > threshold))
-    refined = _largest_component(refined, core)
-    # Flow noise leaves a ragged edge; a one-pixel opening smooths it without
-    # moving a straight boundary.
-    smoothed = cv2.morphologyEx(refined.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)) > 0
-    return smoothed if smoothed.any() else refined
-
-
-def _guided(opening, image, depth_proxy, radius):
-    guide = image if image.ndim == 2 else cv2.cvtColor(image[..., :3], cv2.COLOR_RGB2GRAY)
-    guide = guide.astype(np.float32) / 255.0
-    # eps is in squared guide units: edges weaker than ~0.05 gray are smoothed over.
-    filtered = cv2.ximgproc.guidedFilter(guide, depth_proxy.astype(np.float32), max(1, radius), 2.5e-3)
-    return _threshold_band(opening, filtered, radius)
 
 
 def _grabcut(opening, image, radius, iterations=3, max_pixels=GRABCUT_MAX_PIXELS):
@@ -310,7 +275,6 @@ def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX
 def refine_opening(
     opening,
     image,
-    depth_proxy: np.ndarray | None = None,
     method: str = DEFAULT_REFINE_METHOD,
     band_radius: int | None = None,
     frames=None,
@@ -324,16 +288,14 @@ def refine_opening(
         Opening O from TS²P.
     image : ndarray of uint8, shape (H, W) or (H, W, 3)
         Reference frame (RGB or gray).
-    depth_proxy : ndarray of float32, shape (H, W), optional
-        Inverse stacked flow magnitude (needed by ``"depth"`` and ``"guided"``).
-    method : {"auto", "layers", "layers+grabcut", "depth", "guided", "grabcut"}
+    method : {"auto", "layers", "layers+grabcut", "grabcut"}
     band_radius : int, optional
         Half-width of the re-decided band, pixels; by default
         :func:`band_radius_px`.
     frames : sequence of ndarray of uint8, shape (H, W), optional
-        Gray scan frames (needed by ``"layers"``).
+        Gray scan frames (needed by all but ``"grabcut"``).
     flows : sequence of ndarray of float32, shape (H, W, 2), optional
-        Flow from the reference frame to each of `frames` (``"layers"``).
+        Flow from the reference frame to each of `frames` (all but ``"grabcut"``).
 
     Returns
     -------
@@ -350,40 +312,25 @@ def refine_opening(
         )
     if not opening.any():
         raise InvalidInputError("the opening mask is empty: nothing to refine")
-    radius = band_radius if band_radius is not None else band_radius_px(opening)
     if method == "grabcut":
-        return _grabcut(opening, image, radius)
-    if method in ("auto", "layers", "layers+grabcut"):
-        if band_radius is None:
-            # The photometric test decides each pixel on its own, so it can
-            # afford a band wide enough to reach the flow's full erosion.
-            radius = layers_band_radius_px(opening)
-        if frames is None or flows is None or len(frames) != len(flows) or not len(frames):
-            raise InvalidInputError("refinement 'layers' needs the scan frames and their flows")
-        gray = image if image.ndim == 2 else cv2.cvtColor(image[..., :3], cv2.COLOR_RGB2GRAY)
-        if method == "auto":
-            snap = band_radius_px(opening)
-            rows, cols = bounding_slices(opening, 2 * snap + 4)
-            affordable = (rows.stop - rows.start) * (cols.stop - cols.start) <= GRABCUT_MAX_PIXELS
-            if affordable and appearance_separation(image, opening, snap) >= MIN_APPEARANCE_SEPARATION:
-                return _grabcut(opening, image, snap, iterations=2)
-        layered = _layers(opening, gray, frames, flows, radius)
-        if method in ("layers", "auto") or not layered.any():
-            return layered
-        # Motion has put the contour within a few pixels; colour and image
-        # edges then place it exactly, in a band too narrow to go astray
-        # where both walls look alike.
-        snap = max(1, int(round(GRABCUT_SNAP_FRACTION * radius)))
-        return _grabcut(layered, image, snap, iterations=2)
-    if depth_proxy is None:
-        raise InvalidInputError(f"refinement {method!r} needs the depth proxy of the detection")
-    depth_proxy = np.asarray(depth_proxy, np.float32)
-    if depth_proxy.shape != opening.shape:
-        raise InvalidInputError("depth_proxy and opening differ in size")
-    if method == "depth":
-        return _threshold_band(opening, depth_proxy, radius)
-    return _guided(opening, image, depth_proxy, radius)
-
-
-
-
+        return _grabcut(opening, image, band_radius or band_radius_px(opening))
+    if frames is None or flows is None or len(frames) != len(flows) or not len(frames):
+        raise InvalidInputError(f"refinement {method!r} needs the scan frames and their flows")
+    if method == "auto":
+        snap = band_radius or band_radius_px(opening)
+        rows, cols = bounding_slices(opening, 2 * snap + 4)
+        affordable = (rows.stop - rows.start) * (cols.stop - cols.start) <= GRABCUT_MAX_PIXELS
+        if affordable and appearance_separation(image, opening, snap) >= MIN_APPEARANCE_SEPARATION:
+            return _grabcut(opening, image, snap, iterations=2)
+    # The photometric test decides each pixel on its own, so it can afford a
+    # band wide enough to reach the flow's full erosion.
+    radius = band_radius or layers_band_radius_px(opening)
+    gray = image if image.ndim == 2 else cv2.cvtColor(image[..., :3], cv2.COLOR_RGB2GRAY)
+    layered = _layers(opening, gray, frames, flows, radius)
+    if method in ("layers", "auto") or not layered.any():
+        return layered
+    # Motion has put the contour within a few pixels; colour and image edges
+    # then place it exactly, in a band too narrow to go astray where both
+    # walls look alike.
+    snap = max(1, int(round(GRABCUT_SNAP_FRACTION * radius)))
+    return _grabcut(layered, image, snap, iterations=2)

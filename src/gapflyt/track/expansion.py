@@ -334,31 +334,31 @@ def fit_expansion(
 def _lmeds_inliers(p0, d, n_hypotheses, min_points, min_inlier_px, alpha_from, rng) -> np.ndarray:
     """Inlier mask from LMedS over two-point hypotheses, refined by least squares.
 
-    Written with few, larger array operations: on small arrays the per-call
-    overhead of NumPy, not the arithmetic, sets the cost.
+    Points and displacements are complex numbers ``x + iy``, so that the model
+    is ``d = alpha z - b`` with real ``alpha`` and complex ``b``: every step is
+    half as many array operations as with separate x and y arrays, and on
+    arrays this small NumPy's per-call overhead, not the arithmetic, sets the
+    cost (the fit runs twice per tracked frame).
     """
     n = len(p0)
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-    (x, y), (u, v) = p0.T, d.T  # coordinates and displacements as 1-D arrays
+    z = p0[:, 0] + 1j * p0[:, 1]
+    e = d[:, 0] + 1j * d[:, 1]
     i, k = gen.integers(0, n, (2, n_hypotheses))
-    ex, ey = x[i] - x[k], y[i] - y[k]
-    eu, ev = u[i] - u[k], v[i] - v[k]
+    dz, de = z[i] - z[k], e[i] - e[k]
     if alpha_from == "x":
-        num, den = ex * eu, ex * ex
+        num, den = dz.real * de.real, dz.real * dz.real
     else:
-        num, den = ex * eu + ey * ev, ex * ex + ey * ey
+        num, den = (dz.conj() * de).real, dz.real * dz.real + dz.imag * dz.imag
     # Pairs of (nearly) coincident points give a wild alpha; they lose the
     # median contest below, so they need no special case.
     a = num / np.maximum(den, 1e-9)
-    bx = 0.5 * (a * (x[i] + x[k]) - (u[i] + u[k]))
-    by = 0.5 * (a * (y[i] + y[k]) - (v[i] + v[k]))
+    b = 0.5 * (a * (z[i] + z[k]) - (e[i] + e[k]))
     # Score the hypotheses on an evenly strided subsample of <= 48 points: the
     # median of 48 residuals ranks them well and keeps the cost flat in N.
     step = max(1, n // 48)
-    xs, ys, us, vs = x[::step], y[::step], u[::step], v[::step]
-    rx = us - (a[:, None] * xs - bx[:, None])  # (H, S)
-    ry = vs - (a[:, None] * ys - by[:, None])
-    r2 = rx * rx + ry * ry
+    r = e[::step] - (a[:, None] * z[::step] - b[:, None])  # (H, S)
+    r2 = r.real * r.real + r.imag * r.imag
     kth = r2.shape[1] // 2
     med2 = np.partition(r2, kth, axis=1)[:, kth]
     best = int(np.argmin(med2))
@@ -366,15 +366,13 @@ def _lmeds_inliers(p0, d, n_hypotheses, min_points, min_inlier_px, alpha_from, r
     # is 1.1774 sigma), with the LMedS small-sample correction.
     sigma = (1.0 + 5.0 / max(r2.shape[1] - 3, 1)) * math.sqrt(float(med2[best])) / 1.1774
     threshold2 = max(min_inlier_px, 3.03 * sigma) ** 2  # chi2(2) at 99 %
-    rx = u - (a[best] * x - bx[best])
-    ry = v - (a[best] * y - by[best])
-    inliers = rx * rx + ry * ry <= threshold2
+    r = e - (a[best] * z - b[best])
+    inliers = r.real * r.real + r.imag * r.imag <= threshold2
     if np.count_nonzero(inliers) >= max(min_points, 2):
         # One least-squares refinement: re-select with the fitted model's RMS.
         alpha, beta, beta_y = _least_squares(p0[inliers], d[inliers], alpha_from)
-        rx = u - (alpha * x - beta)
-        ry = v - (alpha * y - beta_y)
-        r2_all = rx * rx + ry * ry
+        r = e - (alpha * z - complex(beta, beta_y))
+        r2_all = r.real * r.real + r.imag * r.imag
         sigma2 = float(r2_all[inliers].mean()) / 2.0
         inliers = r2_all <= max(min_inlier_px**2, 3.03**2 * sigma2)
     return inliers

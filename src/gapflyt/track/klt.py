@@ -219,7 +219,15 @@ def track_corners(
     return _track(g0, g1, p0, win, levels, float(fb_max_error_px), int(max_iterations), fb_mode)
 
 
-def _track(g0, g1, p0, win, levels, fb_max, iters, fb_mode="independent"):
+def _track(g0, g1, p0, win, levels, fb_max, iters, fb_mode="independent", p1_guess=None):
+    """KLT forward and backward on the corners' bounding box.
+
+    `p1_guess` (N, 2), when given, is where the points are predicted in `g1`
+    (e.g. by the previous frame's motion model). Both passes then start from
+    the prediction (the backward pass at ``p1`` minus the predicted motion,
+    so it never starts at the answer it is meant to check) and `levels` may
+    be smaller: the pyramid only has to bridge the prediction's error.
+    """
     n = len(p0)
     if n == 0:
         empty = np.zeros((0, 2), np.float32)
@@ -228,18 +236,30 @@ def _track(g0, g1, p0, win, levels, fb_max, iters, fb_mode="independent"):
     h, w = g0.shape
     # Both KLT passes build image pyramids with derivatives, which costs as
     # much as tracking a few hundred corners: restrict them to the corners'
-    # bounding box plus the reach of the coarsest pyramid level.
+    # bounding box plus the reach of the coarsest pyramid level. (OpenCV's
+    # Python binding cannot take prebuilt pyramids, opencv/opencv#4777, so
+    # each call builds its own.)
     margin = (win // 2 + 2) * (1 << levels)
-    x0 = max(int(p0[:, 0].min()) - margin, 0)
-    y0 = max(int(p0[:, 1].min()) - margin, 0)
-    x1 = min(int(p0[:, 0].max()) + margin + 2, w)
-    y1 = min(int(p0[:, 1].max()) + margin + 2, h)
+    reach = p0 if p1_guess is None else np.concatenate([p0, p1_guess])
+    x0 = max(int(reach[:, 0].min()) - margin, 0)
+    y0 = max(int(reach[:, 1].min()) - margin, 0)
+    x1 = min(int(reach[:, 0].max()) + margin + 2, w)
+    y1 = min(int(reach[:, 1].max()) + margin + 2, h)
     offset = np.array([x0, y0], np.float32)
     a, b = g0[y0:y1, x0:x1], g1[y0:y1, x0:x1]
     p0c = (p0 - offset).reshape(-1, 1, 2)
-    p1, st1, err1 = cv2.calcOpticalFlowPyrLK(
-        a, b, p0c, None, winSize=(win, win), maxLevel=levels, criteria=crit
-    )
+    if p1_guess is None:
+        p1, st1, err1 = cv2.calcOpticalFlowPyrLK(
+            a, b, p0c, None, winSize=(win, win), maxLevel=levels, criteria=crit
+        )
+        predicted_motion = 0.0
+    else:
+        guess = (np.asarray(p1_guess, np.float32) - offset).reshape(-1, 1, 2)
+        predicted_motion = guess - p0c
+        p1, st1, err1 = cv2.calcOpticalFlowPyrLK(
+            a, b, p0c, guess.copy(), winSize=(win, win), maxLevel=levels, criteria=crit,
+            flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+        )
     photometric_ok = True
     if fb_mode == "seeded":
         p0b, st2, _ = cv2.calcOpticalFlowPyrLK(
@@ -248,9 +268,14 @@ def _track(g0, g1, p0, win, levels, fb_max, iters, fb_mode="independent"):
         )
         err = err1.ravel()
         photometric_ok = err <= PHOTOMETRIC_GATE * max(float(np.median(err)), 1.0)
-    else:
+    elif p1_guess is None:
         p0b, st2, _ = cv2.calcOpticalFlowPyrLK(
             b, a, p1, None, winSize=(win, win), maxLevel=levels, criteria=crit
+        )
+    else:
+        p0b, st2, _ = cv2.calcOpticalFlowPyrLK(
+            b, a, p1, p1 - predicted_motion, winSize=(win, win), maxLevel=levels, criteria=crit,
+            flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
         )
     fb = np.hypot(*(p0b - p0c).reshape(-1, 2).T)
     p1 = p1.reshape(-1, 2) + offset

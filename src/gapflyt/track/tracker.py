@@ -189,6 +189,9 @@ class _LabelSet:
         self.scale = 1.0
         self.tx = 0.0
         self.ty = 0.0
+        # The last frame-to-frame model (alpha, beta, beta_y) that moved the
+        # set; None until one did, or after a frame it could not be moved.
+        self.motion: tuple[float, float, float] | None = None
 
     @property
     def matrix(self) -> np.ndarray:
@@ -212,6 +215,21 @@ class _LabelSet:
         self.scale *= sigma
         self.tx = sigma * self.tx - fit.beta
         self.ty = sigma * self.ty - fit.beta_y
+        self.motion = (fit.alpha, fit.beta, fit.beta_y)
+
+    def predict(self, points: np.ndarray) -> np.ndarray:
+        """Where `points` go in the next frame if the last motion repeats (constant velocity)."""
+        alpha, beta, beta_y = self.motion
+        return (1.0 + alpha) * points - np.array([beta, beta_y], np.float32)
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """Which (x, y) points of the current frame lie in the propagated set, bool (N,)."""
+        h, w = self.reference_mask.shape
+        ref = np.rint((points - np.array([self.tx, self.ty])) / self.scale).astype(np.int64)
+        inside = (ref[:, 0] >= 0) & (ref[:, 0] < w) & (ref[:, 1] >= 0) & (ref[:, 1] < h)
+        out = np.zeros(len(points), bool)
+        out[inside] = self.reference_mask[ref[inside, 1], ref[inside, 0]]
+        return out
 
     def map_point(self, p: tuple[float, float]) -> tuple[float, float]:
         return (self.scale * p[0] + self.tx, self.scale * p[1] + self.ty)
@@ -242,6 +260,14 @@ class GapTracker:
         Radii of the label-set kernels, px; see :func:`~.labelsets.label_sets`.
     window_px, pyramid_levels : int, optional
         KLT window and pyramid depth; default from the image size.
+    predicted_pyramid_levels : int, optional
+        Pyramid depth used when the corners' positions are predicted from the
+        previous frame's motion (constant image velocity of each set's
+        expansion model). The pyramid then only bridges the prediction's
+        error, so fewer levels do, which roughly halves the cost of KLT.
+        Default ``pyramid_levels - 1`` (at least 0). When fewer than
+        ``PREDICTION_MIN_KEPT`` of the corners survive such a pass, the frame
+        is tracked again from scratch with `pyramid_levels`.
     fb_max_error_px : float
         Forward–backward error bound of KLT, px.
     fb_mode : {"seeded", "independent"}
@@ -253,6 +279,12 @@ class GapTracker:
     safe_point_filter : SafePointFilter, optional
         Filter to use; default one with noise levels scaled to the image
         diagonal (measurement std 0.4 %, acceleration std 50 % per s²).
+    num_threads : int or None
+        OpenCV threads during :meth:`step` (restored afterwards). Default 1:
+        a frame's work (two KLT passes over ~200 corners) is too small to pay
+        for waking OpenCV's thread pool; on 2 shared cores 1 thread took
+        1.6 ms per step at 384x576 where 2 took 2.2 ms. None leaves OpenCV's
+        setting alone.
 
     Attributes
     ----------
@@ -282,6 +314,9 @@ class GapTracker:
 
     #: Fewest corners with which a set's expansion is fitted at all.
     MIN_FIT_POINTS = 3
+    #: Fraction of the corners a predicted KLT pass must keep; below it the
+    #: prediction is taken as wrong (a jolt) and the frame tracked from scratch.
+    PREDICTION_MIN_KEPT = 0.6
 
     def __init__(
         self,
@@ -289,8 +324,8 @@ class GapTracker:
         opening,
         k_foreground: int = 40,
         k_background: int = 20,
-        max_corners_foreground: int = 120,
-        max_corners_background: int = 80,
+        max_corners_foreground: int = 80,
+        max_corners_background: int = 60,
         fps: float = 30.0,
         *,
         outer_radius_px: float | None = None,
@@ -298,11 +333,13 @@ class GapTracker:
         core_radius_px: float | None = None,
         window_px: int | None = None,
         pyramid_levels: int | None = None,
+        predicted_pyramid_levels: int | None = None,
         fb_max_error_px: float = 1.0,
         fb_mode: str = "independent",
         min_distance_px: float | None = None,
         corner_quality: float = 0.01,
         safe_point_filter: SafePointFilter | None = None,
+        num_threads: int | None = 1,
     ) -> None:
         gray = as_gray_uint8(reference_image, "reference_image")
         o = as_mask(opening, "opening", shape=gray.shape)
@@ -334,6 +371,19 @@ class GapTracker:
             default_pyramid_levels(self.shape, self.window_px)
             if pyramid_levels is None else int(pyramid_levels)
         )
+        if self.pyramid_levels < 0:
+            raise InvalidInputError(f"pyramid_levels must be >= 0, got {pyramid_levels}")
+        self.predicted_pyramid_levels = (
+            max(0, self.pyramid_levels - 1)
+            if predicted_pyramid_levels is None else int(predicted_pyramid_levels)
+        )
+        if self.predicted_pyramid_levels < 0:
+            raise InvalidInputError(
+                f"predicted_pyramid_levels must be >= 0, got {predicted_pyramid_levels}"
+            )
+        if num_threads is not None and int(num_threads) < 1:
+            raise InvalidInputError(f"num_threads must be >= 1 or None, got {num_threads}")
+        self.num_threads = None if num_threads is None else int(num_threads)
         self.fb_max_error_px = float(fb_max_error_px)
         if fb_mode not in ("seeded", "independent"):
             raise InvalidInputError(f'fb_mode must be "seeded" or "independent", got {fb_mode!r}')
@@ -361,8 +411,7 @@ class GapTracker:
         o32 = o.astype(np.int32)
         self._cum_down = np.vstack([np.zeros((1, o.shape[1]), np.int32), np.cumsum(o32, axis=0)])
         self._cum_right = np.hstack([np.zeros((o.shape[0], 1), np.int32), np.cumsum(o32, axis=1)])
-        for s in (self._fg, self._bg):
-            s.seed(self._seed(gray, s.reference_mask, s.max_corners))
+        self._start(gray)
         if max(len(self._fg.corners), len(self._bg.corners)) < self.MIN_FIT_POINTS:
             raise NoTextureError(
                 f"the reference image has too little texture to track the gap: "
@@ -384,6 +433,46 @@ class GapTracker:
     # ------------------------------------------------------------------ helpers
     def _seed(self, gray: np.ndarray, mask: np.ndarray, max_corners: int) -> np.ndarray:
         return _detect(gray, mask, max_corners, self.min_distance_px, self.corner_quality, None)
+
+    # The three steps below are where the correspondences come from; a
+    # subclass that matches features instead of tracking corners
+    # (:class:`~.matching.FeatureMatchTracker`) overrides them and keeps the
+    # fit, propagation, safe point and filter.
+    def _start(self, gray: np.ndarray) -> None:
+        """Find the first corners of F and B in the reference frame."""
+        for s in (self._fg, self._bg):
+            s.seed(self._seed(gray, s.reference_mask, s.max_corners))
+
+    def _correspond(self, gray: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Point pairs (previous frame, this frame) per label set, by KLT on both sets at once."""
+        fg, bg = self._fg, self._bg
+        n_f = len(fg.corners)
+        both = np.concatenate([fg.corners, bg.corners])
+        if len(both) and fg.motion is not None and bg.motion is not None:
+            guess = np.concatenate([fg.predict(fg.corners), bg.predict(bg.corners)])
+            p0, p1, keep = _track(self._prev, gray, both, self.window_px,
+                                  self.predicted_pyramid_levels, self.fb_max_error_px, 10,
+                                  self.fb_mode, guess)
+            if np.count_nonzero(keep) < self.PREDICTION_MIN_KEPT * len(both):
+                p0, p1, keep = _track(self._prev, gray, both, self.window_px,
+                                      self.pyramid_levels, self.fb_max_error_px, 10, self.fb_mode)
+        else:
+            p0, p1, keep = _track(self._prev, gray, both, self.window_px, self.pyramid_levels,
+                                  self.fb_max_error_px, 10, self.fb_mode)
+        n_f_kept = int(np.count_nonzero(keep[:n_f]))
+        return {
+            "foreground": (p0[:n_f_kept], p1[:n_f_kept]),
+            "background": (p0[n_f_kept:], p1[n_f_kept:]),
+        }
+
+    def _reseed(self, gray: np.ndarray) -> dict[str, bool]:
+        """Re-seed sets that have dwindled to k corners or fewer; which were re-seeded."""
+        resets = {}
+        for s in (self._fg, self._bg):
+            resets[s.name] = len(s.corners) <= s.reset_threshold
+            if resets[s.name]:
+                s.seed(self._seed(gray, s.current_mask(), s.max_corners))
+        return resets
 
     def _make_step(self, state, raw, filtered, stale, source, n_fg, n_bg, reset_fg, reset_bg,
                    fit_fg, fit_bg, fg_from, bg_from, t_ms, rejected=False) -> TrackStep:
@@ -480,6 +569,16 @@ class GapTracker:
         InvalidInputError
             If the frame is malformed or its size differs from the reference.
         """
+        if self.num_threads is None:
+            return self._step(image, dt)
+        threads_before = cv2.getNumThreads()
+        cv2.setNumThreads(self.num_threads)
+        try:
+            return self._step(image, dt)
+        finally:
+            cv2.setNumThreads(threads_before)
+
+    def _step(self, image, dt: float | None) -> TrackStep:
         t0 = time.perf_counter()
         gray = as_gray_uint8(image, "image")
         check_same_shape([self._prev, gray], ["reference_image", "image"])
@@ -489,16 +588,8 @@ class GapTracker:
         self.frame_index += 1
         fg, bg = self._fg, self._bg
 
-        # 1. One KLT call for both sets.
-        n_f = len(fg.corners)
-        both = np.concatenate([fg.corners, bg.corners]) if n_f or len(bg.corners) else fg.corners
-        p0, p1, keep = _track(self._prev, gray, both, self.window_px, self.pyramid_levels,
-                              self.fb_max_error_px, 10, self.fb_mode)
-        n_f_kept = int(np.count_nonzero(keep[:n_f]))
-        tracked = {
-            "foreground": (p0[:n_f_kept], p1[:n_f_kept]),
-            "background": (p0[n_f_kept:], p1[n_f_kept:]),
-        }
+        # 1. Correspondences of both sets (one KLT call).
+        tracked = self._correspond(gray)
 
         # 2. One expansion fit per set; drop corners that disagree with it.
         fits: dict[str, ExpansionFit] = {}
@@ -521,13 +612,10 @@ class GapTracker:
                 motion_from[s.name] = other.name
             else:
                 motion_from[s.name] = None
+                s.motion = None  # nothing to extrapolate from next frame
 
         # 4. Re-seed sets that have dwindled to k corners or fewer.
-        resets = {}
-        for s in (fg, bg):
-            resets[s.name] = len(s.corners) <= s.reset_threshold
-            if resets[s.name]:
-                s.seed(self._seed(gray, s.current_mask(), s.max_corners))
+        resets = self._reseed(gray)
         self._prev = gray
 
         # 5. Safe point from the larger label set (visible area, the paper's

@@ -1,0 +1,13 @@
+"""Controllers that servo the vehicle onto the tracked gap.
+
+``controller_template``  the interface: observation in, vehicle commands out
+``pid``                  a scalar PID with limits
+``visual_servo``         PID visual servoing by velocity (Bebop 2) or by roll/thrust (the paper)
+"""
+
+from .controller_template import GapServoControllerTemplate, Observation, ServoTarget, level_axes
+from .pid import PID
+from .visual_servo import VisualServoAttitudePID, VisualServoVelocityPID
+
+__all__ = ["GapServoControllerTemplate", "Observation", "PID", "ServoTarget", "VisualServoAttitudePID",
+           "VisualServoVelocityPID", "level_axes"]

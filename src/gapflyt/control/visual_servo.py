@@ -1,0 +1,135 @@
+"""PID visual servoing on the image error between the body centre's projection and the safe point.
+
+GapFlyt Sec. III-C: the x component of the error is driven to zero by the
+roll (or, through the Bebop's velocity interface, the lateral velocity), the y
+component by the thrust (or the vertical velocity); the forward speed is a
+separate set-point. The pixel error is scaled by the estimated wall depth
+(``e_m = e_px Z / f``), so the loop gain does not grow as the wall comes
+closer and one set of gains works from 3 m to the gap.
+
+Two controllers share the PID pair:
+
+``VisualServoVelocityPID``  cmd_vel: lateral and vertical velocity, forward speed along the heading
+``VisualServoAttitudePID``  cmd_ctatt: roll and collective thrust as in the paper, pitch from the forward speed
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..errors import InvalidInputError
+from .controller_template import GapServoControllerTemplate, Observation, level_axes
+from .pid import PID
+
+__all__ = ["VisualServoVelocityPID", "VisualServoAttitudePID"]
+
+GRAVITY_MPS2 = 9.81
+
+
+class _ImageErrorPID(GapServoControllerTemplate):
+    """Two PIDs, on the rightward and upward wall error in metres."""
+
+    def __init__(self, lateral: PID, vertical: PID):
+        self.lateral = lateral
+        self.vertical = vertical
+        self._last_t: float | None = None
+
+    def reset(self) -> None:
+        self.lateral.reset()
+        self.vertical.reset()
+        self._last_t = None
+
+    def _corrections(self, t: float, observation: Observation) -> tuple[float, float]:
+        """(right, up) outputs of the PIDs; (0, 0) and reset memory when there is no target."""
+        dt = 1.0 / 30.0 if self._last_t is None or t <= self._last_t else t - self._last_t
+        self._last_t = t
+        if observation.target is None:
+            self.lateral.reset()
+            self.vertical.reset()
+            return 0.0, 0.0
+        right, down = observation.target.error_m
+        return self.lateral.update(float(right), dt), self.vertical.update(-float(down), dt)
+
+
+class VisualServoVelocityPID(_ImageErrorPID):
+    """Visual servoing through velocity commands (the Bebop 2's ROS interface).
+
+    Parameters
+    ----------
+    kp, ki, kd : float
+        Gains from the wall error (metres) to velocity: 1/s, 1/s², dimensionless.
+    max_lateral_speed_mps : float
+        Limit on the lateral and on the vertical velocity, m/s.
+
+    Notes
+    -----
+    Without a target the controller adds no correction and flies only the
+    forward speed it is given; the mission gives 0 unless the vehicle is
+    committed to the traverse.
+    """
+
+    control_abstraction = "cmd_vel"
+
+    def __init__(self, kp: float = 2.2, ki: float = 0.4, kd: float = 0.12, max_lateral_speed_mps: float = 1.0):
+        if not max_lateral_speed_mps > 0:
+            raise InvalidInputError(f"max_lateral_speed_mps must be > 0, got {max_lateral_speed_mps!r}")
+        super().__init__(
+            PID(kp, ki, kd, output_limit=max_lateral_speed_mps, integral_limit=0.5),
+            PID(kp, ki, kd, output_limit=max_lateral_speed_mps, integral_limit=0.5),
+        )
+
+    def update(self, t: float, observation: Observation, forward_speed_mps: float) -> dict:
+        if not (math.isfinite(forward_speed_mps) and forward_speed_mps >= 0):
+            raise InvalidInputError(f"forward_speed_mps must be >= 0, got {forward_speed_mps!r}")
+        forward, right, up = level_axes(observation.odometry)
+        v_right, v_up = self._corrections(t, observation)
+        return {"cmd_v": forward_speed_mps * forward + v_right * right + v_up * up}
+
+
+class VisualServoAttitudePID(_ImageErrorPID):
+    """Visual servoing through roll, pitch and collective thrust (the paper's policy).
+
+    Parameters
+    ----------
+    mass_kg : float
+        Vehicle mass (hover thrust ``m g``).
+    roll_gains : (kp, ki, kd)
+        Wall error (m) to roll (rad).
+    thrust_gains : (kp, ki, kd)
+        Wall error (m) to vertical acceleration (m/s²), added to ``g``.
+    pitch_per_mps : float
+        Pitch (rad) per m/s of forward-speed error: the paper's empirically
+        chosen pitch ``θ0`` becomes a proportional speed loop.
+    max_tilt_deg : float
+        Limit on roll and pitch, degrees.
+    """
+
+    control_abstraction = "cmd_ctatt"
+
+    def __init__(self, mass_kg: float, roll_gains=(0.5, 0.05, 0.3), thrust_gains=(6.0, 0.5, 3.5),
+                 pitch_per_mps: float = 0.12, max_tilt_deg: float = 20.0):
+        if not (math.isfinite(mass_kg) and mass_kg > 0):
+            raise InvalidInputError(f"mass_kg must be positive, got {mass_kg!r}")
+        limit = math.radians(max_tilt_deg)
+        super().__init__(PID(*roll_gains, output_limit=limit, integral_limit=0.5),
+                         PID(*thrust_gains, output_limit=0.5 * GRAVITY_MPS2, integral_limit=0.5))
+        self.mass_kg = float(mass_kg)
+        self.pitch_per_mps = float(pitch_per_mps)
+        self.max_tilt_rad = limit
+
+    def update(self, t: float, observation: Observation, forward_speed_mps: float) -> dict:
+        forward, right, _ = level_axes(observation.odometry)
+        roll, lift = self._corrections(t, observation)
+        velocity = observation.odometry.velocity
+        pitch = float(np.clip(self.pitch_per_mps * (forward_speed_mps - velocity @ forward),
+                              -self.max_tilt_rad, self.max_tilt_rad))
+        if observation.target is None:
+            roll = float(np.clip(-self.pitch_per_mps * (velocity @ right), -self.max_tilt_rad, self.max_tilt_rad))
+            lift = -2.0 * float(velocity[2])  # damp the vertical drift
+        yaw = math.atan2(forward[1], forward[0])
+        q = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_quat()
+        thrust = self.mass_kg * (GRAVITY_MPS2 + lift) / (math.cos(roll) * math.cos(pitch))
+        return {"cmd_thrust": thrust, "cmd_q": q}

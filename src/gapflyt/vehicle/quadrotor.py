@@ -1,0 +1,213 @@
+"""Quadrotor dynamics: rotorpy's ``Multirotor`` behind the velocity interface of a Bebop 2.
+
+Frames
+------
+World W (gapflyt's): right-handed, z up, metres; the walls face a vehicle
+looking along +y. rotorpy's ``cmd_vel`` abstraction holds the heading at
+yaw 0, i.e. the body x axis along *its* world x. The dynamics therefore run
+in a simulation frame S that is W yawed by -90°: ``x_W = R_WORLD_FROM_SIM @ x_S``
+(S's x is W's +y, the direction of the walls). Every state and command that
+leaves or enters :class:`Quadrotor` is in W. The body frame B is rotorpy's:
+x forward, y left, z up, origin at the centre of mass.
+
+The Bebop 2 is flown through ROS with velocity commands; its autopilot
+limits the tilt. :class:`Quadrotor` emulates that by slewing the velocity
+set-point that reaches rotorpy's velocity loop at no more than
+``g tan(max_tilt)`` per second.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..errors import InvalidInputError
+from .bebop2 import BEBOP2_TX2_BODY, BEBOP2_TX2_PARAMS
+from .body import ClearanceEllipsoid
+
+__all__ = ["R_WORLD_FROM_SIM", "VehicleState", "Quadrotor", "CONTROL_ABSTRACTIONS"]
+
+#: Rotation from rotorpy's simulation frame S to the world frame W (yaw +90°).
+R_WORLD_FROM_SIM = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+
+#: Control abstractions a :class:`Quadrotor` accepts (rotorpy's names).
+CONTROL_ABSTRACTIONS = ("cmd_vel", "cmd_ctatt")
+
+GRAVITY_MPS2 = 9.81
+
+
+@dataclass(frozen=True, eq=False)
+class VehicleState:
+    """State of the vehicle in the world frame.
+
+    Attributes
+    ----------
+    time_s : float
+        Simulation time, seconds.
+    position : ndarray, shape (3,)
+        Centre of mass, metres.
+    velocity : ndarray, shape (3,)
+        m/s.
+    rotation : ndarray, shape (3, 3)
+        Body-to-world rotation (columns: body x forward, y left, z up).
+    body_rates : ndarray, shape (3,)
+        Angular velocity in the body frame, rad/s.
+    """
+
+    time_s: float
+    position: np.ndarray
+    velocity: np.ndarray
+    rotation: np.ndarray
+    body_rates: np.ndarray
+
+    @property
+    def forward_axis(self) -> np.ndarray:
+        """Body x in the world, shape (3,)."""
+        return self.rotation[:, 0]
+
+    @property
+    def tilt_deg(self) -> float:
+        """Angle between body z and world z, degrees."""
+        return math.degrees(math.acos(float(np.clip(self.rotation[2, 2], -1.0, 1.0))))
+
+    def is_finite(self) -> bool:
+        return bool(np.all(np.isfinite(self.position)) and np.all(np.isfinite(self.velocity))
+                    and np.all(np.isfinite(self.rotation)))
+
+
+class Quadrotor:
+    """A multirotor flown by velocity (or thrust and attitude) commands in the world frame.
+
+    Parameters
+    ----------
+    params : dict
+        rotorpy ``quad_params``; default a Bebop 2 with a TX2.
+    body : ClearanceEllipsoid
+        Clearance ellipsoid of the vehicle.
+    control_abstraction : {"cmd_vel", "cmd_ctatt"}
+        ``cmd_vel``: commands ``{"cmd_v": (3,)}``, world velocity, m/s (the
+        Bebop's interface). ``cmd_ctatt``: ``{"cmd_thrust": N, "cmd_q": (4,)}``,
+        collective thrust and the body-to-world attitude quaternion [x, y, z, w].
+    max_tilt_deg : float
+        Tilt the emulated autopilot allows; the velocity set-point slews at
+        ``g tan(max_tilt_deg)`` m/s² (cmd_vel only).
+    physics_rate_hz : float
+        Integration steps per second.
+    wind_mps : array_like, shape (3,)
+        Constant wind in the world frame, m/s (it drags the vehicle off its
+        course, so the controller has drift to correct).
+
+    Notes
+    -----
+    The dynamics are rotorpy's, integrated with ``solve_ivp`` (RK23) over each
+    physics step with the command held; ground contact is off (the mission
+    starts in the air).
+    """
+
+    def __init__(self, params: dict | None = None, body: ClearanceEllipsoid = BEBOP2_TX2_BODY,
+                 control_abstraction: str = "cmd_vel", max_tilt_deg: float = 25.0,
+                 physics_rate_hz: float = 120.0, wind_mps=(0.0, 0.0, 0.0)):
+        from rotorpy.vehicles.multirotor import Multirotor
+
+        if control_abstraction not in CONTROL_ABSTRACTIONS:
+            raise InvalidInputError(
+                f"control_abstraction must be one of {', '.join(CONTROL_ABSTRACTIONS)}, got {control_abstraction!r}"
+            )
+        if not (math.isfinite(max_tilt_deg) and 0.0 < max_tilt_deg < 80.0):
+            raise InvalidInputError(f"max_tilt_deg must lie in (0, 80) degrees, got {max_tilt_deg!r}")
+        if not (math.isfinite(physics_rate_hz) and physics_rate_hz >= 50.0):
+            raise InvalidInputError(f"physics_rate_hz must be >= 50 Hz, got {physics_rate_hz!r}")
+        wind = np.asarray(wind_mps, dtype=float)
+        if wind.shape != (3,) or not np.all(np.isfinite(wind)):
+            raise InvalidInputError(f"wind_mps must be three finite numbers, got {wind_mps!r}")
+        self.params = dict(BEBOP2_TX2_PARAMS if params is None else params)
+        self.body = body
+        self.control_abstraction = control_abstraction
+        self.max_acceleration_mps2 = GRAVITY_MPS2 * math.tan(math.radians(max_tilt_deg))
+        self.dt = 1.0 / float(physics_rate_hz)
+        self.mass_kg = float(self.params["mass"])
+        self.hover_rotor_speed = math.sqrt(self.mass_kg * GRAVITY_MPS2 / (self.params["num_rotors"] * self.params["k_eta"]))
+        self._wind_sim = R_WORLD_FROM_SIM.T @ wind
+        self._model = Multirotor(self.params, control_abstraction=control_abstraction,
+                                 integrator_kwargs={"method": "RK23", "rtol": 1e-2, "atol": 1e-4})
+        self._sim_state: dict | None = None
+        self._setpoint = np.zeros(3)
+        self.time_s = 0.0
+
+    # ------------------------------------------------------------------ state
+    def reset(self, position, velocity=(0.0, 0.0, 0.0)) -> VehicleState:
+        """Start hovering level at `position` (world, metres), facing +y."""
+        pos = np.asarray(position, dtype=float)
+        vel = np.asarray(velocity, dtype=float)
+        if pos.shape != (3,) or vel.shape != (3,) or not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
+            raise InvalidInputError(f"position and velocity must be three finite numbers, got {position!r}, {velocity!r}")
+        self._sim_state = {
+            "x": R_WORLD_FROM_SIM.T @ pos,
+            "v": R_WORLD_FROM_SIM.T @ vel,
+            "q": np.array([0.0, 0.0, 0.0, 1.0]),
+            "w": np.zeros(3),
+            "wind": self._wind_sim.copy(),
+            "rotor_speeds": np.full(self.params["num_rotors"], self.hover_rotor_speed),
+        }
+        self._setpoint = vel.copy()
+        self.time_s = 0.0
+        return self.state
+
+    @property
+    def state(self) -> VehicleState:
+        """The current state in the world frame."""
+        if self._sim_state is None:
+            raise InvalidInputError("the quadrotor has no state yet: call reset(position) first")
+        s = self._sim_state
+        rot = R_WORLD_FROM_SIM @ Rotation.from_quat(s["q"]).as_matrix()
+        return VehicleState(self.time_s, R_WORLD_FROM_SIM @ s["x"], R_WORLD_FROM_SIM @ s["v"], rot, s["w"].copy())
+
+    @property
+    def velocity_setpoint(self) -> np.ndarray:
+        """The slewed velocity set-point the autopilot tracks now, world, m/s."""
+        return self._setpoint.copy()
+
+    # ------------------------------------------------------------------- step
+    def step(self, command: dict) -> VehicleState:
+        """Integrate one physics step (``1 / physics_rate_hz`` s) with `command` held.
+
+        Parameters
+        ----------
+        command : dict
+            ``{"cmd_v": (3,)}`` (cmd_vel) or ``{"cmd_thrust": float, "cmd_q": (4,)}``
+            (cmd_ctatt), world frame.
+
+        Returns
+        -------
+        VehicleState
+        """
+        if self._sim_state is None:
+            raise InvalidInputError("the quadrotor has no state yet: call reset(position) first")
+        self._sim_state["wind"] = self._wind_sim.copy()
+        self._sim_state = self._model.step(self._sim_state, self._to_sim(command), self.dt)
+        self.time_s += self.dt
+        return self.state
+
+    def _to_sim(self, command: dict) -> dict:
+        if self.control_abstraction == "cmd_vel":
+            try:
+                target = np.asarray(command["cmd_v"], dtype=float)
+            except KeyError as exc:
+                raise InvalidInputError("a cmd_vel command needs the key 'cmd_v' (world velocity, m/s)") from exc
+            if target.shape != (3,) or not np.all(np.isfinite(target)):
+                raise InvalidInputError(f"cmd_v must be three finite numbers, got {command['cmd_v']!r}")
+            change = target - self._setpoint
+            limit = self.max_acceleration_mps2 * self.dt
+            norm = float(np.linalg.norm(change))
+            self._setpoint = target if norm <= limit else self._setpoint + change * (limit / norm)
+            return {"cmd_v": R_WORLD_FROM_SIM.T @ self._setpoint}
+        try:
+            thrust = float(command["cmd_thrust"])
+            r_world_body = Rotation.from_quat(np.asarray(command["cmd_q"], dtype=float)).as_matrix()
+        except KeyError as exc:
+            raise InvalidInputError("a cmd_ctatt command needs 'cmd_thrust' (N) and 'cmd_q' ([x, y, z, w])") from exc
+        q_sim = Rotation.from_matrix(R_WORLD_FROM_SIM.T @ r_world_body).as_quat()
+        return {"cmd_thrust": thrust, "cmd_q": q_sim}

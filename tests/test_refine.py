@@ -1,0 +1,56 @@
+"""Boundary refinement methods on a rendered scan."""
+
+import numpy as np
+import pytest
+
+from conftest import render_scan_frames
+from gapflyt import sim
+from gapflyt._validation import as_gray_uint8
+from gapflyt.detect import detect_gap, scan_flows
+from gapflyt.errors import InvalidInputError
+from gapflyt.metrics import score_detection
+from gapflyt.refine import REFINE_METHODS, appearance_separation, refine_opening
+
+
+@pytest.fixture(scope="module")
+def scan():
+    scene = sim.make_scene(shape="hexagon", foreground_texture="camera", background_texture="coffee", seed=2)
+    ref, others = render_scan_frames(scene, seed=2)
+    raw = detect_gap(ref.image, others, refine=False)
+    grays = [as_gray_uint8(o) for o in others]
+    flows = scan_flows(as_gray_uint8(ref.image), grays)
+    return ref, grays, flows, raw
+
+
+@pytest.mark.parametrize("method", REFINE_METHODS)
+def test_each_method_keeps_or_improves_the_raw_opening(scan, method):
+    ref, grays, flows, raw = scan
+    out = refine_opening(raw.unrefined_opening, ref.image, method=method, frames=grays, flows=flows)
+    before = score_detection(ref.gap_mask, raw.unrefined_opening)
+    after = score_detection(ref.gap_mask, out)
+    assert out.dtype == bool and out.shape == ref.gap_mask.shape
+    assert after.iou >= before.iou - 0.02, (method, before, after)
+    assert after.false_positive <= 0.05
+
+
+def test_same_texture_on_both_walls_keeps_grabcut_out():
+    scene = sim.make_scene(shape="star", foreground_texture="newsprint", background_texture="newsprint", seed=3)
+    ref, others = render_scan_frames(scene, seed=3)
+    det = detect_gap(ref.image, others)  # default "auto"
+    assert appearance_separation(ref.image, ref.gap_mask, 6) < 0.4
+    s = score_detection(ref.gap_mask, det.opening)
+    assert s.coverage >= 0.9 and s.false_positive <= 0.03, s
+
+
+def test_refine_rejects_bad_input(scan):
+    ref, grays, flows, raw = scan
+    with pytest.raises(InvalidInputError, match="unknown refinement"):
+        refine_opening(raw.unrefined_opening, ref.image, method="magic")
+    with pytest.raises(InvalidInputError, match="empty"):
+        refine_opening(np.zeros_like(raw.unrefined_opening), ref.image, method="grabcut")
+    with pytest.raises(InvalidInputError, match="image is"):
+        refine_opening(raw.unrefined_opening, ref.image[:-2], method="grabcut")
+    with pytest.raises(InvalidInputError, match="needs the scan frames"):
+        refine_opening(raw.unrefined_opening, ref.image, method="layers")
+    with pytest.raises(InvalidInputError, match="NaN"):
+        refine_opening(np.full(raw.unrefined_opening.shape, np.nan), ref.image, method="grabcut")
