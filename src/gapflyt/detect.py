@@ -286,7 +286,7 @@ def _check_texture(gray: np.ndarray, min_texture: float, name: str) -> None:
 
 
 def _candidate_masks(
-    depth_proxy: np.ndarray, params: DetectionParams, diag: float
+    depth_proxy: np.ndarray, xi: np.ndarray, params: DetectionParams, diag: float
 ):
     """Edges of the depth proxy → closed → filled → opened → labelled blobs."""
     hi_level = image_percentile(depth_proxy, 99.5)
@@ -298,9 +298,9 @@ def _candidate_masks(
     # Canny's thresholds are on the Sobel gradient of that image. The smear of
     # the flow across the discontinuity sets how steep the step is, so the
     # thresholds are shares of the steepest gradients actually present.
-    gx = cv2.Sobel(img8, cv2.CV_32F, 1, 0, ksize=3)
-    gy = cv2.Sobel(img8, cv2.CV_32F, 0, 1, ksize=3)
-    strongest = image_percentile(cv2.magnitude(gx, gy), 99.7)
+    # Ξ is the depth proxy's Sobel gradient scaled by 1/8; Canny's Sobel on the
+    # 8-bit image sees it multiplied by 8 and by the mapping's gain.
+    strongest = image_percentile(xi, 99.7) * 8.0 * 255.0 / (1.25 * span)
     edges = cv2.Canny(
         img8,
         max(params.canny_low * strongest, 4.0),
@@ -504,7 +504,7 @@ def detect_gap(
     timings["xi"] = (time.perf_counter() - t) * 1e3
 
     t = time.perf_counter()
-    sources = [_candidate_masks(depth_proxy, params, diag)]
+    sources = [_candidate_masks(depth_proxy, xi, params, diag)]
     sources += [_level_candidates(depth_proxy, f, params, diag) for f in params.level_fractions]
     best, best_score, best_contrast = None, 0.0, 0.0
     reasons: dict[str, int] = {}

@@ -134,7 +134,7 @@ class MissionConfig:
     scan_speed_mps: float = 0.3
     scan_step_m: float = 0.03
     scan_frames: int = 4
-    scan_settle_s: float = 0.3
+    scan_settle_s: float = 0.4
     max_scans: int = 3
     min_confidence: float = 0.5
     fit_margin_m: float = 0.0

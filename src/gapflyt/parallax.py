@@ -183,8 +183,7 @@ def inverse_depth_from_flows(
         weights = [None] * len(flows)
     for flow, est, wk in zip(flows, estimates, weights):
         vx, vy, vz = est.direction.astype(np.float32)
-        # Flow magnitude along the field: scale a so that its typical length is
-        # the flow's, keeping frames of different baselines comparable.
+        # a(x) separates: a row vector for x and a column vector for y.
         ax = xs * vz - vx
         ay = ys * vz - vy
         if wk is None:

@@ -4,6 +4,7 @@
 ``expansion``  the FOE expansion model of Algorithm 1: fit and propagate
 ``klt``        Shi–Tomasi corners and forward–backward-checked pyramidal KLT
 ``tracker``    :class:`GapTracker`, the per-frame loop with resets and the safe point
+``matching``   :class:`FeatureMatchTracker`, the feature-matching baselines (FAST, ORB, SIFT, GMS)
 """
 
 from .expansion import (
@@ -17,6 +18,7 @@ from .expansion import (
 from .klt import default_pyramid_levels, default_window_px, detect_corners, track_corners
 from .labelsets import LabelSets, equivalent_diameter_px, label_sets
 from .tracker import GapTracker, TrackState, TrackStep
+from .matching import MATCHING_METHODS, FeatureMatcher, FeatureMatchTracker  # noqa: E402 (needs .tracker)
 
 __all__ = [
     "LabelSets",
@@ -35,4 +37,7 @@ __all__ = [
     "GapTracker",
     "TrackState",
     "TrackStep",
+    "MATCHING_METHODS",
+    "FeatureMatcher",
+    "FeatureMatchTracker",
 ]

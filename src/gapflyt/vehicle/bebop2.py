@@ -59,13 +59,13 @@ BEBOP2_TX2_PARAMS = {
     "k_z": 2.0e-4,
     "k_h": 2.5e-3,
     "k_flap": 0.0,
-    "tau_m": 0.02,  # s: motor response time
+    "tau_m": 0.01,  # s: motor response time
     "rotor_speed_min": 0.0,
     "rotor_speed_max": 1100.0,
     "motor_noise_std": 0.0,
     # Low-level loops of the cmd_vel / cmd_ctatt abstractions.
     "k_w": 1.0,
     "k_v": 10.0,  # 1/s: world velocity P gain of cmd_vel (time constant 0.1 s, rotorpy default)
-    "kp_att": 400.0,  # 1/s^2: attitude stiffness (~20 rad/s)
-    "kd_att": 40.0,  # 1/s: critically damped
+    "kp_att": 1600.0,  # 1/s^2: attitude stiffness (40 rad/s: four times the velocity loop, so it settles in 0.4 s)
+    "kd_att": 80.0,  # 1/s: critically damped
 }

@@ -1,0 +1,265 @@
+"""Feature-matching baselines of GapFlyt's Table III: FAST, ORB, SIFT and GMS.
+
+The paper compares its KLT tracker with trackers that detect and match
+features each frame (GMS, FAST + RANSAC, SIFT + RANSAC). Here every baseline
+is a :class:`GapTracker` whose correspondences come from descriptor matching
+instead of KLT; the robust expansion fit (LMedS, the RANSAC step), the
+propagation of F, B and O, the safe point and the Kalman filter are the
+tracker's own, so the methods differ only in how points are put in
+correspondence.
+
+Each frame, the features of the previous frame that lie in the propagated F
+and B are matched to the features detected in this frame (around the sets'
+bounding box), so a baseline never "loses" corners the way KLT does and
+never re-seeds: it detects anew every frame, which is its cost.
+
+========  ==========================================  ==================
+method    features and descriptors                    matching
+========  ==========================================  ==================
+``fast``  FAST corners, BRIEF (32 bytes)              Hamming, cross-check
+``orb``   ORB (oriented FAST + rotated BRIEF)         Hamming, cross-check
+``sift``  SIFT (128 floats)                           L2, Lowe ratio 0.8
+``gms``   ORB, 4x as many, FAST threshold 0           Hamming + GMS filter
+========  ==========================================  ==================
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .._validation import as_gray_uint8
+from ..errors import InvalidInputError
+from .tracker import GapTracker
+
+__all__ = ["MATCHING_METHODS", "FeatureMatcher", "FeatureMatchTracker"]
+
+#: Names of the matching baselines.
+MATCHING_METHODS = ("fast", "orb", "sift", "gms")
+#: Features per frame at 384x576; scaled with the image area.
+FEATURES_AT_FULL_SIZE = 500
+FULL_SIZE_AREA_PX = 384 * 576
+#: Lowe's ratio for SIFT's nearest/second-nearest test.
+SIFT_RATIO = 0.8
+#: The search region is the sets' bounding box grown by this fraction of the
+#: image diagonal, which covers a frame's motion with room to spare.
+SEARCH_MARGIN_FRACTION = 0.05
+
+
+@dataclass(frozen=True)
+class Features:
+    """Features of one frame.
+
+    Attributes
+    ----------
+    points : ndarray of float32, shape (N, 2)
+        (x, y) pixels in the full frame.
+    descriptors : ndarray, shape (N, D)
+        uint8 (binary descriptors) or float32 (SIFT); None when N = 0.
+    sizes : ndarray of float32, shape (N,)
+        Keypoint diameters, px (GMS needs keypoints, rebuilt from these).
+    """
+
+    points: np.ndarray
+    descriptors: np.ndarray | None
+    sizes: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    def subset(self, index: np.ndarray) -> "Features":
+        d = None if self.descriptors is None else self.descriptors[index]
+        return Features(self.points[index], d, self.sizes[index])
+
+    def keypoints(self) -> list:
+        return [cv2.KeyPoint(float(x), float(y), float(s)) for (x, y), s in zip(self.points, self.sizes)]
+
+
+def _odd(v: float, lo: int, hi: int) -> int:
+    k = max(lo, min(hi, int(round(v))))
+    return k if k % 2 else k + 1
+
+
+class FeatureMatcher:
+    """Detect, describe and match features for one baseline method.
+
+    Parameters
+    ----------
+    method : {"fast", "orb", "sift", "gms"}
+    shape : (int, int)
+        (H, W) of the frames; feature counts and ORB's patch size scale with it.
+    max_features : int, optional
+        Features kept per frame. Default 500 at 384x576, proportional to the
+        image area (at least 50); GMS uses four times as many, since its grid
+        statistics need dense matches.
+
+    Raises
+    ------
+    InvalidInputError
+        For an unknown method or a non-positive `max_features`.
+    """
+
+    def __init__(self, method: str, shape: tuple[int, int], max_features: int | None = None):
+        if method not in MATCHING_METHODS:
+            raise InvalidInputError(
+                f"unknown matching method {method!r}; valid: {', '.join(MATCHING_METHODS)}"
+            )
+        h, w = int(shape[0]), int(shape[1])
+        if max_features is None:
+            max_features = max(50, round(FEATURES_AT_FULL_SIZE * h * w / FULL_SIZE_AREA_PX))
+        if int(max_features) < 1:
+            raise InvalidInputError(f"max_features must be >= 1, got {max_features}")
+        self.method = method
+        self.shape = (h, w)
+        self.max_features = int(max_features) * (4 if method == "gms" else 1)
+        diag = math.hypot(h, w)
+        # ORB's patch (31 px at 384x576) must shrink with the image, or small
+        # frames have no room for a single keypoint.
+        patch = _odd(31.0 * diag / math.hypot(384, 576), 7, 31)
+        if method == "fast":
+            self._detector = cv2.FastFeatureDetector_create(threshold=20, nonmaxSuppression=True)
+            self._extractor = cv2.xfeatures2d.BriefDescriptorExtractor_create(32)
+        elif method in ("orb", "gms"):
+            self._detector = cv2.ORB_create(
+                nfeatures=self.max_features, patchSize=patch, edgeThreshold=patch,
+                fastThreshold=0 if method == "gms" else 20,
+            )
+            self._extractor = self._detector
+        else:
+            self._detector = cv2.SIFT_create(nfeatures=self.max_features)
+            self._extractor = self._detector
+        norm = cv2.NORM_L2 if method == "sift" else cv2.NORM_HAMMING
+        self._matcher = cv2.BFMatcher(norm, crossCheck=method in ("fast", "orb"))
+
+    def detect(self, gray: np.ndarray, region: tuple[int, int, int, int] | None = None) -> Features:
+        """Features of `gray` (uint8 (H, W)) inside `region` = (x0, y0, x1, y1), half-open px."""
+        h, w = gray.shape
+        x0, y0, x1, y1 = (0, 0, w, h) if region is None else region
+        crop = gray[y0:y1, x0:x1]
+        empty = Features(np.zeros((0, 2), np.float32), None, np.zeros(0, np.float32))
+        if min(crop.shape) < 8:
+            return empty
+        kps = self._detector.detect(crop, None)
+        if self.method == "fast" and len(kps) > self.max_features:
+            # FAST has no feature budget of its own: keep the strongest.
+            response = np.array([k.response for k in kps])
+            best = np.argpartition(-response, self.max_features - 1)[: self.max_features]
+            kps = [kps[i] for i in best]
+        if not kps:
+            return empty
+        kps, desc = self._extractor.compute(crop, kps)
+        if desc is None or not kps:
+            return empty
+        pts = cv2.KeyPoint_convert(kps).astype(np.float32).reshape(-1, 2)
+        pts += np.array([x0, y0], np.float32)
+        sizes = np.array([k.size for k in kps], np.float32)
+        return Features(pts, desc, sizes)
+
+    def match(self, previous: Features, current: Features) -> tuple[np.ndarray, np.ndarray]:
+        """Indices ``(i_prev, i_cur)`` of the accepted matches, each int (M,)."""
+        none = (np.zeros(0, int), np.zeros(0, int))
+        if len(previous) == 0 or len(current) == 0:
+            return none
+        if self.method == "sift":
+            if len(current) < 2:
+                return none
+            pairs = self._matcher.knnMatch(previous.descriptors, current.descriptors, k=2)
+            good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < SIFT_RATIO * p[1].distance]
+        else:
+            good = self._matcher.match(previous.descriptors, current.descriptors)
+            if self.method == "gms" and good:
+                size = (self.shape[1], self.shape[0])
+                good = cv2.xfeatures2d.matchGMS(
+                    size, size, previous.keypoints(), current.keypoints(), good,
+                    withRotation=False, withScale=False, thresholdFactor=6.0,
+                )
+        if not good:
+            return none
+        return (np.array([m.queryIdx for m in good], int), np.array([m.trainIdx for m in good], int))
+
+
+class FeatureMatchTracker(GapTracker):
+    """:class:`GapTracker` with correspondences from feature matching (a Table III baseline).
+
+    Parameters
+    ----------
+    reference_image, opening
+        As for :class:`GapTracker`.
+    method : {"fast", "orb", "sift", "gms"}
+        The baseline; see the module docstring.
+    max_features : int, optional
+        Features per frame; see :class:`FeatureMatcher`.
+    **tracker_options
+        Passed to :class:`GapTracker` (``fps``, label-set radii, filter, ...).
+        The KLT options have no effect, and no set is ever re-seeded.
+
+    Notes
+    -----
+    ``TrackStep.n_foreground_tracked`` (``_background_``) counts the matches
+    of the set that agree with its expansion fit; ``corners_foreground``
+    (``_background``) are this frame's features inside the propagated set,
+    which the next frame is matched from.
+    """
+
+    def __init__(self, reference_image, opening, method: str = "orb",
+                 max_features: int | None = None, **tracker_options):
+        shape = as_gray_uint8(reference_image, "reference_image").shape
+        self.matcher = FeatureMatcher(method, shape, max_features)
+        self.method = method
+        super().__init__(reference_image, opening, **tracker_options)
+
+    # -- where the sets are ---------------------------------------------------
+    def _search_region(self) -> tuple[int, int, int, int]:
+        """Bounding box of the propagated F and B plus a motion margin, (x0, y0, x1, y1)."""
+        h, w = self.shape
+        margin = SEARCH_MARGIN_FRACTION * math.hypot(h, w)
+        x0, y0, x1, y1 = w, h, 0, 0
+        for s, (bx0, by0, bx1, by1) in ((self._fg, self._fg_bbox), (self._bg, self._bg_bbox)):
+            x0 = min(x0, s.scale * bx0 + s.tx)
+            y0 = min(y0, s.scale * by0 + s.ty)
+            x1 = max(x1, s.scale * bx1 + s.tx)
+            y1 = max(y1, s.scale * by1 + s.ty)
+        return (
+            int(max(0, math.floor(x0 - margin))), int(max(0, math.floor(y0 - margin))),
+            int(min(w, math.ceil(x1 + margin))), int(min(h, math.ceil(y1 + margin))),
+        )
+
+    def _assign_corners(self) -> None:
+        """Show (and count) this frame's features inside each propagated set as its corners."""
+        for s in (self._fg, self._bg):
+            s.corners = self._features.points[s.contains(self._features.points)]
+
+    # -- the three correspondence hooks of GapTracker ---------------------------
+    def _start(self, gray: np.ndarray) -> None:
+        def bbox(mask: np.ndarray) -> tuple[int, int, int, int]:
+            ys, xs = np.nonzero(mask)
+            if len(xs) == 0:  # an empty set contributes nothing to the region
+                return (self.shape[1], self.shape[0], 0, 0)
+            return (int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1)
+
+        self._fg_bbox = bbox(self._fg.reference_mask)
+        self._bg_bbox = bbox(self._bg.reference_mask)
+        self._features = self.matcher.detect(gray, self._search_region())
+        self._assign_corners()
+        for s in (self._fg, self._bg):
+            s.n_seeded = len(s.corners)
+
+    def _correspond(self, gray: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        prev = self._features
+        in_f = self._fg.contains(prev.points)
+        in_b = self._bg.contains(prev.points) & ~in_f
+        selected = np.flatnonzero(in_f | in_b)
+        current = self.matcher.detect(gray, self._search_region())
+        i_prev, i_cur = self.matcher.match(prev.subset(selected), current)
+        self._features = current
+        src = selected[i_prev]
+        p0, p1 = prev.points[src], current.points[i_cur]
+        is_f = in_f[src]
+        return {"foreground": (p0[is_f], p1[is_f]), "background": (p0[~is_f], p1[~is_f])}
+
+    def _reseed(self, gray: np.ndarray) -> dict[str, bool]:
+        self._assign_corners()
+        return {"foreground": False, "background": False}
