@@ -129,6 +129,13 @@ def test_bench_detect_json(tmp_path):
         assert key in data
     assert data["trials"] == 2 and data["seeds"] == [0, 1]
     assert 0.0 <= data["dr"] <= 1.0
+    table = _invoke("bench", "table", out)
+    assert table.exit_code == 0 and "| TS2P (dis-medium + auto) | 96×144 | 2 |" in table.output
+    assert "FlowNet2 (paper)" in table.output
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    broken = _invoke("bench", "table", bad)
+    assert broken.exit_code == EXIT_BAD_INPUT and "not valid JSON" in broken.output
 
 
 def test_bench_rejects_bad_options():

@@ -234,6 +234,26 @@ def bench_detect(
         _write_json(json_path, result)
 
 
+@bench_app.command("table")
+def bench_table(
+    results: Annotated[list[Path], typer.Argument(help="Benchmark JSON files written with --json.", show_default=False)],
+    no_paper: Annotated[bool, typer.Option("--no-paper", help="Leave out the paper's Table II rows.")] = False,
+) -> None:
+    """Print detection (or flow) benchmark results as a Markdown table."""
+    from .bench.tables import detection_table_markdown, flow_table_markdown, load_results
+
+    try:
+        loaded = load_results(results)
+        flow_results = [r for r in loaded if "rows" in r]
+        detect_results = [r for r in loaded if "rows" not in r]
+        if detect_results:
+            print(detection_table_markdown(detect_results, with_paper=not no_paper))
+        for r in flow_results:
+            print(flow_table_markdown(r))
+    except InvalidInputError as exc:
+        _fail(str(exc))
+
+
 @bench_app.command("flow")
 def bench_flow(
     data_dir: Annotated[Path, typer.Option(help="Folder with FlyingChairs pairN_img0/1.ppm and pairN_flow.flo.")] = Path("../shared/data/flyingchairs-samples"),

@@ -146,7 +146,7 @@ class MissionConfig:
     max_redetections: int = 2
     hold_s: float = 0.5
     time_limit_s: float = 30.0
-    max_tilt_deg: float = 25.0
+    max_tilt_deg: float = 12.0
     physics_rate_hz: float = 120.0
     flow: str = DEFAULT_FLOW_METHOD
     refine: bool | str = True

@@ -8,10 +8,15 @@ propagation of F, B and O, the safe point and the Kalman filter are the
 tracker's own, so the methods differ only in how points are put in
 correspondence.
 
-Each frame, the features of the previous frame that lie in the propagated F
-and B are matched to the features detected in this frame (around the sets'
-bounding box), so a baseline never "loses" corners the way KLT does and
-never re-seeds: it detects anew every frame, which is its cost.
+Each frame, features are detected in F and in B separately (each set gets
+half the feature budget; detected over the whole box, the strong texture of
+one set would starve the other), and the features of the previous frame
+that lie in the propagated F and B are matched to them. A baseline never
+"loses" corners the way KLT does and never re-seeds: it detects anew every
+frame, which is its cost. FAST and ORB report integer (or pyramid-level
+integer) positions, which cannot measure the sub-pixel expansion of one
+frame, so their keypoints are refined with ``cv2.cornerSubPix`` after
+description (SIFT's are sub-pixel already).
 
 ========  ==========================================  ==================
 method    features and descriptors                    matching
@@ -44,9 +49,8 @@ FEATURES_AT_FULL_SIZE = 500
 FULL_SIZE_AREA_PX = 384 * 576
 #: Lowe's ratio for SIFT's nearest/second-nearest test.
 SIFT_RATIO = 0.8
-#: The search region is the sets' bounding box grown by this fraction of the
-#: image diagonal, which covers a frame's motion with room to spare.
-SEARCH_MARGIN_FRACTION = 0.05
+#: Sub-pixel refinement of FAST/ORB keypoints (5x5 window).
+SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 10, 0.01)
 
 
 @dataclass(frozen=True)
@@ -73,6 +77,16 @@ class Features:
     def subset(self, index: np.ndarray) -> "Features":
         d = None if self.descriptors is None else self.descriptors[index]
         return Features(self.points[index], d, self.sizes[index])
+
+    @staticmethod
+    def concatenate(parts: list["Features"]) -> "Features":
+        parts = [f for f in parts if len(f)] or parts[:1]
+        descriptors = [f.descriptors for f in parts if f.descriptors is not None]
+        return Features(
+            np.concatenate([f.points for f in parts]),
+            np.concatenate(descriptors) if descriptors else None,
+            np.concatenate([f.sizes for f in parts]),
+        )
 
     def keypoints(self) -> list:
         return [cv2.KeyPoint(float(x), float(y), float(s)) for (x, y), s in zip(self.points, self.sizes)]
@@ -131,30 +145,51 @@ class FeatureMatcher:
         else:
             self._detector = cv2.SIFT_create(nfeatures=self.max_features)
             self._extractor = self._detector
+        self._border_px = {"fast": 29, "sift": 8}.get(method, patch + 1)
         norm = cv2.NORM_L2 if method == "sift" else cv2.NORM_HAMMING
         self._matcher = cv2.BFMatcher(norm, crossCheck=method in ("fast", "orb"))
 
-    def detect(self, gray: np.ndarray, region: tuple[int, int, int, int] | None = None) -> Features:
-        """Features of `gray` (uint8 (H, W)) inside `region` = (x0, y0, x1, y1), half-open px."""
+    def detect(self, gray: np.ndarray, mask: np.ndarray | None = None,
+               budget: float = 1.0) -> Features:
+        """Features of `gray` (uint8 (H, W)) where `mask` (bool (H, W)) is True.
+
+        `budget` is the share of `max_features` to keep, in (0, 1].
+        """
         h, w = gray.shape
-        x0, y0, x1, y1 = (0, 0, w, h) if region is None else region
-        crop = gray[y0:y1, x0:x1]
         empty = Features(np.zeros((0, 2), np.float32), None, np.zeros(0, np.float32))
+        if mask is None:
+            x0, y0, x1, y1, sub_mask = 0, 0, w, h, None
+        else:
+            rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+            if len(rows) == 0:
+                return empty
+            # Descriptors need a border of image around each keypoint (ORB
+            # its patch, BRIEF 28 px): pad the box by it, the mask stays exact.
+            pad = self._border_px
+            y0, y1 = max(0, rows[0] - pad), min(h, rows[-1] + 1 + pad)
+            x0, x1 = max(0, cols[0] - pad), min(w, cols[-1] + 1 + pad)
+            sub_mask = np.ascontiguousarray(mask[y0:y1, x0:x1]).view(np.uint8)
+        crop = np.ascontiguousarray(gray[y0:y1, x0:x1])
         if min(crop.shape) < 8:
             return empty
-        kps = self._detector.detect(crop, None)
-        if self.method == "fast" and len(kps) > self.max_features:
+        n_keep = max(1, round(budget * self.max_features))
+        if self.method in ("orb", "gms", "sift"):
+            self._detector.setMaxFeatures(n_keep) if self.method != "sift" else self._detector.setNFeatures(n_keep)
+        kps = self._detector.detect(crop, sub_mask)
+        if self.method == "fast" and len(kps) > n_keep:
             # FAST has no feature budget of its own: keep the strongest.
             response = np.array([k.response for k in kps])
-            best = np.argpartition(-response, self.max_features - 1)[: self.max_features]
+            best = np.argpartition(-response, n_keep - 1)[:n_keep]
             kps = [kps[i] for i in best]
         if not kps:
             return empty
         kps, desc = self._extractor.compute(crop, kps)
         if desc is None or not kps:
             return empty
-        pts = cv2.KeyPoint_convert(kps).astype(np.float32).reshape(-1, 2)
-        pts += np.array([x0, y0], np.float32)
+        pts = cv2.KeyPoint_convert(kps).astype(np.float32).reshape(-1, 1, 2)
+        if self.method != "sift":
+            cv2.cornerSubPix(crop, pts, (2, 2), (-1, -1), SUBPIX_CRITERIA)
+        pts = pts.reshape(-1, 2) + np.array([x0, y0], np.float32)
         sizes = np.array([k.size for k in kps], np.float32)
         return Features(pts, desc, sizes)
 
@@ -211,20 +246,10 @@ class FeatureMatchTracker(GapTracker):
         self.method = method
         super().__init__(reference_image, opening, **tracker_options)
 
-    # -- where the sets are ---------------------------------------------------
-    def _search_region(self) -> tuple[int, int, int, int]:
-        """Bounding box of the propagated F and B plus a motion margin, (x0, y0, x1, y1)."""
-        h, w = self.shape
-        margin = SEARCH_MARGIN_FRACTION * math.hypot(h, w)
-        x0, y0, x1, y1 = w, h, 0, 0
-        for s, (bx0, by0, bx1, by1) in ((self._fg, self._fg_bbox), (self._bg, self._bg_bbox)):
-            x0 = min(x0, s.scale * bx0 + s.tx)
-            y0 = min(y0, s.scale * by0 + s.ty)
-            x1 = max(x1, s.scale * bx1 + s.tx)
-            y1 = max(y1, s.scale * by1 + s.ty)
-        return (
-            int(max(0, math.floor(x0 - margin))), int(max(0, math.floor(y0 - margin))),
-            int(min(w, math.ceil(x1 + margin))), int(min(h, math.ceil(y1 + margin))),
+    def _detect_in_sets(self, gray: np.ndarray) -> Features:
+        """This frame's features in F and in B as propagated so far, half the budget each."""
+        return Features.concatenate(
+            [self.matcher.detect(gray, s.current_mask(), 0.5) for s in (self._fg, self._bg)]
         )
 
     def _assign_corners(self) -> None:
@@ -234,15 +259,7 @@ class FeatureMatchTracker(GapTracker):
 
     # -- the three correspondence hooks of GapTracker ---------------------------
     def _start(self, gray: np.ndarray) -> None:
-        def bbox(mask: np.ndarray) -> tuple[int, int, int, int]:
-            ys, xs = np.nonzero(mask)
-            if len(xs) == 0:  # an empty set contributes nothing to the region
-                return (self.shape[1], self.shape[0], 0, 0)
-            return (int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1)
-
-        self._fg_bbox = bbox(self._fg.reference_mask)
-        self._bg_bbox = bbox(self._bg.reference_mask)
-        self._features = self.matcher.detect(gray, self._search_region())
+        self._features = self._detect_in_sets(gray)
         self._assign_corners()
         for s in (self._fg, self._bg):
             s.n_seeded = len(s.corners)
@@ -252,7 +269,7 @@ class FeatureMatchTracker(GapTracker):
         in_f = self._fg.contains(prev.points)
         in_b = self._bg.contains(prev.points) & ~in_f
         selected = np.flatnonzero(in_f | in_b)
-        current = self.matcher.detect(gray, self._search_region())
+        current = self._detect_in_sets(gray)
         i_prev, i_cur = self.matcher.match(prev.subset(selected), current)
         self._features = current
         src = selected[i_prev]

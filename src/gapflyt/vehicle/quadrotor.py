@@ -11,9 +11,11 @@ leaves or enters :class:`Quadrotor` is in W. The body frame B is rotorpy's:
 x forward, y left, z up, origin at the centre of mass.
 
 The Bebop 2 is flown through ROS with velocity commands; its autopilot
-limits the tilt. :class:`Quadrotor` emulates that by slewing the velocity
-set-point that reaches rotorpy's velocity loop at no more than
-``g tan(max_tilt)`` per second.
+limits the tilt and smooths the commands. :class:`Quadrotor` emulates that
+by shaping the velocity set-point that reaches rotorpy's velocity loop: it
+approaches the command with a time constant ``setpoint_time_constant_s``, with
+its acceleration limited to ``g tan(max_tilt)`` and its jerk to ``max_jerk``
+(so the attitude, and with it the camera, turns smoothly).
 """
 
 from __future__ import annotations
@@ -78,6 +80,11 @@ class VehicleState:
                     and np.all(np.isfinite(self.rotation)))
 
 
+def _clip_norm(v: np.ndarray, limit: float) -> np.ndarray:
+    norm = float(np.linalg.norm(v))
+    return v if norm <= limit else v * (limit / norm)
+
+
 class Quadrotor:
     """A multirotor flown by velocity (or thrust and attitude) commands in the world frame.
 
@@ -96,6 +103,10 @@ class Quadrotor:
         ``g tan(max_tilt_deg)`` m/s² (cmd_vel only).
     physics_rate_hz : float
         Integration steps per second.
+    max_jerk_mps3 : float
+        Limit on the change of the set-point's acceleration, m/s³ (cmd_vel only).
+    setpoint_time_constant_s : float
+        Time constant with which the set-point follows the command, seconds.
     wind_mps : array_like, shape (3,)
         Constant wind in the world frame, m/s (it drags the vehicle off its
         course, so the controller has drift to correct).
@@ -108,8 +119,9 @@ class Quadrotor:
     """
 
     def __init__(self, params: dict | None = None, body: ClearanceEllipsoid = BEBOP2_TX2_BODY,
-                 control_abstraction: str = "cmd_vel", max_tilt_deg: float = 25.0,
-                 physics_rate_hz: float = 120.0, wind_mps=(0.0, 0.0, 0.0)):
+                 control_abstraction: str = "cmd_vel", max_tilt_deg: float = 12.0,
+                 physics_rate_hz: float = 120.0, wind_mps=(0.0, 0.0, 0.0), *, max_jerk_mps3: float = 10.0,
+                 setpoint_time_constant_s: float = 0.1):
         from rotorpy.vehicles.multirotor import Multirotor
 
         if control_abstraction not in CONTROL_ABSTRACTIONS:
@@ -120,6 +132,10 @@ class Quadrotor:
             raise InvalidInputError(f"max_tilt_deg must lie in (0, 80) degrees, got {max_tilt_deg!r}")
         if not (math.isfinite(physics_rate_hz) and physics_rate_hz >= 50.0):
             raise InvalidInputError(f"physics_rate_hz must be >= 50 Hz, got {physics_rate_hz!r}")
+        if not (math.isfinite(max_jerk_mps3) and max_jerk_mps3 > 0):
+            raise InvalidInputError(f"max_jerk_mps3 must be positive, got {max_jerk_mps3!r}")
+        if not (math.isfinite(setpoint_time_constant_s) and setpoint_time_constant_s > 0):
+            raise InvalidInputError(f"setpoint_time_constant_s must be positive, got {setpoint_time_constant_s!r}")
         wind = np.asarray(wind_mps, dtype=float)
         if wind.shape != (3,) or not np.all(np.isfinite(wind)):
             raise InvalidInputError(f"wind_mps must be three finite numbers, got {wind_mps!r}")
@@ -127,6 +143,8 @@ class Quadrotor:
         self.body = body
         self.control_abstraction = control_abstraction
         self.max_acceleration_mps2 = GRAVITY_MPS2 * math.tan(math.radians(max_tilt_deg))
+        self.max_jerk_mps3 = float(max_jerk_mps3)
+        self.setpoint_time_constant_s = float(setpoint_time_constant_s)
         self.dt = 1.0 / float(physics_rate_hz)
         self.mass_kg = float(self.params["mass"])
         self.hover_rotor_speed = math.sqrt(self.mass_kg * GRAVITY_MPS2 / (self.params["num_rotors"] * self.params["k_eta"]))
@@ -135,6 +153,7 @@ class Quadrotor:
                                  integrator_kwargs={"method": "RK23", "rtol": 1e-2, "atol": 1e-4})
         self._sim_state: dict | None = None
         self._setpoint = np.zeros(3)
+        self._setpoint_acceleration = np.zeros(3)
         self.time_s = 0.0
 
     # ------------------------------------------------------------------ state
@@ -153,6 +172,7 @@ class Quadrotor:
             "rotor_speeds": np.full(self.params["num_rotors"], self.hover_rotor_speed),
         }
         self._setpoint = vel.copy()
+        self._setpoint_acceleration = np.zeros(3)
         self.time_s = 0.0
         return self.state
 
@@ -191,6 +211,11 @@ class Quadrotor:
         self.time_s += self.dt
         return self.state
 
+    def _shape_setpoint(self, target: np.ndarray) -> None:
+        wanted = _clip_norm((target - self._setpoint) / self.setpoint_time_constant_s, self.max_acceleration_mps2)
+        self._setpoint_acceleration += _clip_norm(wanted - self._setpoint_acceleration, self.max_jerk_mps3 * self.dt)
+        self._setpoint = self._setpoint + self._setpoint_acceleration * self.dt
+
     def _to_sim(self, command: dict) -> dict:
         if self.control_abstraction == "cmd_vel":
             try:
@@ -199,10 +224,7 @@ class Quadrotor:
                 raise InvalidInputError("a cmd_vel command needs the key 'cmd_v' (world velocity, m/s)") from exc
             if target.shape != (3,) or not np.all(np.isfinite(target)):
                 raise InvalidInputError(f"cmd_v must be three finite numbers, got {command['cmd_v']!r}")
-            change = target - self._setpoint
-            limit = self.max_acceleration_mps2 * self.dt
-            norm = float(np.linalg.norm(change))
-            self._setpoint = target if norm <= limit else self._setpoint + change * (limit / norm)
+            self._shape_setpoint(target)
             return {"cmd_v": R_WORLD_FROM_SIM.T @ self._setpoint}
         try:
             thrust = float(command["cmd_thrust"])
