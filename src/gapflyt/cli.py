@@ -33,8 +33,8 @@ app = typer.Typer(
 bench_app = typer.Typer(help="Benchmarks that reproduce the paper's tables.", no_args_is_help=True)
 app.add_typer(bench_app, name="bench")
 
-console = Console()
-err_console = Console(stderr=True)
+console = Console(soft_wrap=True)
+err_console = Console(stderr=True, soft_wrap=True)
 
 
 def _fail(message: str, code: int = EXIT_BAD_INPUT) -> None:

@@ -9,11 +9,13 @@ reference frame with the paper's DR, AFN and AFP.
 from __future__ import annotations
 
 import functools
+import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
 from ..detect import DetectionParams, detect_gap
+from ..errors import InvalidInputError
 from ..flow import DEFAULT_FLOW_METHOD
 from ..metrics import TrialScore, aggregate, score_detection
 from .executor import run_trials, seed_list
@@ -99,11 +101,22 @@ def detection_trial(seed: int, config: DetectionBenchConfig) -> dict:
     scene, frames, ref_index = render_trial_scan(seed, config)
     reference = frames[ref_index]
     others = [f.image for i, f in enumerate(frames) if i != ref_index]
-    det = detect_gap(reference.image, others, flow=config.flow, refine=config.refine, params=config.params)
+    t0 = time.perf_counter()
+    try:
+        det = detect_gap(reference.image, others, flow=config.flow, refine=config.refine, params=config.params)
+    except InvalidInputError as exc:
+        # The scene is valid by construction, so a refusal here is the
+        # method's failure (e.g. a flow that sees no motion): a missed trial.
+        ms = (time.perf_counter() - t0) * 1e3
+        return {
+            "seed": seed, "shape": scene.shape, "found": False, "reason": f"refused: {exc}",
+            "coverage": 0.0, "false_negative": 1.0, "false_positive": 0.0, "iou": 0.0,
+            "ms": ms, "timings_ms": {"total": ms},
+        }
     score = score_detection(reference.gap_mask, det.opening)
     return {
         "seed": seed,
-        "shape": scene.to_dict().get("shape", "polygon"),
+        "shape": scene.shape,
         "found": det.found,
         "reason": det.reason,
         "coverage": score.coverage,

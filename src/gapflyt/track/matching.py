@@ -47,6 +47,11 @@ MATCHING_METHODS = ("fast", "orb", "sift", "gms")
 #: Features per frame at 384x576; scaled with the image area.
 FEATURES_AT_FULL_SIZE = 500
 FULL_SIZE_AREA_PX = 384 * 576
+#: Detector thresholds below OpenCV's defaults (FAST 20, SIFT 0.04): on
+#: low-contrast walls (the "moon" texture) the defaults leave a handful of
+#: features in F, where Shi–Tomasi's relative threshold still finds 80.
+FAST_THRESHOLD = 8
+SIFT_CONTRAST_THRESHOLD = 0.02
 #: Lowe's ratio for SIFT's nearest/second-nearest test.
 SIFT_RATIO = 0.8
 #: Sub-pixel refinement of FAST/ORB keypoints (5x5 window).
@@ -134,16 +139,20 @@ class FeatureMatcher:
         # frames have no room for a single keypoint.
         patch = _odd(31.0 * diag / math.hypot(384, 576), 7, 31)
         if method == "fast":
-            self._detector = cv2.FastFeatureDetector_create(threshold=20, nonmaxSuppression=True)
+            self._detector = cv2.FastFeatureDetector_create(
+                threshold=FAST_THRESHOLD, nonmaxSuppression=True
+            )
             self._extractor = cv2.xfeatures2d.BriefDescriptorExtractor_create(32)
         elif method in ("orb", "gms"):
             self._detector = cv2.ORB_create(
                 nfeatures=self.max_features, patchSize=patch, edgeThreshold=patch,
-                fastThreshold=0 if method == "gms" else 20,
+                fastThreshold=0 if method == "gms" else FAST_THRESHOLD,
             )
             self._extractor = self._detector
         else:
-            self._detector = cv2.SIFT_create(nfeatures=self.max_features)
+            self._detector = cv2.SIFT_create(
+                nfeatures=self.max_features, contrastThreshold=SIFT_CONTRAST_THRESHOLD
+            )
             self._extractor = self._detector
         self._border_px = {"fast": 29, "sift": 8}.get(method, patch + 1)
         norm = cv2.NORM_L2 if method == "sift" else cv2.NORM_HAMMING
