@@ -86,10 +86,14 @@ class DetectionParams:
     min_texture : float
         Smallest accepted standard deviation of the reference frame's
         Laplacian (gray levels); below it the frame is called textureless.
-    min_working_side_px : int
-        Frames whose shorter side is smaller are upsampled to it before the
-        flow: the flow's patch size is fixed in pixels, and at 32×48 a patch
-        would cover the whole gap. Results come back at the input size.
+    analysis_short_side_px : int
+        Ξ and the candidate search run at this shorter image side. Smaller
+        frames are upsampled to it before the flow (its patch size is fixed
+        in pixels, and at 32×48 a patch would cover the whole gap); larger
+        ones keep their flow at full size for the boundary refinement, while
+        Ξ is computed on the flow reduced to this size (the flow holds no
+        finer depth detail, and the candidate search is 4× cheaper at half
+        size). Results come back at the input size.
     """
 
     smoothing_fraction: float = 0.002
@@ -104,7 +108,7 @@ class DetectionParams:
     border_margin_px: int = 1
     min_motion_px: float = 0.15
     min_texture: float = 2.0
-    min_working_side_px: int = 192
+    analysis_short_side_px: int = 192
     parallax_model: str = "translation"
     level_fractions: tuple[float, ...] = (0.25, 0.5)
     photometric_weighting: bool = True
@@ -383,6 +387,22 @@ def _score_candidate(
     return float(score), float(contrast), ""
 
 
+def _resized(img: np.ndarray, size: tuple[int, int], interpolation: int) -> np.ndarray:
+    """`img` at `size` (width, height); the same array when it already is."""
+    if img.shape[1] == size[0] and img.shape[0] == size[1]:
+        return img
+    return cv2.resize(np.ascontiguousarray(img), size, interpolation=interpolation)
+
+
+def _resized_mask(mask: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """A bool mask at `size` (width, height), by area/linear resampling and a 0.5 threshold."""
+    if mask.shape[1] == size[0] and mask.shape[0] == size[1]:
+        return mask
+    shrinking = size[0] < mask.shape[1]
+    resampled = cv2.resize(mask.astype(np.float32), size, interpolation=cv2.INTER_AREA if shrinking else cv2.INTER_LINEAR)
+    return resampled >= 0.5
+
+
 def contour_of(mask: np.ndarray) -> np.ndarray:
     """Outer contour of the largest blob of `mask`, float (K, 2) (x, y) pixels."""
     contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
@@ -455,50 +475,59 @@ def detect_gap(
     # GrabCut uses colour when there is any; the other stages work on gray.
     ref_image = ref_arr[..., :3] if ref_arr.ndim == 3 and ref_arr.dtype == np.uint8 else ref_gray
     h, w = ref_gray.shape
-    # Below `min_working_side_px` the flow's patches would span the whole
-    # gap: work on an upsampled copy and bring the results back.
-    scale = max(1.0, params.min_working_side_px / min(h, w))
-    if scale > 1.0:
-        size = (int(round(w * scale)), int(round(h * scale)))
-        ref_gray = cv2.resize(ref_gray, size, interpolation=cv2.INTER_LINEAR)
-        grays = [cv2.resize(g, size, interpolation=cv2.INTER_LINEAR) for g in grays]
-        ref_image = cv2.resize(np.ascontiguousarray(ref_image), size, interpolation=cv2.INTER_LINEAR)
-    wh, ww = ref_gray.shape
-    diag = float(np.hypot(wh, ww))
+    # Flow runs at the input size, or upsampled to `analysis_short_side_px`
+    # for small inputs (the flow's patch size is fixed in pixels and would
+    # span the whole gap). Ξ and the candidate search run at exactly that
+    # short side: the flow holds no finer depth detail (DIS's finest level is
+    # half the input), and every pixel size there is a share of the diagonal.
+    upsample = max(1.0, params.analysis_short_side_px / min(h, w))
+    if upsample > 1.0:
+        size = (int(round(w * upsample)), int(round(h * upsample)))
+        ref_gray = _resized(ref_gray, size, cv2.INTER_LINEAR)
+        grays = [_resized(g, size, cv2.INTER_LINEAR) for g in grays]
+        ref_image = _resized(ref_image, size, cv2.INTER_LINEAR)
+    fh, fw = ref_gray.shape
     timings["validate"] = (time.perf_counter() - t0) * 1e3
 
     t = time.perf_counter()
     flows = scan_flows(ref_gray, grays, flow=flow, max_workers=max_workers)
     mean_mag, medians = stacked_flow_magnitude(flows)
     timings["flow"] = (time.perf_counter() - t) * 1e3
-    moving = [m for m in medians if m >= params.min_motion_px * scale]
+    moving = [m for m in medians if m >= params.min_motion_px * upsample]
     if not moving:
         raise NoMotionError(
             f"no motion between the reference and the scan frames (median flow "
-            f"{max(medians) / scale:.3f} px < {params.min_motion_px} px): the camera must translate "
+            f"{max(medians) / upsample:.3f} px < {params.min_motion_px} px): the camera must translate "
             "during the scan"
         )
 
     t = time.perf_counter()
+    shrink = min(1.0, params.analysis_short_side_px / min(fh, fw))
+    if shrink < 1.0:
+        size = (int(round(fw * shrink)), int(round(fh * shrink)))
+        a_ref = _resized(ref_gray, size, cv2.INTER_AREA)
+        a_grays = [_resized(g, size, cv2.INTER_AREA) for g in grays]
+        a_flows = [_resized(f, size, cv2.INTER_AREA) * np.float32(shrink) for f in flows]
+    else:
+        a_ref, a_grays, a_flows = ref_gray, grays, flows
+    ah, aw = a_ref.shape
+    diag = float(np.hypot(ah, aw))
     sigma = max(0.0, params.smoothing_fraction * diag)
     weights = None
     frames_used = list(range(len(grays)))
     if params.photometric_weighting or params.min_relative_frame_quality > 0:
-        weights = [photometric_weights(ref_gray, g, f) for g, f in zip(grays, flows)]
+        weights = [photometric_weights(a_ref, g, f) for g, f in zip(a_grays, a_flows)]
         quality = [float(wk.mean()) for wk in weights]
         # A frame whose flow fails over much of the image (too large a
         # displacement, motion blur) would only add noise to the stack.
         best_quality = max(quality)
         frames_used = [k for k, q in enumerate(quality) if q >= params.min_relative_frame_quality * best_quality]
-        flows = [flows[k] for k in frames_used]
-        grays = [grays[k] for k in frames_used]
+        a_flows = [a_flows[k] for k in frames_used]
         weights = [weights[k] for k in frames_used] if params.photometric_weighting else None
     if params.parallax_model == "translation":
-        parallax, _, _ = inverse_depth_from_flows(flows, weights)
-    elif weights is not None:
-        parallax = stacked_flow_magnitude(flows, weights)[0]
+        parallax, _, _ = inverse_depth_from_flows(a_flows, weights)
     else:
-        parallax = mean_mag
+        parallax = stacked_flow_magnitude(a_flows, weights)[0]
     depth_proxy = depth_proxy_from_flow(parallax, smoothing_px=sigma)
     xi = xi_from_depth_proxy(depth_proxy)
     timings["xi"] = (time.perf_counter() - t) * 1e3
@@ -525,18 +554,15 @@ def detect_gap(
         "n_frames": len(frames),
         "frames_used": [k + 1 for k in frames_used],
         "image_size": [h, w],
-        "working_size": [wh, ww],
+        "flow_size": [fh, fw],
+        "analysis_size": [ah, aw],
         **asdict(params),
     }
-
-    def to_input_size(img: np.ndarray) -> np.ndarray:
-        if scale == 1.0:
-            return img
-        return cv2.resize(img.astype(np.float32), (w, h), interpolation=cv2.INTER_AREA)
-
-    xi_out = to_input_size(xi) * scale  # a gradient per working pixel → per input pixel
-    proxy_out = to_input_size(depth_proxy)
-    mag_out = to_input_size(mean_mag) / scale
+    # Ξ is a gradient per analysis pixel: rescale it to per input pixel.
+    analysis_per_input = aw / w
+    xi_out = _resized(xi, (w, h), cv2.INTER_LINEAR) * np.float32(analysis_per_input)
+    proxy_out = _resized(depth_proxy, (w, h), cv2.INTER_LINEAR)
+    mag_out = _resized(mean_mag, (w, h), cv2.INTER_AREA) / np.float32(upsample)
     if best is None:
         if reasons:
             detail = ", ".join(f"{n} {k}" for k, n in sorted(reasons.items(), key=lambda kv: -kv[1]))
@@ -553,17 +579,21 @@ def detect_gap(
 
     labels, lab, grow = best
     opening = fill_holes(cv2.dilate((labels == lab).astype(np.uint8), disk(grow)) > 0)
+    # Back to the flow's resolution, where refinement has the full images.
+    opening = _resized_mask(opening, (fw, fh))
     unrefined = opening
 
     if refine:
         t = time.perf_counter()
         method = refine if isinstance(refine, str) else DEFAULT_REFINE_METHOD
-        opening = refine_opening(opening, ref_image, method=method, frames=grays, flows=flows)
+        opening = refine_opening(
+            opening, ref_image, method=method,
+            frames=[grays[k] for k in frames_used], flows=[flows[k] for k in frames_used],
+        )
         timings["refine"] = (time.perf_counter() - t) * 1e3
 
-    if scale > 1.0:
-        opening = to_input_size(opening) >= 0.5
-        unrefined = to_input_size(unrefined) >= 0.5
+    opening = _resized_mask(opening, (w, h))
+    unrefined = _resized_mask(unrefined, (w, h))
     confidence = float(1.0 - np.exp(-best_contrast / 0.3))
     timings["total"] = (time.perf_counter() - t0) * 1e3
     return Detection(

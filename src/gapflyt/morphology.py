@@ -66,10 +66,15 @@ def fill_holes(mask: np.ndarray) -> np.ndarray:
 
 
 def signed_distance(mask: np.ndarray) -> np.ndarray:
-    """Euclidean distance to the contour of `mask`: positive inside, negative outside, float32 px."""
+    """Distance to the contour of `mask`: positive inside, negative outside, float32 px.
+
+    Uses OpenCV's 5×5 chamfer approximation of the Euclidean distance (within
+    about 2 %), several times faster than the exact transform and plenty for
+    bands a few pixels wide.
+    """
     m8 = np.ascontiguousarray(mask, dtype=np.uint8)
-    inside = cv2.distanceTransform(m8, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    outside = cv2.distanceTransform(1 - m8, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    inside = cv2.distanceTransform(m8, cv2.DIST_L2, cv2.DIST_MASK_5)
+    outside = cv2.distanceTransform(1 - m8, cv2.DIST_L2, cv2.DIST_MASK_5)
     return inside - outside
 
 

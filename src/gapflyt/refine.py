@@ -57,7 +57,7 @@ GRABCUT_MAX_PIXELS = 12000
 GRABCUT_SNAP_FRACTION = 0.25
 
 #: Band re-decisions of ``"layers"``; each may move the contour by one band radius.
-LAYERS_MAX_ITERATIONS = 3
+LAYERS_MAX_ITERATIONS = 2
 
 
 def band_radius_px(opening: np.ndarray, fraction_of_size: float = 0.12, max_fraction_of_diag: float = 0.03) -> int:
@@ -169,13 +169,13 @@ def appearance_separation(image, opening, radius: int) -> float:
 
 def _fit_affine_flow(flow, mask, stride, xs_grid, ys_grid) -> np.ndarray | None:
     """Least-squares affine model flow(x, y) = M @ [x, y, 1] over `mask`, (2, 3), robust to outliers."""
-    sel = np.zeros_like(mask)
-    sel[::stride, ::stride] = mask[::stride, ::stride]
+    sel = mask[::stride, ::stride]
     if np.count_nonzero(sel) < 6:
         return None
-    xs, ys = xs_grid[sel].astype(np.float64), ys_grid[sel].astype(np.float64)
+    xs = xs_grid[::stride, ::stride][sel].astype(np.float64)
+    ys = ys_grid[::stride, ::stride][sel].astype(np.float64)
     design = np.column_stack([xs, ys, np.ones_like(xs)])
-    target = flow[sel].astype(np.float64)
+    target = flow[::stride, ::stride][sel].astype(np.float64)
     keep = np.ones(len(xs), bool)
     for _ in range(2):
         coef, *_ = np.linalg.lstsq(design[keep], target[keep], rcond=None)
@@ -199,7 +199,7 @@ def _layer_errors(ref, frame, motion, xs, ys, window):
 def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX_ITERATIONS):
     # Everything happens on a crop around the opening: the band can move by
     # `radius` per iteration and the rim lies up to 2·radius + 2 outside it.
-    rows, cols = bounding_slices(opening, (max_iterations + 2) * radius + 4)
+    rows, cols = bounding_slices(opening, (max_iterations + 1) * radius + 4)
     sub = opening[rows, cols]
     ref_crop = reference[rows, cols]
     sd = signed_distance(sub)
