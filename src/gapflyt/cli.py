@@ -184,6 +184,7 @@ def demo(
     out.mkdir(parents=True, exist_ok=True)
     save_png(out / "reference.png", ref.image)
     save_png(out / "xi.png", xi_to_color(det.xi))
+    save_png(out / "inverse_flow.png", xi_to_color(det.depth_proxy))
     save_png(out / "overlay.png", overlay_detection(ref.image, ref.gap_mask, det.opening, contour=det.contour))
     score = score_detection(ref.gap_mask, det.opening)
     stats = aggregate([score])
@@ -193,7 +194,10 @@ def demo(
         f"AFP={score.false_positive:.3f}  IoU={score.iou:.3f}  time={det.timings_ms['total']:.1f} ms",
         highlight=False,
     )
-    console.print(f"wrote {out / 'xi.png'}, {out / 'overlay.png'} (green G∩O, yellow missed, red false)")
+    console.print(
+        f"wrote {out / 'xi.png'} (Ξ), {out / 'inverse_flow.png'} (inverse stacked flow), "
+        f"{out / 'overlay.png'} (green G∩O, yellow missed, red false)"
+    )
 
 
 @bench_app.command("detect")
@@ -284,6 +288,8 @@ def bench_flow(
 # Commands of the later pipeline stages live in their own modules and register
 # themselves on `app` / `bench_app` when imported here.
 # (add one import line per module below)
+from . import cli_track  # noqa: E402,F401  (registers track commands)
+from . import cli_fly  # noqa: E402,F401  (registers flight commands)
 
 
 def main() -> None:  # pragma: no cover - entry point
