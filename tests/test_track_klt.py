@@ -62,3 +62,18 @@ def test_bad_input():
     with pytest.raises(InvalidInputError, match=r"\(N, 2\)"):
         track_corners(img, img, np.zeros((3, 3)))
     assert track_corners(img, img, np.zeros((0, 2)))[2].shape == (0,)
+
+
+def test_predicted_points_let_a_shallow_pyramid_follow_a_large_shift():
+    rng = np.random.default_rng(5)
+    img0 = cv2.GaussianBlur(rng.integers(0, 255, (240, 320), dtype=np.uint8), (0, 0), 1.5)
+    img1 = np.roll(img0, (3, 14), axis=(0, 1))  # 14 px right, 3 px down
+    pts = detect_corners(img0, np.pad(np.ones((160, 220), bool), ((40, 40), (30, 70))), max_corners=60)
+    guess = pts + np.float32([13.0, 2.0])  # a prediction 1.4 px off
+    p0, p1, keep = track_corners(img0, img1, pts, pyramid_levels=0, predicted_points=guess)
+    assert keep.mean() > 0.9
+    assert np.abs(p1 - p0 - [14, 3]).max() < 0.1
+    _, _, keep_blind = track_corners(img0, img1, pts, pyramid_levels=0)
+    assert keep_blind.mean() < 0.5  # without the prediction one level cannot bridge 14 px
+    with pytest.raises(InvalidInputError, match="predicted_points"):
+        track_corners(img0, img1, pts, predicted_points=guess[:5])

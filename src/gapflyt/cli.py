@@ -289,6 +289,7 @@ def bench_flow(
 # themselves on `app` / `bench_app` when imported here.
 # (add one import line per module below)
 from . import cli_track  # noqa: E402,F401  (registers track commands)
+from . import cli_report  # noqa: E402,F401  (registers the report command)
 from . import cli_fly  # noqa: E402,F401  (registers flight commands)
 
 

@@ -44,8 +44,10 @@ class GapSize:
         (lateral, vertical) semi-axes of the largest ellipse with the vehicle's
         (margin-inflated) proportions that fits in the opening, metres.
     fit_center_px : (float, float)
-        Centre of that ellipse in the reference frame, (x, y) pixels: the
-        safest point to aim at.
+        The safest point to aim at, (x, y) pixels in the reference frame:
+        the centre of the largest ellipse of the vehicle's section grown by
+        the same clearance on every side (the placement that maximises the
+        smallest clearance).
     required_semi_axes_m : (float, float)
         The vehicle's section semi-axes plus the margin, metres.
     """
@@ -161,11 +163,21 @@ def metric_gap_size(opening, depth_m: float, camera: PinholeCamera, body: Cleara
     ys, xs = np.nonzero(o)
     width = (xs.max() - xs.min() + 1) * depth_m / camera.fx
     height = (ys.max() - ys.min() + 1) * depth_m / camera.fy
-    need = (body.semi_axes_m[1] + margin_m, body.semi_axes_m[2] + margin_m)
+    b, c = body.semi_axes_m[1], body.semi_axes_m[2]
+    need = (b + margin_m, c + margin_m)
     fit = largest_inscribed_ellipse(o, axis_ratio=need[1] / need[0], max_tilt_deg=0.0)
     lateral = fit.semi_axes[0] * depth_m / camera.fx
+    centre = fit.center
+    # The section grown by the slack it leaves has other proportions; its
+    # largest placement is the safest point (two rounds converge to < 1 px).
+    for _ in range(2):
+        slack = fit.semi_axes[0] * depth_m / camera.fx - b
+        if slack <= 0:
+            break
+        fit = largest_inscribed_ellipse(o, axis_ratio=(c + slack) / (b + slack), max_tilt_deg=0.0)
+        centre = fit.center
     return GapSize(
         depth_m=float(depth_m), width_m=float(width), height_m=float(height),
         fit_semi_axes_m=(float(lateral), float(lateral * need[1] / need[0])),
-        fit_center_px=fit.center, required_semi_axes_m=need,
+        fit_center_px=centre, required_semi_axes_m=need,
     )

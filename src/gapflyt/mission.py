@@ -33,7 +33,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .control import Observation, ServoTarget, VisualServoAttitudePID, VisualServoVelocityPID
+from .control import (
+    Observation, ServoTarget, VisualServoAttitudePID, VisualServoVelocityPID, velocity_hold_thrust_attitude,
+)
 from .control.controller_template import level_axes
 from .detect import detect_gap
 from .errors import GapflytError, InvalidInputError
@@ -186,7 +188,10 @@ class MissionResult:
     time_s : float
         Simulated time at the end, seconds.
     wall_s : float
-        Computation time of the run, seconds.
+        Wall-clock computation time of the run, seconds.
+    cpu_s : float
+        Processor time of the run, seconds (unlike `wall_s`, not inflated
+        when other processes share the machine).
     path_length_m : float
     min_clearance_m : float or None
         Smallest clearance between the vehicle's sections and the gap outline
@@ -201,6 +206,8 @@ class MissionResult:
         True depth of the foreground wall from the camera at the reference frame, metres.
     detection_iou : float or None
         IoU of the accepted opening with the true gap in its reference frame.
+    crossing_speed_mps : float or None
+        Speed when the centre crossed the wall plane, m/s.
     scans : int
         Scans flown.
     redetections : int
@@ -215,6 +222,7 @@ class MissionResult:
     status: ExitStatus
     time_s: float
     wall_s: float
+    cpu_s: float
     path_length_m: float
     min_clearance_m: float | None
     crossing_point_m: tuple[float, float] | None
@@ -228,6 +236,7 @@ class MissionResult:
     times_s: np.ndarray
     positions: np.ndarray
     phases: list
+    crossing_speed_mps: float | None = None
     scan_positions: list = field(default_factory=list)
     frames: list = field(default_factory=list)
 
@@ -237,7 +246,7 @@ class MissionResult:
 
     @property
     def realtime_factor(self) -> float:
-        """Simulated seconds per second of computation."""
+        """Simulated seconds per wall-clock second of computation."""
         return self.time_s / self.wall_s if self.wall_s > 0 else math.inf
 
     def summary(self) -> dict:
@@ -245,7 +254,9 @@ class MissionResult:
         gs = self.gap_size
         return {
             "status": self.status.name, "reason": self.status.value, "success": self.success,
-            "time_s": self.time_s, "wall_s": self.wall_s, "realtime_factor": self.realtime_factor,
+            "time_s": self.time_s, "wall_s": self.wall_s, "cpu_s": self.cpu_s,
+            "realtime_factor": self.realtime_factor,
+            "crossing_speed_mps": self.crossing_speed_mps,
             "path_length_m": self.path_length_m, "min_clearance_m": self.min_clearance_m,
             "crossing_point_m": None if self.crossing_point_m is None else list(self.crossing_point_m),
             "estimated_gap_size_m": None if gs is None else [gs.width_m, gs.height_m],
@@ -263,11 +274,15 @@ def _make_controller(config: MissionConfig, vehicle: Quadrotor):
     return VisualServoAttitudePID(vehicle.mass_kg, max_tilt_deg=config.max_tilt_deg)
 
 
-def _hover_command(config: MissionConfig, vehicle: Quadrotor, odometry: VehicleState) -> dict:
-    """Zero velocity (cmd_vel) or a level attitude that damps the drift (cmd_ctatt)."""
+def _velocity_command(config: MissionConfig, vehicle: Quadrotor, odometry: VehicleState, velocity) -> dict:
+    """Fly the world velocity `velocity` (3,) with the vehicle's control abstraction."""
     if config.control_abstraction == "cmd_vel":
-        return {"cmd_v": np.zeros(3)}
-    return VisualServoAttitudePID(vehicle.mass_kg).update(0.0, Observation(0.0, None, odometry, None), 0.0)
+        return {"cmd_v": np.asarray(velocity, dtype=float)}
+    return velocity_hold_thrust_attitude(odometry, velocity, vehicle.mass_kg, max_tilt_deg=config.max_tilt_deg)
+
+
+def _hover_command(config: MissionConfig, vehicle: Quadrotor, odometry: VehicleState) -> dict:
+    return _velocity_command(config, vehicle, odometry, np.zeros(3))
 
 
 @dataclass
@@ -276,8 +291,10 @@ class _Track:
 
     tracker: GapTracker
     wall_point: np.ndarray  # a point of the wall on the reference optical axis, world
-    wall_normal: np.ndarray  # reference optical axis (towards the wall), world
-    offset_px: np.ndarray  # from the tracker's median to the safest point, reference pixels
+    wall_normal: np.ndarray  # wall normal (towards the wall), world: the level heading
+    reference_rotation: np.ndarray  # camera-to-world rotation of the reference frame
+    best_point_px: np.ndarray  # the safest point in the reference frame, pixels
+    correction_px: np.ndarray = field(default_factory=lambda: np.zeros(2))
     stale_frames: int = 0
 
 
@@ -314,6 +331,7 @@ class _Mission:
         self.detection_iou: float | None = None
         self.true_depth: float | None = None
         self.aligned_frames = 0
+        self.crossing_speed: float | None = None
         self.frames: list[FrameRecord] = []
 
     # ----------------------------------------------------------------- phases
@@ -345,10 +363,7 @@ class _Mission:
 
     def scan_command(self) -> dict:
         d = np.array([1.0, 0.0, 1.0]) / math.sqrt(2.0) * self.scan_direction
-        if self.config.control_abstraction == "cmd_vel":
-            return {"cmd_v": self.config.scan_speed_mps * d}
-        # The attitude policy scans with the vertical velocity loop and a small roll.
-        raise InvalidInputError("the active scan needs velocity commands: use control_abstraction='cmd_vel'")
+        return _velocity_command(self.config, self.vehicle, self.state, self.config.scan_speed_mps * d)
 
     # ---------------------------------------------------------------- per step
     def before_step(self) -> None:
@@ -424,16 +439,35 @@ class _Mission:
             self.abort(ExitStatus.ABORTED_NO_GAP)
             return
         axis = ref_pose.rotation[:, 2]
+        # The wall is taken to face the vehicle's heading (fronto-parallel, as in the paper).
+        heading = level_axes(ref_state)[0]
         self.track = _Track(
-            tracker=tracker, wall_point=ref_pose.position + depth * axis, wall_normal=axis,
-            offset_px=np.subtract(size.fit_center_px, tracker.reference_safe_point),
+            tracker=tracker, wall_point=ref_pose.position + depth * axis, wall_normal=heading,
+            reference_rotation=ref_pose.rotation,
+            best_point_px=np.asarray(size.fit_center_px, dtype=float),
         )
         # Catch the tracker up with the frames taken since the reference frame.
-        later = [f for f, _ in self.scan_frames if f.index > ref_frame.index]
         self.enter(MissionPhase.ALIGN)
         self.aligned_frames = 0
-        for f in later:
-            tracker.step(f.image)
+        for f, s in self.scan_frames:
+            if f.index > ref_frame.index:
+                tracker.step(self.stabilised(f.image, self.mount.pose_of(s))[0])
+
+    def stabilised(self, image: np.ndarray, camera_pose: Pose) -> tuple[np.ndarray, np.ndarray]:
+        """The gray frame re-rendered for the reference attitude, and the homography used.
+
+        The odometry's attitude (the IMU) derotates every frame to the
+        attitude of the reference frame, ``H = K R_ref^T R K^-1``, so the
+        tracker sees the translation-only motion its FOE model assumes even
+        while the vehicle pitches to accelerate.
+        """
+        import cv2
+
+        k = self.camera_model.K
+        h = k @ self.track.reference_rotation.T @ camera_pose.rotation @ np.linalg.inv(k)
+        gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+        size = (self.camera_model.width, self.camera_model.height)
+        return cv2.warpPerspective(gray, h, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE), h
 
     # ---------------------------------------------------------------- servoing
     def target_for(self, frame: CameraFrame | None) -> ServoTarget | None:
@@ -441,25 +475,35 @@ class _Mission:
         tr = self.track
         if tr is None or frame is None:
             return None
-        step = tr.tracker.step(frame.image)
+        odo = self.state
+        cam_pose = self.mount.pose_of(odo)
+        stable, homography = self.stabilised(frame.image, cam_pose)
+        step = tr.tracker.step(stable)
         if step.state is TrackState.LOST or step.safe_point_filtered is None:
             tr.stale_frames += 1
             return None
-        tr.stale_frames = tr.stale_frames + 1 if step.safe_point_stale else 0
+        # NO_MOTION holds the safe point for a good reason (nothing moved);
+        # only frames whose motion could not be fitted count towards "lost".
+        stale = step.safe_point_stale and step.state is not TrackState.NO_MOTION
+        tr.stale_frames = tr.stale_frames + 1 if stale else 0
         if tr.stale_frames >= self.config.lost_frames:
             return None
-        scale = float(step.opening_matrix[0, 0])
-        safe = np.asarray(step.safe_point_filtered) + scale * tr.offset_px
-        odo = self.state
-        cam_pose = self.mount.pose_of(odo)
-        # The wall point straight ahead of the centre of mass, seen from the camera.
+        # The tracker's safe point is the median of the opening's visible part;
+        # aim instead at the safest point, mapped by the same label set's
+        # similarity, and keep the tracker's filtering of that set's motion.
+        matrix = step.background_matrix if step.safe_point_source == "background" else step.foreground_matrix
+        best = matrix @ np.array([*tr.best_point_px, 1.0])
+        if step.safe_point_raw is not None:
+            tr.correction_px = best - np.asarray(step.safe_point_raw)
+        safe = np.asarray(step.safe_point_filtered) + tr.correction_px
+        # The wall point straight ahead of the centre of mass, seen by the stabilised camera.
         along = float((tr.wall_point - odo.position) @ tr.wall_normal)
         ahead = odo.position + along * tr.wall_normal
-        body_px, depth = self.camera_model.project(ahead, cam_pose)
+        body_px, _ = self.camera_model.project(ahead, Pose(cam_pose.position, tr.reference_rotation))
         cam_depth = float((tr.wall_point - cam_pose.position) @ tr.wall_normal)
         if not np.all(np.isfinite(body_px)) or cam_depth <= 0:
             return None
-        self._last_overlay = (tuple(safe), tuple(body_px[0]), step)
+        self._last_overlay = (tuple(safe), tuple(body_px[0]), step, homography)
         return ServoTarget(tuple(map(float, safe)), tuple(map(float, body_px[0])), cam_depth, self.camera_model.fx)
 
     def camera_distance(self) -> float:
@@ -502,17 +546,21 @@ class _Mission:
         self.command = self.controller.update(self.state.time_s, obs, speed)
 
     def record(self, frame: CameraFrame) -> None:
-        overlay = getattr(self, "_last_overlay", None)
-        contour = None
-        if overlay is not None:
-            import cv2
+        import cv2
 
-            mask = overlay[2].opening.astype(np.uint8)
-            cs, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-            contour = max(cs, key=cv2.contourArea).reshape(-1, 2) if cs else None
-        self.frames.append(FrameRecord(frame.time_s, frame.image, self.phase,
-                                       None if overlay is None else overlay[0],
-                                       None if overlay is None else overlay[1], contour))
+        overlay = getattr(self, "_last_overlay", None)
+        safe = body = contour = None
+        if overlay is not None:
+            # Back from the stabilised camera to the raw frame.
+            inv = np.linalg.inv(overlay[3])
+
+            def to_raw(points):
+                return cv2.perspectiveTransform(np.asarray(points, np.float64).reshape(-1, 1, 2), inv).reshape(-1, 2)
+
+            safe, body = (tuple(p) for p in to_raw([overlay[0], overlay[1]]))
+            cs, _ = cv2.findContours(overlay[2].opening.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+            contour = to_raw(max(cs, key=cv2.contourArea).reshape(-1, 2)) if cs else None
+        self.frames.append(FrameRecord(frame.time_s, frame.image, self.phase, safe, body, contour))
 
 
 def fly_mission(flight: FlightScene, config: MissionConfig | None = None, seed: int = 0, *,
@@ -538,7 +586,7 @@ def fly_mission(flight: FlightScene, config: MissionConfig | None = None, seed: 
     if not isinstance(flight, FlightScene):
         raise InvalidInputError(f"flight must be a FlightScene, got {type(flight).__name__}")
     config = config or MissionConfig()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     m = _Mission(flight, config, mount or CameraMount(), int(seed), record_frames)
     times, positions, phases = [0.0], [m.state.position.copy()], [m.phase]
     while m.status is None:
@@ -558,7 +606,10 @@ def fly_mission(flight: FlightScene, config: MissionConfig | None = None, seed: 
         if not m.state.is_finite() or np.linalg.norm(m.state.velocity) > 30:
             m.status = ExitStatus.OUT_OF_CONTROL
             break
+        crossed = m.judge.crossing_point_m
         verdict = m.judge.update(m.state.position, m.state.rotation)
+        if crossed is None and m.judge.crossing_point_m is not None:
+            m.crossing_speed = float(np.linalg.norm(m.state.velocity))
         if verdict is Crossing.COLLIDED:
             m.status = ExitStatus.COLLIDED_WITH_WALL
         elif verdict is Crossing.REACHED_BACKGROUND:
@@ -576,6 +627,7 @@ def fly_mission(flight: FlightScene, config: MissionConfig | None = None, seed: 
     clearance = m.judge.min_clearance_m
     return MissionResult(
         status=m.status, time_s=float(m.state.time_s), wall_s=time.perf_counter() - t0,
+        cpu_s=time.process_time() - c0, crossing_speed_mps=m.crossing_speed,
         path_length_m=float(np.sum(np.linalg.norm(np.diff(pos, axis=0), axis=1))),
         min_clearance_m=None if math.isinf(clearance) else float(clearance),
         crossing_point_m=m.judge.crossing_point_m, gap_size=m.gap_size, true_gap_size_m=true_size,

@@ -1,22 +1,29 @@
-"""Pictures of a detection: Ξ in colour and the opening against ground truth.
+"""Pictures of a detection (Ξ in colour, the opening against ground truth) and of tracking.
 
 Colours follow the paper's figures: green G ∩ O (found), yellow G ∩ O′
-(missed, false negative), red G′ ∩ O (false positive).
+(missed, false negative), red G′ ∩ O (false positive); for tracking (Fig. 11)
+blue F, green B, yellow O.
 """
 
 from __future__ import annotations
+
+import math
+from pathlib import Path
 
 import cv2
 import numpy as np
 
 from ._validation import as_gray_uint8, as_mask
+from .errors import InvalidInputError
 
-__all__ = ["xi_to_color", "overlay_detection", "overlay_opening", "save_png"]
+__all__ = ["xi_to_color", "overlay_detection", "overlay_opening", "overlay_tracking", "save_png", "save_mp4"]
 
 GREEN = np.array([40, 200, 60], np.float32)
 YELLOW = np.array([250, 220, 30], np.float32)
 RED = np.array([230, 40, 40], np.float32)
 CYAN = np.array([0, 220, 255], np.float32)
+BLUE = np.array([40, 90, 255], np.float32)
+WHITE = (255, 255, 255)
 
 
 def xi_to_color(xi: np.ndarray, percentile: float = 99.5, colormap: int = cv2.COLORMAP_INFERNO) -> np.ndarray:
@@ -76,6 +83,42 @@ def overlay_opening(image, opening, alpha: float = 0.5, contour: np.ndarray | No
     return out
 
 
+def overlay_tracking(image, step, true_safe_point=None, alpha: float = 0.4) -> np.ndarray:
+    """One tracked frame like the paper's Fig. 11, RGB uint8 (H, W, 3).
+
+    Blue F, green B, yellow O (the propagated label sets), yellow dots the
+    corners of F, red dots those of B, a square at the safe point x_s (blue
+    when it comes from F, red from B) and a white cross at the true one.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W) or (H, W, 3)
+    step : gapflyt.track.TrackStep
+    true_safe_point : (float, float), optional
+        Ground-truth safe point (x, y), px.
+    alpha : float
+        Opacity of the set colours.
+    """
+    canvas = _base(image)
+    _tint(canvas, step.opening, YELLOW, alpha)
+    _tint(canvas, step.foreground, BLUE, alpha)
+    _tint(canvas, step.background, GREEN, alpha)
+    out = np.clip(canvas, 0, 255).astype(np.uint8)
+    h, w = out.shape[:2]
+    r = max(1, round(math.hypot(h, w) / 350))  # marker sizes scale with the image
+    for corners, colour in ((step.corners_foreground, YELLOW), (step.corners_background, RED)):
+        for x, y in np.rint(corners).astype(int):
+            cv2.circle(out, (int(x), int(y)), r, colour.tolist(), -1, cv2.LINE_AA)
+    if true_safe_point is not None and np.all(np.isfinite(true_safe_point)):
+        tx, ty = (int(round(v)) for v in true_safe_point)
+        cv2.drawMarker(out, (tx, ty), WHITE, cv2.MARKER_CROSS, 6 * r, max(1, r // 2))
+    if step.safe_point_filtered is not None:
+        x, y = (int(round(v)) for v in step.safe_point_filtered)
+        colour = (RED if step.safe_point_source == "background" else BLUE).tolist()
+        cv2.rectangle(out, (x - 3 * r, y - 3 * r), (x + 3 * r, y + 3 * r), colour, max(1, r), cv2.LINE_AA)
+    return out
+
+
 def save_png(path, rgb: np.ndarray) -> None:
     """Write an RGB (or gray) uint8 image as PNG, creating parent folders."""
     from pathlib import Path
@@ -88,3 +131,17 @@ def save_png(path, rgb: np.ndarray) -> None:
     bgr = arr[..., ::-1] if arr.ndim == 3 else arr
     if not cv2.imwrite(str(path), np.ascontiguousarray(bgr)):
         raise OSError(f"could not write {path}")
+
+
+def save_mp4(path, frames, fps: float = 30.0) -> None:
+    """Write RGB uint8 frames (each (H, W, 3), H and W even) as an H.264 MP4, creating folders."""
+    import imageio.v3 as iio  # imported here: only videos need it
+
+    frames = list(frames)
+    if not frames:
+        raise InvalidInputError("no frames to write")
+    h, w = frames[0].shape[:2]
+    if h % 2 or w % 2:
+        raise InvalidInputError(f"H.264 needs an even frame size, got {h}x{w}")
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    iio.imwrite(path, np.stack(frames), plugin="pyav", codec="libx264", fps=fps)

@@ -4,6 +4,10 @@ Each trial renders a random scene (gap shape, textures, Z_F in 1.5–3 m, Z_B in
 4–6 m), flies the paper's diagonal scan in front of it, runs TS²P on the N+1
 frames and scores the opening against the exact ground truth G of the
 reference frame with the paper's DR, AFN and AFP.
+
+The flow name :data:`ORACLE_FLOW` runs the same pipeline on the renderer's
+exact flow (:func:`gapflyt.given_flow.ground_truth_flows`): the upper bound
+of TS²P with a perfect flow estimator.
 """
 
 from __future__ import annotations
@@ -21,7 +25,10 @@ from ..metrics import TrialScore, aggregate, score_detection
 from .executor import run_trials, seed_list
 from .record import machine_record
 
-__all__ = ["DetectionBenchConfig", "render_trial_scan", "detection_trial", "run_detection_benchmark"]
+#: Flow name of the ground-truth ("oracle") flow in :class:`DetectionBenchConfig`.
+ORACLE_FLOW = "oracle"
+
+__all__ = ["ORACLE_FLOW", "DetectionBenchConfig", "render_trial_scan", "flow_for_trial", "detection_trial", "run_detection_benchmark"]
 
 
 @dataclass(frozen=True)
@@ -31,7 +38,7 @@ class DetectionBenchConfig:
     Attributes
     ----------
     flow : str
-        Flow backend name.
+        Flow backend name, or :data:`ORACLE_FLOW` for the exact flow.
     refine : bool or str
         Boundary refinement (True: default method).
     image_height, image_width : int
@@ -46,6 +53,11 @@ class DetectionBenchConfig:
         Standard deviation of the additive sensor noise, gray levels (0-255).
     z_foreground_range_m, z_background_range_m : tuple of float
         Ranges the foreground and background distances are drawn from.
+    textures : (str, str) or None
+        Foreground and background texture names; None draws two at random.
+    relief_amplitude_m, relief_wavelength_m : float
+        Depth relief of the foreground wall (:class:`gapflyt.sim.Relief`,
+        seeded by the trial); amplitude 0 is a flat wall.
     """
 
     flow: str = DEFAULT_FLOW_METHOD
@@ -58,6 +70,9 @@ class DetectionBenchConfig:
     noise_sigma: float = 2.0
     z_foreground_range_m: tuple[float, float] = (1.5, 3.0)
     z_background_range_m: tuple[float, float] = (4.0, 6.0)
+    textures: tuple[str, str] | None = None
+    relief_amplitude_m: float = 0.0
+    relief_wavelength_m: float = 0.3
     params: DetectionParams = field(default_factory=DetectionParams)
 
     def describe(self) -> dict:
@@ -90,10 +105,31 @@ def render_trial_scan(seed: int, config: DetectionBenchConfig):
         z_background_range_m=config.z_background_range_m,
         camera=full_camera,
         poses=poses,
+        **({"textures": config.textures} if config.textures else {}),
     )
+    if config.textures and scene.foreground.texture.name != sim.load_texture(config.textures[0]).name:
+        # random_scene draws which of the two names goes in front.
+        scene.foreground.texture, scene.background.texture = scene.background.texture, scene.foreground.texture
+    relief = None
+    if config.relief_amplitude_m > 0:
+        relief = sim.Relief(config.relief_amplitude_m, config.relief_wavelength_m, seed=seed)
     effects = sim.Effects(noise_sigma=config.noise_sigma)
-    frames = sim.render_scan(scene, camera, poses, effects=effects, seed=seed)
+    frames = sim.render_scan(scene, camera, poses, effects=effects, seed=seed, relief=relief)
     return scene, frames, sim.reference_index(config.n_frames)
+
+
+def flow_for_trial(scene, frames, ref_index: int, config: DetectionBenchConfig):
+    """The ``flow`` argument of :func:`gapflyt.detect.detect_gap` for a trial's scan.
+
+    The configured backend name, or for :data:`ORACLE_FLOW` a backend that
+    returns the exact flows of the scan.
+    """
+    if config.flow != ORACLE_FLOW:
+        return config.flow
+    from ..given_flow import GivenFlows, ground_truth_flows
+
+    others = [f for i, f in enumerate(frames) if i != ref_index]
+    return GivenFlows([f.image for f in others], ground_truth_flows(scene, frames[ref_index], others), name=ORACLE_FLOW)
 
 
 def detection_trial(seed: int, config: DetectionBenchConfig) -> dict:
@@ -101,9 +137,10 @@ def detection_trial(seed: int, config: DetectionBenchConfig) -> dict:
     scene, frames, ref_index = render_trial_scan(seed, config)
     reference = frames[ref_index]
     others = [f.image for i, f in enumerate(frames) if i != ref_index]
+    flow = flow_for_trial(scene, frames, ref_index, config)
     t0 = time.perf_counter()
     try:
-        det = detect_gap(reference.image, others, flow=config.flow, refine=config.refine, params=config.params)
+        det = detect_gap(reference.image, others, flow=flow, refine=config.refine, params=config.params)
     except InvalidInputError as exc:
         # The scene is valid by construction, so a refusal here is the
         # method's failure (e.g. a flow that sees no motion): a missed trial.
@@ -142,8 +179,11 @@ def run_detection_benchmark(
     config: DetectionBenchConfig | None = None,
     workers: int = 1,
     on_result=None,
+    executor: str | None = None,
 ) -> dict:
     """Run the benchmark; returns the JSON object the CLI prints and writes.
+
+    `executor` is that of :func:`.executor.run_trials` (default: local processes).
 
     Keys: ``method``, ``trials``, ``seeds``, ``median_ms``, ``dr``, ``afn``,
     ``afp`` (fractions), plus ``mean_iou``, ``config``, ``machine`` and the
@@ -151,7 +191,8 @@ def run_detection_benchmark(
     """
     config = config or DetectionBenchConfig()
     seeds = seed_list(first_seed, trials)
-    results = run_trials(functools.partial(detection_trial, config=config), seeds, workers=workers, on_result=on_result)
+    results = run_trials(functools.partial(detection_trial, config=config), seeds, workers=workers, on_result=on_result,
+                         executor=executor)
     stats = aggregate(
         TrialScore(r["coverage"], r["false_negative"], r["false_positive"], r["iou"]) for r in results
     )

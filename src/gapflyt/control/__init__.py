@@ -7,7 +7,7 @@
 
 from .controller_template import GapServoControllerTemplate, Observation, ServoTarget, level_axes
 from .pid import PID
-from .visual_servo import VisualServoAttitudePID, VisualServoVelocityPID
+from .visual_servo import VisualServoAttitudePID, VisualServoVelocityPID, velocity_hold_thrust_attitude
 
 __all__ = ["GapServoControllerTemplate", "Observation", "PID", "ServoTarget", "VisualServoAttitudePID",
-           "VisualServoVelocityPID", "level_axes"]
+           "VisualServoVelocityPID", "level_axes", "velocity_hold_thrust_attitude"]

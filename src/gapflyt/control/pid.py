@@ -22,6 +22,10 @@ class PID:
         |u| is clipped to this (> 0).
     integral_limit : float
         |∫e dt| is clipped to this (anti wind-up, >= 0).
+    integrate_below : float
+        The integral only accumulates while ``|e|`` is below this (anti
+        wind-up: a large initial error must not leave an integral that
+        overshoots the target later).
 
     Attributes
     ----------
@@ -36,6 +40,7 @@ class PID:
     kd: float = 0.0
     output_limit: float = math.inf
     integral_limit: float = math.inf
+    integrate_below: float = math.inf
     integral: float = field(default=0.0, init=False)
     previous_error: float | None = field(default=None, init=False)
 
@@ -56,7 +61,8 @@ class PID:
             raise InvalidInputError(f"dt must be a positive number of seconds, got {dt!r}")
         if not math.isfinite(error):
             raise InvalidInputError(f"error must be finite, got {error!r}")
-        self.integral = max(-self.integral_limit, min(self.integral_limit, self.integral + error * dt))
+        if abs(error) < self.integrate_below:
+            self.integral = max(-self.integral_limit, min(self.integral_limit, self.integral + error * dt))
         derivative = 0.0 if self.previous_error is None else (error - self.previous_error) / dt
         self.previous_error = error
         u = self.kp * error + self.ki * self.integral + self.kd * derivative

@@ -24,7 +24,7 @@ from ..errors import InvalidInputError
 from .controller_template import GapServoControllerTemplate, Observation, level_axes
 from .pid import PID
 
-__all__ = ["VisualServoVelocityPID", "VisualServoAttitudePID"]
+__all__ = ["VisualServoVelocityPID", "VisualServoAttitudePID", "velocity_hold_thrust_attitude"]
 
 GRAVITY_MPS2 = 9.81
 
@@ -73,12 +73,12 @@ class VisualServoVelocityPID(_ImageErrorPID):
 
     control_abstraction = "cmd_vel"
 
-    def __init__(self, kp: float = 2.2, ki: float = 0.4, kd: float = 0.12, max_lateral_speed_mps: float = 1.0):
+    def __init__(self, kp: float = 2.2, ki: float = 0.6, kd: float = 0.12, max_lateral_speed_mps: float = 1.0):
         if not max_lateral_speed_mps > 0:
             raise InvalidInputError(f"max_lateral_speed_mps must be > 0, got {max_lateral_speed_mps!r}")
         super().__init__(
-            PID(kp, ki, kd, output_limit=max_lateral_speed_mps, integral_limit=0.5),
-            PID(kp, ki, kd, output_limit=max_lateral_speed_mps, integral_limit=0.5),
+            PID(kp, ki, kd, output_limit=max_lateral_speed_mps, integral_limit=0.05, integrate_below=0.05),
+            PID(kp, ki, kd, output_limit=max_lateral_speed_mps, integral_limit=0.05, integrate_below=0.05),
         )
 
     def update(self, t: float, observation: Observation, forward_speed_mps: float) -> dict:
@@ -87,6 +87,28 @@ class VisualServoVelocityPID(_ImageErrorPID):
         forward, right, up = level_axes(observation.odometry)
         v_right, v_up = self._corrections(t, observation)
         return {"cmd_v": forward_speed_mps * forward + v_right * right + v_up * up}
+
+
+def velocity_hold_thrust_attitude(odometry, velocity_mps, mass_kg: float, gain_per_s: float = 3.0,
+                                  max_tilt_deg: float = 20.0) -> dict:
+    """cmd_ctatt command that flies the world velocity `velocity_mps` (3,), heading kept.
+
+    ``a = k (v_des - v)``, tilt-limited; the attitude points the thrust along
+    ``a + g z`` with the body x in the heading's vertical plane. The mission
+    hovers and scans with it when the vehicle is flown by thrust and attitude.
+    """
+    forward, _, _ = level_axes(odometry)
+    accel = gain_per_s * (np.asarray(velocity_mps, dtype=float) - odometry.velocity)
+    horizontal = np.array([accel[0], accel[1], 0.0])
+    limit = GRAVITY_MPS2 * math.tan(math.radians(max_tilt_deg))
+    if np.linalg.norm(horizontal) > limit:
+        horizontal *= limit / np.linalg.norm(horizontal)
+    force = mass_kg * (horizontal + np.array([0.0, 0.0, GRAVITY_MPS2 + accel[2]]))
+    b3 = force / np.linalg.norm(force)
+    b2 = np.cross(b3, forward)
+    b2 /= np.linalg.norm(b2)
+    rotation = np.column_stack([np.cross(b2, b3), b2, b3])
+    return {"cmd_thrust": float(np.linalg.norm(force)), "cmd_q": Rotation.from_matrix(rotation).as_quat()}
 
 
 class VisualServoAttitudePID(_ImageErrorPID):
@@ -109,13 +131,13 @@ class VisualServoAttitudePID(_ImageErrorPID):
 
     control_abstraction = "cmd_ctatt"
 
-    def __init__(self, mass_kg: float, roll_gains=(0.5, 0.05, 0.3), thrust_gains=(6.0, 0.5, 3.5),
+    def __init__(self, mass_kg: float, roll_gains=(0.9, 0.5, 0.4), thrust_gains=(6.0, 2.0, 3.5),
                  pitch_per_mps: float = 0.12, max_tilt_deg: float = 20.0):
         if not (math.isfinite(mass_kg) and mass_kg > 0):
             raise InvalidInputError(f"mass_kg must be positive, got {mass_kg!r}")
         limit = math.radians(max_tilt_deg)
-        super().__init__(PID(*roll_gains, output_limit=limit, integral_limit=0.5),
-                         PID(*thrust_gains, output_limit=0.5 * GRAVITY_MPS2, integral_limit=0.5))
+        super().__init__(PID(*roll_gains, output_limit=limit, integral_limit=0.1, integrate_below=0.05),
+                         PID(*thrust_gains, output_limit=0.5 * GRAVITY_MPS2, integral_limit=0.1, integrate_below=0.05))
         self.mass_kg = float(mass_kg)
         self.pitch_per_mps = float(pitch_per_mps)
         self.max_tilt_rad = limit
@@ -127,8 +149,10 @@ class VisualServoAttitudePID(_ImageErrorPID):
         pitch = float(np.clip(self.pitch_per_mps * (forward_speed_mps - velocity @ forward),
                               -self.max_tilt_rad, self.max_tilt_rad))
         if observation.target is None:
-            roll = float(np.clip(-self.pitch_per_mps * (velocity @ right), -self.max_tilt_rad, self.max_tilt_rad))
-            lift = -2.0 * float(velocity[2])  # damp the vertical drift
+            # No target: hold the lateral and vertical velocity at zero.
+            hold = velocity_hold_thrust_attitude(observation.odometry, forward_speed_mps * forward, self.mass_kg,
+                                                 max_tilt_deg=math.degrees(self.max_tilt_rad))
+            return hold
         yaw = math.atan2(forward[1], forward[0])
         q = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_quat()
         thrust = self.mass_kg * (GRAVITY_MPS2 + lift) / (math.cos(roll) * math.cos(pitch))

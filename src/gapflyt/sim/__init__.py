@@ -23,6 +23,7 @@ from .render import (
     true_flow,
     wall_homography,
 )
+from .relief import Relief
 from .scan import DIAGONAL_XZ, reference_index, render_scan, scan_poses
 from .scene import (
     RANDOM_SCENE_TEXTURES,
@@ -39,7 +40,7 @@ from .textures import PHOTO_TEXTURES, PROCEDURAL_TEXTURES, TEXTURES, Texture, lo
 
 __all__ = [
     "DIAGONAL_XZ", "GAP_SHAPES", "PHOTO_TEXTURES", "PROCEDURAL_TEXTURES", "RANDOM_SCENE_TEXTURES",
-    "TEXTURES", "Effects", "PinholeCamera", "Pose", "RenderedFrame", "Scene", "SceneFiles", "Texture",
+    "Relief", "TEXTURES", "Effects", "PinholeCamera", "Pose", "RenderedFrame", "Scene", "SceneFiles", "Texture",
     "Wall", "apply_effects", "check_gap_in_view", "check_rotation", "gap_image_outline", "gap_in_view",
     "inverse_depth_coefficients", "load_scene_files", "load_texture", "make_gap_shape", "make_scene",
     "polygon_coverage", "random_scene", "reference_index", "render", "render_scan", "rotation_about_axis",

@@ -24,7 +24,8 @@ from .scan import DIAGONAL_XZ, scan_poses
 from .scene import RANDOM_SCENE_TEXTURES, Scene, _check_seed, gap_in_view, make_scene
 from .shapes import GAP_SHAPES, normalise_shape_name
 
-__all__ = ["FlightScene", "inscribed_scale", "fit_gap_to_tolerance", "random_flight_scene"]
+__all__ = ["FlightScene", "inscribed_scale", "fit_gap_to_tolerance", "gap_tolerance", "default_flight_scene",
+           "random_flight_scene"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,11 +76,34 @@ def fit_gap_to_tolerance(polygon: Polygon, section_semi_axes_m: tuple[float, flo
     return affinity.scale(polygon, scale, scale, origin=(0.0, 0.0))
 
 
+def gap_tolerance(polygon: Polygon, section_semi_axes_m: tuple[float, float]) -> float:
+    """The tolerance (see the module docstring) that `polygon` leaves the section, metres, by bisection."""
+    lo, hi = -2.0 * min(section_semi_axes_m), 10.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        grown = (section_semi_axes_m[0] + mid / 2.0, section_semi_axes_m[1] + mid / 2.0)
+        if min(grown) > 0 and inscribed_scale(polygon, grown) >= 1.0:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def default_flight_scene(section_semi_axes_m: tuple[float, float] = (0.191, 0.060)) -> FlightScene:
+    """The paper's default set-up: :func:`make_scene`'s 0.9 × 0.7 m rectangle at 2.6 m, background at 5.7 m.
+
+    The vehicle starts at the origin, straight in front of the gap, without wind.
+    """
+    scene = make_scene()
+    return FlightScene(scene, np.zeros(3), gap_tolerance(scene.gap_polygon, section_semi_axes_m), np.zeros(3))
+
+
 def random_flight_scene(
     seed: int,
     section_semi_axes_m: tuple[float, float],
     camera: PinholeCamera | None = None,
     camera_offset_m: float = 0.10,
+    camera_pitch_deg: float = 0.0,
     shapes: Sequence[str] = GAP_SHAPES,
     textures: Sequence[str] = RANDOM_SCENE_TEXTURES,
     *,
@@ -112,6 +136,8 @@ def random_flight_scene(
         Default :meth:`PinholeCamera.from_hfov`.
     camera_offset_m : float
         Camera ahead of the centre of mass, metres.
+    camera_pitch_deg : float
+        Upward tilt of the camera, degrees.
 
     Returns
     -------
@@ -148,7 +174,7 @@ def random_flight_scene(
             offset = rng.uniform(-start_offset_m, start_offset_m, 2) * (1.0 - attempt / 30.0)
             scene.foreground.hole = affinity.translate(hole, *offset)
             start = np.zeros(3)
-            centre_pose = Pose.looking_forward(start + np.array([0.0, camera_offset_m, 0.0]))
+            centre_pose = Pose.looking_forward(start + np.array([0.0, camera_offset_m, 0.0]), pitch_deg=camera_pitch_deg)
             poses = scan_poses(centre_pose, n_frames=2, step_m=scan_extent_m, direction=DIAGONAL_XZ)
             if all(gap_in_view(scene, camera, p, margin_px) for p in poses):
                 return FlightScene(scene, start, tolerance, wind)

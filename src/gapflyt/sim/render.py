@@ -353,7 +353,7 @@ def _depth_from(coef, xs, ys) -> np.ndarray:
 
 
 def render(scene: Scene, camera: PinholeCamera, pose: Pose, effects: Effects | None = None,
-           rng=None) -> RenderedFrame:
+           rng=None, *, relief=None) -> RenderedFrame:
     """Render one frame of `scene` with exact ground truth.
 
     Parameters
@@ -366,6 +366,9 @@ def render(scene: Scene, camera: PinholeCamera, pose: Pose, effects: Effects | N
     rng : None, int or numpy.random.Generator
         Noise source. None derives a seed from `pose`, so frames rendered
         from different poses get different but reproducible noise.
+    relief : gapflyt.sim.relief.Relief, optional
+        Depth relief of the foreground wall (see :mod:`gapflyt.sim.relief`);
+        None renders the flat wall.
 
     Returns
     -------
@@ -380,7 +383,14 @@ def render(scene: Scene, camera: PinholeCamera, pose: Pose, effects: Effects | N
     """
     if effects is not None and not isinstance(effects, Effects):
         raise InvalidInputError(f"effects must be an Effects or None, got {type(effects).__name__}")
-    image, gap_mask, depth, coverage_full = _render_sensor(scene, camera, pose)
+    exact = _render_exact
+    if relief is not None:
+        from functools import partial
+
+        from .relief import render_relief_exact
+
+        exact = partial(render_relief_exact, relief=relief)
+    image, gap_mask, depth, coverage_full = _render_sensor(scene, camera, pose, exact)
     if effects is not None and not effects.is_identity:
         if rng is None:
             entropy = np.frombuffer(np.concatenate([pose.position, pose.rotation.ravel()]).tobytes(), np.uint32)
@@ -389,21 +399,23 @@ def render(scene: Scene, camera: PinholeCamera, pose: Pose, effects: Effects | N
     return RenderedFrame(image, gap_mask, depth, pose, camera, coverage_full)
 
 
-def _render_sensor(scene: Scene, camera: PinholeCamera, pose: Pose):
+def _render_sensor(scene: Scene, camera: PinholeCamera, pose: Pose, exact=None):
     """Noise-free image, gap mask, depth and gap coverage; small sensors are supersampled.
 
     A sensor pixel integrates the light over its area (a box filter). Mip
     levels of the textures approximate that with a Gaussian, which is right
     for large images but blurs tiny ones (48×72) far more than a real low
     resolution camera would; below ``SUPERSAMPLE_BELOW_PX`` the frame is
-    rendered at an odd multiple of the size and area-averaged.
+    rendered at an odd multiple of the size and area-averaged. `exact` is
+    the per-sensor renderer (default: flat walls).
     """
+    exact = exact or _render_exact
     factor = int(math.ceil(SUPERSAMPLE_BELOW_PX / min(camera.shape)))
     if factor <= 1:
-        return _render_exact(scene, camera, pose)
+        return exact(scene, camera, pose)
     factor += 1 - factor % 2  # odd: the central sub-pixel is the pixel centre
     fine = camera.scaled(camera.width * factor, camera.height * factor)
-    image, _, depth, coverage = _render_exact(scene, fine, pose)
+    image, _, depth, coverage = exact(scene, fine, pose)
     size = (camera.width, camera.height)
     image = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
     coverage = cv2.resize(coverage, size, interpolation=cv2.INTER_AREA)

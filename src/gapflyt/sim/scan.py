@@ -59,7 +59,7 @@ def scan_poses(center_pose: Pose, n_frames: int = 4, step_m: float = 0.04,
 
 
 def render_scan(scene: Scene, camera: PinholeCamera, poses: Sequence[Pose], effects: Effects | None = None,
-                seed: int = 0, *, require_gap_in_view: bool = True) -> list[RenderedFrame]:
+                seed: int = 0, *, require_gap_in_view: bool = True, relief=None) -> list[RenderedFrame]:
     """Render every pose of a scan.
 
     Parameters
@@ -73,6 +73,8 @@ def render_scan(scene: Scene, camera: PinholeCamera, poses: Sequence[Pose], effe
         so frames get independent but reproducible noise.
     require_gap_in_view : bool
         Raise :class:`InvalidInputError` unless the whole gap is visible in every frame.
+    relief : gapflyt.sim.relief.Relief, optional
+        Depth relief of the foreground wall.
 
     Returns
     -------
@@ -86,4 +88,4 @@ def render_scan(scene: Scene, camera: PinholeCamera, poses: Sequence[Pose], effe
     if require_gap_in_view and scene.gap_polygon is not None:
         check_gap_in_view(scene, camera, poses)
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(len(poses))]
-    return [render(scene, camera, pose, effects, rng) for pose, rng in zip(poses, rngs)]
+    return [render(scene, camera, pose, effects, rng, relief=relief) for pose, rng in zip(poses, rngs)]

@@ -344,7 +344,8 @@ def _lmeds_inliers(p0, d, n_hypotheses, min_points, min_inlier_px, alpha_from, r
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     z = p0[:, 0] + 1j * p0[:, 1]
     e = d[:, 0] + 1j * d[:, 1]
-    i, k = gen.integers(0, n, (2, n_hypotheses))
+    # random() scaled and truncated: a third of the cost of integers() here.
+    i, k = (gen.random((2, n_hypotheses)) * n).astype(np.intp)
     dz, de = z[i] - z[k], e[i] - e[k]
     if alpha_from == "x":
         num, den = dz.real * de.real, dz.real * dz.real

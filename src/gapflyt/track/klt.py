@@ -152,6 +152,7 @@ def track_corners(
     fb_max_error_px: float = 1.0,
     max_iterations: int = 10,
     fb_mode: str = "independent",
+    predicted_points=None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Track points from `gray0` to `gray1` with pyramidal KLT and a forward–backward check.
 
@@ -187,6 +188,12 @@ def track_corners(
         all tracks is dropped. That rejects most tracks onto different
         texture, but in tests a few wrong tracks still pass (left to the
         robust FOE fit to remove); use it only when time is short.
+    predicted_points : array_like, shape (N, 2), optional
+        Where the points are expected in `gray1` (e.g. from the previous
+        frame's motion). Both passes then start from the prediction (the
+        backward one at the forward result minus the predicted motion, never
+        at the original point), and `pyramid_levels` need only cover the
+        prediction's error.
 
     Returns
     -------
@@ -216,7 +223,14 @@ def track_corners(
         raise InvalidInputError(f'fb_mode must be "seeded" or "independent", got {fb_mode!r}')
     win = default_window_px(g0.shape) if window_px is None else int(window_px)
     levels = default_pyramid_levels(g0.shape, win) if pyramid_levels is None else int(pyramid_levels)
-    return _track(g0, g1, p0, win, levels, float(fb_max_error_px), int(max_iterations), fb_mode)
+    guess = None
+    if predicted_points is not None:
+        guess = _as_points(predicted_points, "predicted_points")
+        if guess.shape != p0.shape:
+            raise InvalidInputError(
+                f"predicted_points has shape {guess.shape}, expected that of points {p0.shape}"
+            )
+    return _track(g0, g1, p0, win, levels, float(fb_max_error_px), int(max_iterations), fb_mode, guess)
 
 
 def _track(g0, g1, p0, win, levels, fb_max, iters, fb_mode="independent", p1_guess=None):

@@ -5,7 +5,10 @@ O of the reference frame gives two label sets (see :mod:`.labelsets`): the
 wall ring F and the background core B. Each frame:
 
 1. the Shi–Tomasi corners of F and of B are tracked with pyramidal KLT and a
-   forward–backward check (one KLT call for both sets);
+   forward–backward check (one KLT call for both sets), starting from where
+   each set's last frame-to-frame model puts them (constant image velocity),
+   so that a pyramid one level shallower suffices; a frame in which that
+   loses many corners (a jolt) is tracked again from scratch;
 2. the FOE expansion model is fitted to each set separately (F and B lie at
    different depths, so they expand at different rates), robustly, and the
    corners that disagree with their set's model are dropped;
@@ -317,6 +320,10 @@ class GapTracker:
     #: Fraction of the corners a predicted KLT pass must keep; below it the
     #: prediction is taken as wrong (a jolt) and the frame tracked from scratch.
     PREDICTION_MIN_KEPT = 0.6
+    #: KLT iterations per pyramid level, from scratch and from a prediction
+    #: (which starts within about a pixel, so LK converges in a few steps).
+    KLT_ITERATIONS = 10
+    PREDICTED_KLT_ITERATIONS = 5
 
     def __init__(
         self,
@@ -451,14 +458,14 @@ class GapTracker:
         if len(both) and fg.motion is not None and bg.motion is not None:
             guess = np.concatenate([fg.predict(fg.corners), bg.predict(bg.corners)])
             p0, p1, keep = _track(self._prev, gray, both, self.window_px,
-                                  self.predicted_pyramid_levels, self.fb_max_error_px, 10,
-                                  self.fb_mode, guess)
+                                  self.predicted_pyramid_levels, self.fb_max_error_px,
+                                  self.PREDICTED_KLT_ITERATIONS, self.fb_mode, guess)
             if np.count_nonzero(keep) < self.PREDICTION_MIN_KEPT * len(both):
-                p0, p1, keep = _track(self._prev, gray, both, self.window_px,
-                                      self.pyramid_levels, self.fb_max_error_px, 10, self.fb_mode)
+                p0, p1, keep = _track(self._prev, gray, both, self.window_px, self.pyramid_levels,
+                                      self.fb_max_error_px, self.KLT_ITERATIONS, self.fb_mode)
         else:
             p0, p1, keep = _track(self._prev, gray, both, self.window_px, self.pyramid_levels,
-                                  self.fb_max_error_px, 10, self.fb_mode)
+                                  self.fb_max_error_px, self.KLT_ITERATIONS, self.fb_mode)
         n_f_kept = int(np.count_nonzero(keep[:n_f]))
         return {
             "foreground": (p0[:n_f_kept], p1[:n_f_kept]),

@@ -15,13 +15,25 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InvalidInputError
-from ..sim import Effects, PinholeCamera, Pose, Scene, render
+from ..sim import Effects, PinholeCamera, Pose, Scene, render, rotation_about_axis
 from .quadrotor import VehicleState
 
-__all__ = ["R_BODY_FROM_CAMERA", "CameraMount", "CameraFrame", "OnboardCamera"]
+__all__ = ["R_BODY_FROM_CAMERA", "DEFAULT_CAMERA_UPTILT_DEG", "camera_rotation", "CameraMount", "CameraFrame", "OnboardCamera"]
 
 #: Camera-to-body rotation of a camera looking along body x (columns: camera x, y, z in body axes).
 R_BODY_FROM_CAMERA = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+#: Default upward tilt of the camera, degrees. The vehicle pitches nose-down
+#: by 10-20° while it accelerates towards the gap and against the rotor drag
+#: at speed; a camera tilted up like a racing quadrotor's keeps the gap in its
+#: 50° vertical field of view during the approach.
+DEFAULT_CAMERA_UPTILT_DEG = 8.0
+
+
+def camera_rotation(uptilt_deg: float = DEFAULT_CAMERA_UPTILT_DEG) -> np.ndarray:
+    """Camera-to-body rotation of a forward camera tilted up by `uptilt_deg` degrees."""
+    # Tilting up is a negative rotation about body y (left): x turns towards +z.
+    return rotation_about_axis((0.0, 1.0, 0.0), -float(uptilt_deg)) @ R_BODY_FROM_CAMERA
 
 
 @dataclass(frozen=True, eq=False)
@@ -35,14 +47,15 @@ class CameraMount:
     position_body_m : array_like, shape (3,)
         Optical centre in the body frame, metres (default: at the nose).
     rotation_body_camera : array_like, shape (3, 3)
-        Camera-to-body rotation.
+        Camera-to-body rotation; default looking ahead, tilted up by
+        :data:`DEFAULT_CAMERA_UPTILT_DEG`.
     frame_rate_hz : float
         Frames per second (the Bebop 2 streams 30 Hz to the TX2).
     """
 
     camera: PinholeCamera = field(default_factory=PinholeCamera.from_hfov)
     position_body_m: np.ndarray = field(default_factory=lambda: np.array([0.10, 0.0, 0.0]))
-    rotation_body_camera: np.ndarray = field(default_factory=lambda: R_BODY_FROM_CAMERA.copy())
+    rotation_body_camera: np.ndarray = field(default_factory=camera_rotation)
     frame_rate_hz: float = 30.0
 
     def __post_init__(self):
@@ -61,6 +74,12 @@ class CameraMount:
         """Camera pose for a body at `position` (3,) with body-to-world rotation (3, 3)."""
         r = np.asarray(rotation_world_body, dtype=float)
         return Pose(np.asarray(position, dtype=float) + r @ self.position_body_m, r @ self.rotation_body_camera)
+
+    @property
+    def uptilt_deg(self) -> float:
+        """Upward tilt of the optical axis from the body's x-y plane, degrees."""
+        axis = self.rotation_body_camera[:, 2]
+        return math.degrees(math.asin(float(np.clip(axis[2], -1.0, 1.0))))
 
     def pose_of(self, state: VehicleState) -> Pose:
         """Camera pose of the vehicle in `state`."""
@@ -101,7 +120,15 @@ class OnboardCamera:
     effects : Effects, optional
         Sensor noise and blur (default: Gaussian noise of 2 grey levels).
     seed : int
-        Frame ``k`` draws its noise from ``SeedSequence([seed, k])``.
+        Seeds the noise.
+
+    Notes
+    -----
+    Drawing 660 000 Gaussian samples per frame would cost more than the
+    rendering, so the noise of ``effects`` is drawn once, on a field 64 px
+    larger than the image, and each frame adds a window of it at a fresh
+    random offset (the pattern moves between frames, so flow and tracking
+    do not lock onto it).
     """
 
     def __init__(self, scene: Scene, mount: CameraMount | None = None, effects: Effects | None = None,
@@ -112,6 +139,15 @@ class OnboardCamera:
         self.mount = mount or CameraMount()
         self.effects = Effects(noise_sigma=2.0) if effects is None else effects
         self.seed = int(seed)
+        self._rng = np.random.default_rng(self.seed)
+        cam = self.mount.camera
+        self._noise = None
+        if self.effects.noise_sigma > 0:
+            field = self._rng.standard_normal((cam.height + 64, cam.width + 64, 3), dtype=np.float32)
+            self._noise = np.round(field * np.float32(self.effects.noise_sigma)).astype(np.int16)
+        self._clean_effects = Effects(blur_sigma_px=self.effects.blur_sigma_px,
+                                      brightness_gain=self.effects.brightness_gain,
+                                      brightness_offset=self.effects.brightness_offset)
         self.period_s = 1.0 / self.mount.frame_rate_hz
         self._next_time = 0.0
         self._count = 0
@@ -130,11 +166,16 @@ class OnboardCamera:
         while self._next_time <= state.time_s:
             self._next_time += self.period_s
         pose = self.mount.pose_of(state)
-        rng = np.random.default_rng(np.random.SeedSequence([self.seed, self._count]))
         try:
-            frame = render(self.scene, self.mount.camera, pose, self.effects, rng)
+            frame = render(self.scene, self.mount.camera, pose, self._clean_effects)
         except InvalidInputError:
             return None
-        out = CameraFrame(self._count, state.time_s, frame.image, pose, frame.gap_mask)
+        image = frame.image
+        if self._noise is not None:
+            h, w = image.shape[:2]
+            dy, dx = self._rng.integers(0, 64, 2)
+            noisy = image.astype(np.int16) + self._noise[dy:dy + h, dx:dx + w]
+            image = np.clip(noisy, 0, 255).astype(np.uint8)
+        out = CameraFrame(self._count, state.time_s, image, pose, frame.gap_mask)
         self._count += 1
         return out

@@ -111,17 +111,22 @@ class Quadrotor:
         Constant wind in the world frame, m/s (it drags the vehicle off its
         course, so the controller has drift to correct).
 
+    integrator : {"rk4", "solve_ivp"}
+        ``rk4``: rotorpy's state derivative (``Multirotor._s_dot_fn``) with one
+        classical Runge–Kutta step per physics step (4 evaluations, no
+        ``solve_ivp`` overhead: about three times faster). ``solve_ivp``:
+        rotorpy's own ``Multirotor.step`` (adaptive RK23).
+
     Notes
     -----
-    The dynamics are rotorpy's, integrated with ``solve_ivp`` (RK23) over each
-    physics step with the command held; ground contact is off (the mission
-    starts in the air).
+    The command is held over each physics step; ground contact is off (the
+    mission starts in the air).
     """
 
     def __init__(self, params: dict | None = None, body: ClearanceEllipsoid = BEBOP2_TX2_BODY,
                  control_abstraction: str = "cmd_vel", max_tilt_deg: float = 12.0,
                  physics_rate_hz: float = 120.0, wind_mps=(0.0, 0.0, 0.0), *, max_jerk_mps3: float = 10.0,
-                 setpoint_time_constant_s: float = 0.1):
+                 setpoint_time_constant_s: float = 0.1, integrator: str = "rk4"):
         from rotorpy.vehicles.multirotor import Multirotor
 
         if control_abstraction not in CONTROL_ABSTRACTIONS:
@@ -136,6 +141,9 @@ class Quadrotor:
             raise InvalidInputError(f"max_jerk_mps3 must be positive, got {max_jerk_mps3!r}")
         if not (math.isfinite(setpoint_time_constant_s) and setpoint_time_constant_s > 0):
             raise InvalidInputError(f"setpoint_time_constant_s must be positive, got {setpoint_time_constant_s!r}")
+        if integrator not in ("rk4", "solve_ivp"):
+            raise InvalidInputError(f'integrator must be "rk4" or "solve_ivp", got {integrator!r}')
+        self.integrator = integrator
         wind = np.asarray(wind_mps, dtype=float)
         if wind.shape != (3,) or not np.all(np.isfinite(wind)):
             raise InvalidInputError(f"wind_mps must be three finite numbers, got {wind_mps!r}")
@@ -207,9 +215,29 @@ class Quadrotor:
         if self._sim_state is None:
             raise InvalidInputError("the quadrotor has no state yet: call reset(position) first")
         self._sim_state["wind"] = self._wind_sim.copy()
-        self._sim_state = self._model.step(self._sim_state, self._to_sim(command), self.dt)
+        control = self._to_sim(command)
+        if self.integrator == "solve_ivp":
+            self._sim_state = self._model.step(self._sim_state, control, self.dt)
+        else:
+            self._sim_state = self._rk4_step(self._sim_state, control)
         self.time_s += self.dt
         return self.state
+
+    def _rk4_step(self, state: dict, control: dict) -> dict:
+        from rotorpy.vehicles.multirotor import Multirotor
+
+        model = self._model
+        rotor_cmd = np.clip(model.get_cmd_motor_speeds(state, control), model.rotor_speed_min, model.rotor_speed_max)
+        s = Multirotor._pack_state(state)
+        h = self.dt
+        k1 = model._s_dot_fn(0.0, s, rotor_cmd)
+        k2 = model._s_dot_fn(0.0, s + 0.5 * h * k1, rotor_cmd)
+        k3 = model._s_dot_fn(0.0, s + 0.5 * h * k2, rotor_cmd)
+        k4 = model._s_dot_fn(0.0, s + h * k3, rotor_cmd)
+        new = Multirotor._unpack_state(s + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
+        new["q"] = new["q"] / np.linalg.norm(new["q"])
+        new["rotor_speeds"] = np.clip(new["rotor_speeds"], model.rotor_speed_min, model.rotor_speed_max)
+        return new
 
     def _shape_setpoint(self, target: np.ndarray) -> None:
         wanted = _clip_norm((target - self._setpoint) / self.setpoint_time_constant_s, self.max_acceleration_mps2)

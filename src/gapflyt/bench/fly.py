@@ -1,0 +1,122 @@
+"""Flight benchmark: the whole mission on seeded random scenes, judged geometrically.
+
+Each trial draws a scene (:func:`gapflyt.sim.flight.random_flight_scene`:
+shape, textures, Z_F in 1.5–3 m, Z_B in 4–6 m, start offset ±0.5 m, a gap
+larger than the Bebop 2 by a drawn tolerance, a quarter of them only 5 cm),
+flies :func:`gapflyt.mission.fly_mission` and records the outcome. The paper
+reports 85 % success over 150 real flights at up to 2.5 m/s.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+
+from ..mission import MissionConfig, fly_mission
+from ..sim.flight import FlightScene, random_flight_scene
+from ..sim.shapes import GAP_SHAPES
+from ..vehicle import BEBOP2_TX2_BODY, CameraMount
+from .executor import run_trials, seed_list
+from .record import machine_record
+
+__all__ = ["FlightBenchConfig", "flight_scene", "flight_trial", "wilson_interval", "run_flight_benchmark"]
+
+
+@dataclass(frozen=True)
+class FlightBenchConfig:
+    """Everything a flight trial depends on besides its seed.
+
+    Attributes
+    ----------
+    mission : MissionConfig
+    shapes : tuple of str
+        Gap shapes drawn from.
+    tolerance_range_m : (float, float)
+        Range of the drawn tolerance, metres.
+    tight_fraction : float
+        Fraction of trials with the lower bound of the tolerance exactly.
+    """
+
+    mission: MissionConfig = field(default_factory=MissionConfig)
+    shapes: tuple[str, ...] = GAP_SHAPES
+    tolerance_range_m: tuple[float, float] = (0.05, 0.30)
+    tight_fraction: float = 0.25
+
+    def describe(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def flight_scene(seed: int, config: FlightBenchConfig | None = None, mount: CameraMount | None = None) -> FlightScene:
+    """The scene, start and wind of trial `seed` for the Bebop 2 and its camera mount."""
+    config = config or FlightBenchConfig()
+    mount = mount or CameraMount()
+    body = BEBOP2_TX2_BODY
+    return random_flight_scene(
+        seed, (body.semi_axes_m[1], body.semi_axes_m[2]), camera=mount.camera,
+        camera_offset_m=float(mount.position_body_m[0]), camera_pitch_deg=mount.uptilt_deg,
+        shapes=config.shapes, tolerance_range_m=config.tolerance_range_m, tight_fraction=config.tight_fraction,
+    )
+
+
+def flight_trial(seed: int, config: FlightBenchConfig) -> dict:
+    """Fly trial `seed`; a JSON-ready record of the outcome."""
+    flight = flight_scene(seed, config)
+    result = fly_mission(flight, config.mission, seed=seed)
+    return {"seed": seed, "shape": flight.scene.shape, "tolerance_m": flight.tolerance_m, **result.summary()}
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (95 % for the default `z`)."""
+    if trials <= 0:
+        return (0.0, 1.0)
+    p = successes / trials
+    denom = 1.0 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denom
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def run_flight_benchmark(trials: int = 150, first_seed: int = 0, config: FlightBenchConfig | None = None,
+                         workers: int = 1, on_result=None) -> dict:
+    """Run the benchmark; the JSON object the CLI prints and writes.
+
+    Keys: ``trials``, ``speed_mps``, ``seeds``, ``success_rate``, ``ci95``,
+    ``failures`` ({cause: count}), ``realtime_factor`` (simulated over
+    wall-clock seconds of the missions, summed over trials),
+    ``realtime_factor_cpu`` (over processor seconds: what the machine could
+    do unshared), ``wall_s``, ``seconds_per_trial``, ``mean_crossing_speed_mps``,
+    ``tight`` (the 5 cm trials: count and successes), ``config``, ``machine``
+    and ``per_trial``.
+    """
+    config = config or FlightBenchConfig()
+    seeds = seed_list(first_seed, trials)
+    t0 = time.perf_counter()
+    results = run_trials(functools.partial(flight_trial, config=config), seeds, workers=workers, on_result=on_result)
+    wall = time.perf_counter() - t0
+    wins = sum(r["success"] for r in results)
+    tight = [r for r in results if r["tolerance_m"] <= config.tolerance_range_m[0] + 1e-9]
+    sim_s = sum(r["time_s"] for r in results)
+    mission_s = sum(r["wall_s"] for r in results)
+    cpu_s = sum(r["cpu_s"] for r in results)
+    speeds = [r["crossing_speed_mps"] for r in results if r["crossing_speed_mps"] is not None]
+    return {
+        "trials": trials,
+        "speed_mps": config.mission.forward_speed_mps,
+        "seeds": [seeds[0], seeds[-1]],
+        "success_rate": wins / trials,
+        "ci95": list(wilson_interval(wins, trials)),
+        "failures": dict(Counter(r["status"] for r in results if not r["success"])),
+        "realtime_factor": sim_s / mission_s if mission_s > 0 else math.inf,
+        "realtime_factor_cpu": sim_s / cpu_s if cpu_s > 0 else math.inf,
+        "wall_s": wall,
+        "seconds_per_trial": mission_s / trials,
+        "mean_crossing_speed_mps": sum(speeds) / len(speeds) if speeds else None,
+        "tight": {"trials": len(tight), "successes": sum(r["success"] for r in tight)},
+        "config": config.describe(),
+        "machine": machine_record(),
+        "per_trial": results,
+    }

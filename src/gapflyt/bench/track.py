@@ -1,0 +1,445 @@
+"""Tracking benchmark: the paper's Table III on seeded approach sequences.
+
+A trial renders a random scene, flies the detection scan and runs TS²P on it
+exactly as the detection benchmark does (:func:`.detect.render_trial_scan`),
+then flies towards the gap from the scan's reference pose (forward motion
+with small lateral and vertical sway and a little attitude jitter) and
+tracks the detected opening with each method on the same frames. Every
+frame carries ground truth: the true opening and the true safe point, the
+median of the true opening (of its visible part once it outgrows the image).
+
+Theoretical maximum speed (the paper's way)
+    The paper bounds the speed so that the motion parallax between the wall
+    (Z_F ≈ 2.6 m) and the background (Z_B ≈ 5.7 m) stays within one pixel per
+    processing interval t (a tracker is assumed to fail beyond one pixel of
+    blur). A sideways displacement ``v t`` shifts the two depths by
+    ``f v t / Z_F`` and ``f v t / Z_B`` pixels, so::
+
+        v_max = (1 px) * Z_F * Z_B / (f * (Z_B - Z_F) * t)
+
+    with f the focal length in pixels. (Table III's pairs 40 ms / 0.40 m/s,
+    8.3 ms / 1.92 m/s, 5 ms / 3.2 m/s, 2 ms / 8 m/s all give ``v t = 16 mm``,
+    which with these depths is f ≈ 300 px; here f is the benchmark camera's.)
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ..errors import GapflytError, InvalidInputError, NoGapFoundError
+from .detect import DetectionBenchConfig, flow_for_trial, render_trial_scan
+from .executor import run_trials, seed_list
+from .record import machine_record
+
+__all__ = [
+    "TRACK_METHODS",
+    "METHOD_LABELS",
+    "VMAX_FORMULA",
+    "TrackBenchConfig",
+    "TrackSequence",
+    "render_track_sequence",
+    "make_tracker",
+    "run_tracker",
+    "summarize_track",
+    "count_track_losses",
+    "theoretical_max_speed",
+    "track_trial",
+    "run_track_benchmark",
+]
+
+#: Methods of the benchmark, in the order of the table.
+TRACK_METHODS = ("klt", "fast", "orb", "sift", "gms")
+METHOD_LABELS = {
+    "klt": "KLT + FOE (ours)",
+    "fast": "FAST+BRIEF",
+    "orb": "ORB",
+    "sift": "SIFT",
+    "gms": "GMS (ORB)",
+}
+VMAX_FORMULA = "v_max = 1 px * Z_F * Z_B / (f * (Z_B - Z_F) * t_frame)"
+#: The paper's nominal depths for the theoretical maximum speed, metres.
+PAPER_Z_FOREGROUND_M = 2.6
+PAPER_Z_BACKGROUND_M = 5.7
+
+#: CSV columns of :func:`run_tracker`'s records, in order.
+FRAME_COLUMNS = (
+    "frame", "time_s", "x_s", "y_s", "true_x_s", "true_y_s", "error_px",
+    "n_foreground_corners", "n_background_corners", "reset_foreground", "reset_background", "state",
+)
+
+
+@dataclass(frozen=True)
+class TrackBenchConfig:
+    """Everything a tracking trial depends on besides its seed.
+
+    Attributes
+    ----------
+    scan : DetectionBenchConfig
+        Scene, scan and detection settings (image size, flow, refinement, noise).
+    n_frames : int
+        Frames of the approach, the detection's reference frame included (>= 2).
+    fps : float
+        Frame rate, Hz.
+    approach_fraction : float
+        Fraction of the initial wall distance Z_F flown during the sequence,
+        in (0, 0.9]; the image of the gap grows by ``1 / (1 - fraction)``.
+    lateral_amplitude_m, vertical_amplitude_m : float
+        Sway amplitudes, metres.
+    rotation_noise_deg : float
+        Attitude jitter per axis, degrees.
+    sway_frequency_hz : float
+    loss_error_fraction : float
+        A frame whose safe-point error exceeds this fraction of the image
+        diagonal counts as lost (35 px at 384x576), like a frame the tracker
+        itself reports LOST.
+    """
+
+    scan: DetectionBenchConfig = field(default_factory=DetectionBenchConfig)
+    n_frames: int = 60
+    fps: float = 30.0
+    approach_fraction: float = 0.5
+    lateral_amplitude_m: float = 0.05
+    vertical_amplitude_m: float = 0.03
+    rotation_noise_deg: float = 0.2
+    sway_frequency_hz: float = 0.5
+    loss_error_fraction: float = 0.05
+
+    def __post_init__(self):
+        if int(self.n_frames) < 2:
+            raise InvalidInputError(f"n_frames must be >= 2 (the reference and one more), got {self.n_frames}")
+        if not (np.isfinite(self.fps) and self.fps > 0):
+            raise InvalidInputError(f"fps must be > 0, got {self.fps}")
+        if not 0 < self.approach_fraction <= 0.9:
+            raise InvalidInputError(f"approach_fraction must lie in (0, 0.9], got {self.approach_fraction}")
+        if not self.loss_error_fraction > 0:
+            raise InvalidInputError(f"loss_error_fraction must be > 0, got {self.loss_error_fraction}")
+
+    def describe(self) -> dict:
+        d = asdict(self)
+        d["scan"] = self.scan.describe()
+        return d
+
+
+@dataclass(frozen=True)
+class TrackSequence:
+    """A detected gap and the approach that follows, with ground truth.
+
+    Attributes
+    ----------
+    seed : int
+    images : list of ndarray of uint8, shape (H, W, 3)
+        Frame 0 is the scan's reference frame (where the gap was detected).
+    gap_masks : list of ndarray of bool, shape (H, W)
+        True opening per frame.
+    safe_points : ndarray of float, shape (N, 2)
+        True safe point (x, y) per frame, px; NaN where the gap is out of view.
+    detection : gapflyt.detect.Detection
+    z_foreground_m, z_background_m : float
+        Distances of the walls from the reference pose along the optical axis.
+    focal_px : float
+        Horizontal focal length of the camera, px.
+    fps : float
+    speed_mps : float
+        Forward speed of the approach.
+    """
+
+    seed: int
+    images: list
+    gap_masks: list
+    safe_points: np.ndarray
+    detection: object
+    z_foreground_m: float
+    z_background_m: float
+    focal_px: float
+    fps: float
+    speed_mps: float
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.gap_masks[0].shape
+
+
+def _depth_along_axis(wall, pose) -> float:
+    return float(np.dot(wall.center - pose.position, pose.rotation[:, 2]))
+
+
+def render_track_sequence(seed: int, config: TrackBenchConfig | None = None) -> TrackSequence:
+    """Scan, detect and render the approach of one seeded trial.
+
+    Raises
+    ------
+    NoGapFoundError
+        If TS²P finds no gap in the scan or refuses it (e.g. it sees no
+        motion); the reason is in the message.
+    InvalidInputError
+        For bad settings.
+    """
+    from .. import sim
+    from ..detect import detect_gap
+    from ..sim.approach import approach_poses, render_approach
+
+    config = config or TrackBenchConfig()
+    scene, frames, ref_index = render_trial_scan(seed, config.scan)
+    reference = frames[ref_index]
+    others = [f.image for i, f in enumerate(frames) if i != ref_index]
+    flow = flow_for_trial(scene, frames, ref_index, config.scan)
+    try:
+        det = detect_gap(reference.image, others, flow=flow, refine=config.scan.refine,
+                         params=config.scan.params)
+    except InvalidInputError as exc:
+        # The scene is valid by construction: a refusal is the detector's failure.
+        raise NoGapFoundError(f"no gap found in the scan of seed {seed}: refused: {exc}") from exc
+    if not det.found:
+        raise NoGapFoundError(f"no gap found in the scan of seed {seed}: {det.reason}")
+    z_f = _depth_along_axis(scene.foreground, reference.pose)
+    z_b = _depth_along_axis(scene.background, reference.pose)
+    duration_s = (config.n_frames - 1) / config.fps
+    speed = config.approach_fraction * z_f / duration_s
+    poses = approach_poses(
+        reference.pose, config.n_frames, speed, config.fps, config.lateral_amplitude_m,
+        config.vertical_amplitude_m, config.rotation_noise_deg, seed,
+        sway_frequency_hz=config.sway_frequency_hz,
+    )
+    # The sway starts at a random phase; shift the path so that frame 0 is
+    # the reference pose itself, where the opening was detected.
+    shift = reference.pose.position - poses[0].position
+    poses = [sim.Pose(p.position + shift, p.rotation) for p in poses]
+    effects = sim.Effects(noise_sigma=config.scan.noise_sigma)
+    approach = render_approach(scene, reference.camera, poses[1:], seed=seed + 1000, effects=effects)
+    ys, xs = np.nonzero(reference.gap_mask)
+    true0 = (float(np.median(xs)), float(np.median(ys)))
+    return TrackSequence(
+        seed=seed,
+        images=[reference.image, *approach.images],
+        gap_masks=[reference.gap_mask, *approach.gap_masks],
+        safe_points=np.vstack([true0, approach.safe_points]),
+        detection=det,
+        z_foreground_m=z_f,
+        z_background_m=z_b,
+        focal_px=float(reference.camera.fx),
+        fps=config.fps,
+        speed_mps=speed,
+    )
+
+
+def make_tracker(method: str, reference_image, opening, fps: float = 30.0):
+    """A tracker of `method` (one of :data:`TRACK_METHODS`) started on the detection."""
+    from ..track import FeatureMatchTracker, GapTracker
+
+    if method == "klt":
+        return GapTracker(reference_image, opening, fps=fps)
+    if method not in TRACK_METHODS:
+        raise InvalidInputError(f"unknown tracking method {method!r}; valid: {', '.join(TRACK_METHODS)}")
+    return FeatureMatchTracker(reference_image, opening, method=method, fps=fps)
+
+
+def run_tracker(tracker, sequence: TrackSequence, on_step=None) -> list[dict]:
+    """Track `sequence` from frame 1 on; one record per frame (frame 0 included).
+
+    Parameters
+    ----------
+    tracker : GapTracker
+        Started on ``sequence.images[0]``.
+    sequence : TrackSequence
+    on_step : callable, optional
+        ``on_step(k, step)`` after each frame (e.g. to draw it; not timed).
+
+    Returns
+    -------
+    list of dict
+        Keys :data:`FRAME_COLUMNS` plus ``ms`` and ``cpu_ms``, the wall and
+        thread CPU time of the step (NaN for frame 0; on a shared machine the
+        CPU time is the steadier of the two), and ``lost``, whether the
+        tracker reported LOST.
+    """
+    from ..track import TrackState
+
+    def record(k: int, step, ms: float, cpu_ms: float) -> dict:
+        x, y = step.safe_point_filtered
+        tx, ty = sequence.safe_points[k]
+        return {
+            "frame": k, "time_s": k / sequence.fps, "x_s": x, "y_s": y,
+            "true_x_s": float(tx), "true_y_s": float(ty), "error_px": float(math.hypot(x - tx, y - ty)),
+            "n_foreground_corners": step.n_foreground, "n_background_corners": step.n_background,
+            "reset_foreground": bool(step.reset_foreground), "reset_background": bool(step.reset_background),
+            "state": step.state.name, "ms": ms, "cpu_ms": cpu_ms, "lost": step.state is TrackState.LOST,
+        }
+
+    records = [record(0, tracker.last_step, float("nan"), float("nan"))]
+    if on_step:
+        on_step(0, tracker.last_step)
+    for k in range(1, len(sequence.images)):
+        t0, c0 = time.perf_counter(), time.thread_time()
+        step = tracker.step(sequence.images[k])
+        cpu_ms = (time.thread_time() - c0) * 1e3
+        ms = (time.perf_counter() - t0) * 1e3
+        records.append(record(k, step, ms, cpu_ms))
+        if on_step:
+            on_step(k, step)
+    return records
+
+
+def count_track_losses(records: list[dict], loss_threshold_px: float) -> tuple[int, int]:
+    """``(losses, lost_frames)``: runs of lost frames and their total length.
+
+    A frame is lost when the tracker says LOST or its safe-point error
+    exceeds `loss_threshold_px`; each maximal run of lost frames is one loss.
+    """
+    lost = [r["lost"] or r["error_px"] > loss_threshold_px for r in records[1:]]
+    losses = sum(1 for i, x in enumerate(lost) if x and (i == 0 or not lost[i - 1]))
+    return losses, int(sum(lost))
+
+
+def summarize_track(records: list[dict], loss_threshold_px: float) -> dict:
+    """Per-sequence summary: error statistics over the tracked frames, losses, resets, time."""
+    tracked = [r for r in records[1:] if math.isfinite(r["error_px"])]
+    errors = np.array([r["error_px"] for r in tracked])
+    losses, lost_frames = count_track_losses(records, loss_threshold_px)
+    return {
+        "frames": len(records),
+        "err_median_px": float(np.median(errors)) if len(errors) else float("nan"),
+        "err_p95_px": float(np.percentile(errors, 95)) if len(errors) else float("nan"),
+        "err_max_px": float(errors.max()) if len(errors) else float("nan"),
+        "err_detection_px": records[0]["error_px"],
+        "median_ms": float(np.median([r["ms"] for r in records[1:]])),
+        "median_cpu_ms": float(np.median([r["cpu_ms"] for r in records[1:]])),
+        "track_losses": losses,
+        "lost_frames": lost_frames,
+        "resets_foreground": sum(r["reset_foreground"] for r in records),
+        "resets_background": sum(r["reset_background"] for r in records),
+    }
+
+
+def theoretical_max_speed(
+    t_frame_s: float, focal_px: float, z_foreground_m: float = PAPER_Z_FOREGROUND_M,
+    z_background_m: float = PAPER_Z_BACKGROUND_M, parallax_px: float = 1.0,
+) -> float:
+    """:data:`VMAX_FORMULA`: the speed at which the F–B parallax per frame is `parallax_px`, m/s."""
+    if not (t_frame_s > 0 and focal_px > 0 and z_background_m > z_foreground_m > 0):
+        raise InvalidInputError(
+            f"need t_frame_s > 0, focal_px > 0 and Z_B > Z_F > 0, got {t_frame_s}, {focal_px}, "
+            f"{z_foreground_m}, {z_background_m}"
+        )
+    return parallax_px * z_foreground_m * z_background_m / (
+        focal_px * (z_background_m - z_foreground_m) * t_frame_s
+    )
+
+
+def track_trial(seed: int, config: TrackBenchConfig, methods=TRACK_METHODS) -> dict:
+    """One seeded sequence tracked by every method; JSON-ready dict.
+
+    Keys: ``seed``, ``found`` (detection), ``reason``, and per method under
+    ``methods``: the :func:`summarize_track` summary plus the per-frame
+    ``ms`` and ``error_px`` lists (for pooled statistics).
+    """
+    try:
+        seq = render_track_sequence(seed, config)
+    except NoGapFoundError as exc:
+        return {"seed": seed, "found": False, "reason": str(exc), "methods": {}}
+    diag = math.hypot(*seq.shape)
+    out = {
+        "seed": seed, "found": True, "reason": "", "z_foreground_m": seq.z_foreground_m,
+        "z_background_m": seq.z_background_m, "speed_mps": seq.speed_mps, "focal_px": seq.focal_px,
+        "methods": {},
+    }
+    for method in methods:
+        try:
+            tracker = make_tracker(method, seq.images[0], seq.detection.opening, seq.fps)
+        except GapflytError as exc:
+            # E.g. no features on the detected opening's rim: the whole sequence is lost.
+            n = len(seq.images) - 1
+            out["methods"][method] = {
+                "failed": str(exc), "track_losses": 1, "lost_frames": n, "frames": n + 1,
+                "ms": [], "cpu_ms": [], "error_px": [float("nan")] * n,
+            }
+            continue
+        records = run_tracker(tracker, seq)
+        summary = summarize_track(records, config.loss_error_fraction * diag)
+        summary["ms"] = [r["ms"] for r in records[1:]]
+        summary["cpu_ms"] = [r["cpu_ms"] for r in records[1:]]
+        summary["error_px"] = [r["error_px"] for r in records[1:]]
+        out["methods"][method] = summary
+    return out
+
+
+def run_track_benchmark(
+    sequences: int = 8,
+    first_seed: int = 0,
+    config: TrackBenchConfig | None = None,
+    methods=TRACK_METHODS,
+    workers: int = 1,
+    on_result=None,
+) -> dict:
+    """Run the benchmark; returns the JSON object the CLI prints and writes.
+
+    Keys: ``rows`` (one per method: ``method``, ``label``, ``median_ms``
+    (wall), ``median_cpu_ms`` (thread CPU), ``p90_ms``,
+    ``err_median_px``, ``err_p95_px``, ``track_losses``, ``lost_frames``,
+    ``vmax_mps``, ``sequences``), ``seeds``, ``detection_failures``,
+    ``vmax_formula``, ``vmax_parameters``, ``config``, ``machine`` and the
+    per-sequence summaries under ``per_sequence``. Statistics pool the
+    tracked frames of all sequences whose gap was detected.
+    """
+    config = config or TrackBenchConfig()
+    methods = tuple(methods)
+    for m in methods:
+        if m not in TRACK_METHODS:
+            raise InvalidInputError(f"unknown tracking method {m!r}; valid: {', '.join(TRACK_METHODS)}")
+    seeds = seed_list(first_seed, sequences)
+    trial = functools.partial(track_trial, config=config, methods=methods)
+    results = run_trials(trial, seeds, workers=workers, on_result=on_result)
+    found = [r for r in results if r["found"]]
+    from ..sim import PinholeCamera
+
+    focal = PinholeCamera.from_hfov(
+        width=config.scan.image_width, height=config.scan.image_height, hfov_deg=config.scan.hfov_deg
+    ).fx
+    rows = []
+    for m in methods:
+        ms = np.concatenate([r["methods"][m]["ms"] for r in found]) if found else np.array([])
+        cpu = np.concatenate([r["methods"][m]["cpu_ms"] for r in found]) if found else np.array([])
+        err = np.concatenate([r["methods"][m]["error_px"] for r in found]) if found else np.array([])
+        err = err[np.isfinite(err)]
+        median_ms = float(np.median(ms)) if len(ms) else float("nan")
+        rows.append({
+            "method": m,
+            "label": METHOD_LABELS[m],
+            "median_ms": median_ms,
+            "median_cpu_ms": float(np.median(cpu)) if len(cpu) else float("nan"),
+            "p90_ms": float(np.percentile(ms, 90)) if len(ms) else float("nan"),
+            "err_median_px": float(np.median(err)) if len(err) else float("nan"),
+            "err_p95_px": float(np.percentile(err, 95)) if len(err) else float("nan"),
+            "track_losses": int(sum(r["methods"][m]["track_losses"] for r in found)),
+            "lost_frames": int(sum(r["methods"][m]["lost_frames"] for r in found)),
+            "vmax_mps": theoretical_max_speed(median_ms / 1e3, focal) if len(ms) else float("nan"),
+            "sequences": len(found),
+        })
+    per_sequence = [
+        {**{k: v for k, v in r.items() if k != "methods"},
+         "methods": {m: {k: v for k, v in s.items() if k not in ("ms", "cpu_ms", "error_px")}
+                     for m, s in r["methods"].items()}}
+        for r in results
+    ]
+    return {
+        "rows": rows,
+        "sequences": sequences,
+        "seeds": seeds,
+        "detection_failures": [r["seed"] for r in results if not r["found"]],
+        "vmax_formula": VMAX_FORMULA,
+        "vmax_parameters": {
+            "z_foreground_m": PAPER_Z_FOREGROUND_M, "z_background_m": PAPER_Z_BACKGROUND_M,
+            "focal_px": focal, "parallax_px": 1.0, "t_frame": "median_ms of the row",
+        },
+        "loss_threshold_px": config.loss_error_fraction * math.hypot(
+            config.scan.image_height, config.scan.image_width),
+        "workers": workers,
+        "image_size": [config.scan.image_height, config.scan.image_width],
+        "config": config.describe(),
+        "machine": machine_record(),
+        "per_sequence": per_sequence,
+    }

@@ -1,0 +1,123 @@
+"""TS²P on flows computed elsewhere: an exact ground-truth flow, a FlowNet2 ``.flo`` file.
+
+:func:`detect_gap_from_flows` runs the unchanged :func:`gapflyt.detect.detect_gap`
+pipeline with a flow "backend" that returns the given fields instead of
+estimating them, so every later stage (stacking, photometric weights, Ξ,
+Canny, candidates, refinement) is the one the estimated flows go through.
+
+:func:`ground_truth_flows` gives the renderer's exact flow of a simulated
+scan (:func:`gapflyt.sim.true_flow`); fed to TS²P it is the oracle, the upper
+bound any flow estimator can reach with this pipeline.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import cv2
+import numpy as np
+
+from ._validation import as_gray_uint8
+from .errors import InvalidInputError
+
+__all__ = ["GivenFlows", "detect_gap_from_flows", "ground_truth_flows"]
+
+
+class GivenFlows:
+    """Flow backend that looks up precomputed flows by the target frame.
+
+    :func:`gapflyt.detect.detect_gap` calls ``calc(reference, frame_k)`` for
+    each scan frame, possibly on copies upsampled to its working size (see
+    ``DetectionParams.min_working_side_px``). The frame is recognised by its
+    pixels (after the same gray conversion and resizing), and its flow is
+    returned resized to that size, displacements scaled with it.
+
+    Parameters
+    ----------
+    frames : sequence of array_like, shape (H, W) or (H, W, 3)
+        The scan frames, in any order.
+    flows : sequence of ndarray, shape (H, W, 2)
+        ``flows[k]`` is the flow from the reference to ``frames[k]``, pixels.
+    name : str
+        Label recorded in the detection's parameters.
+
+    Raises
+    ------
+    InvalidInputError
+        If the counts or sizes differ.
+    """
+
+    def __init__(self, frames: Sequence, flows: Sequence[np.ndarray], name: str = "given") -> None:
+        if len(frames) != len(flows):
+            raise InvalidInputError(f"{len(frames)} frames but {len(flows)} flows: give one flow per frame")
+        self.name = name
+        self._grays = [as_gray_uint8(f, f"frame {k + 1}") for k, f in enumerate(frames)]
+        self._flows = []
+        for k, (gray, flow) in enumerate(zip(self._grays, flows)):
+            flow = np.asarray(flow, np.float32)
+            if flow.shape != (*gray.shape, 2):
+                raise InvalidInputError(
+                    f"flow {k + 1} has shape {flow.shape}, expected {(*gray.shape, 2)} for its frame"
+                )
+            self._flows.append(np.nan_to_num(flow))
+
+    def __repr__(self) -> str:
+        return self.name
+
+    def calc(self, gray0: np.ndarray, gray1: np.ndarray) -> np.ndarray:
+        h, w = gray1.shape
+        for gray, flow in zip(self._grays, self._flows):
+            candidate = gray if gray.shape == (h, w) else cv2.resize(gray, (w, h), interpolation=cv2.INTER_LINEAR)
+            if np.array_equal(candidate, gray1):
+                if flow.shape[:2] == (h, w):
+                    return flow
+                scale = np.array([w / flow.shape[1], h / flow.shape[0]], np.float32)
+                return cv2.resize(flow, (w, h), interpolation=cv2.INTER_LINEAR) * scale
+        raise InvalidInputError(f"{self.name}: no flow was given for one of the frames")
+
+
+def detect_gap_from_flows(reference, frames: Sequence, flows: Sequence[np.ndarray], *, name: str = "given",
+                          **detect_kwargs):
+    """TS²P with given flows instead of a flow backend.
+
+    Parameters
+    ----------
+    reference : array_like, shape (H, W) or (H, W, 3)
+    frames : sequence of array_like
+        The N scan frames (used by the photometric weights and refinement).
+    flows : sequence of ndarray, shape (H, W, 2)
+        Flow from `reference` to each of `frames`, pixels; NaN counts as 0.
+    name : str
+        Flow label stored in ``Detection.params["flow"]``.
+    **detect_kwargs
+        ``refine``, ``params``, ``max_workers`` of :func:`gapflyt.detect.detect_gap`.
+
+    Returns
+    -------
+    gapflyt.detect.Detection
+    """
+    from .detect import detect_gap
+
+    frames = list(frames)
+    det = detect_gap(reference, frames, flow=GivenFlows(frames, flows, name), **detect_kwargs)
+    det.params["flow"] = name
+    return det
+
+
+def ground_truth_flows(scene, reference, others) -> list[np.ndarray]:
+    """Exact flows from the `reference` rendered frame to each of `others`.
+
+    Parameters
+    ----------
+    scene : gapflyt.sim.Scene
+    reference : gapflyt.sim.RenderedFrame
+    others : sequence of gapflyt.sim.RenderedFrame
+
+    Returns
+    -------
+    list of ndarray of float32, shape (H, W, 2)
+        NaN where a point is behind the other camera.
+    """
+    from .sim import true_flow
+
+    return [true_flow(scene, reference.camera, reference.pose, f.pose) for f in others]

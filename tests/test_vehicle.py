@@ -1,0 +1,84 @@
+"""The simulated Bebop 2: hover, velocity following, attitude commands, camera extrinsics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from gapflyt.errors import InvalidInputError
+from gapflyt.sim import Pose
+from gapflyt.vehicle import (
+    BEBOP2_TX2_BODY, BEBOP2_TX2_MASS_KG, R_WORLD_FROM_SIM, CameraMount, Quadrotor, camera_rotation,
+)
+
+
+def fly(vehicle, command, seconds):
+    state = vehicle.state
+    for _ in range(int(round(seconds / vehicle.dt))):
+        state = vehicle.step(command)
+    return state
+
+
+def test_parameters_follow_the_paper():
+    assert BEBOP2_TX2_MASS_KG == pytest.approx(0.680)
+    assert BEBOP2_TX2_BODY.semi_axes_m == pytest.approx((0.164, 0.191, 0.060))
+    assert BEBOP2_TX2_BODY.width_m == pytest.approx(0.382)
+
+
+def test_hovers_in_place_facing_the_walls():
+    vehicle = Quadrotor()
+    vehicle.reset([0.2, -0.1, 0.3])
+    state = fly(vehicle, {"cmd_v": np.zeros(3)}, 1.0)
+    assert np.linalg.norm(state.position - [0.2, -0.1, 0.3]) < 0.01
+    assert state.tilt_deg < 0.5
+    np.testing.assert_allclose(state.forward_axis, [0.0, 1.0, 0.0], atol=1e-3)
+
+
+def test_follows_a_velocity_command_in_the_world_frame():
+    vehicle = Quadrotor()
+    vehicle.reset(np.zeros(3))
+    command = np.array([0.4, 1.5, -0.3])
+    state = fly(vehicle, {"cmd_v": command}, 2.5)
+    np.testing.assert_allclose(state.velocity, command, atol=0.1)
+    heading = state.forward_axis[:2] / np.linalg.norm(state.forward_axis[:2])
+    assert np.degrees(np.arccos(heading[1])) < 0.5  # cmd_vel holds the heading (yaw) on the walls
+    assert state.position[1] > 2.0
+
+
+def test_velocity_setpoint_is_acceleration_limited():
+    vehicle = Quadrotor(max_tilt_deg=10.0)
+    vehicle.reset(np.zeros(3))
+    fly(vehicle, {"cmd_v": np.array([0.0, 5.0, 0.0])}, 0.5)
+    assert vehicle.velocity_setpoint[1] <= 9.81 * np.tan(np.radians(10.0)) * 0.5 + 1e-9
+
+
+def test_thrust_and_attitude_commands_hover():
+    vehicle = Quadrotor(control_abstraction="cmd_ctatt")
+    vehicle.reset(np.zeros(3))
+    level = Rotation.from_matrix(R_WORLD_FROM_SIM).as_quat()  # facing +y
+    state = fly(vehicle, {"cmd_thrust": BEBOP2_TX2_MASS_KG * 9.81, "cmd_q": level}, 1.0)
+    assert np.linalg.norm(state.position) < 0.02
+    assert state.tilt_deg < 0.5
+
+
+def test_camera_extrinsics_match_the_renderer_convention():
+    mount = CameraMount(rotation_body_camera=camera_rotation(0.0))
+    vehicle = Quadrotor()
+    pose = mount.pose_of(vehicle.reset([0.0, 0.0, 1.0]))
+    expected = Pose.looking_forward([0.0, 0.10, 1.0])
+    np.testing.assert_allclose(pose.position, expected.position, atol=1e-12)
+    np.testing.assert_allclose(pose.rotation, expected.rotation, atol=1e-12)
+    tilted = CameraMount().pose_of(vehicle.state)
+    np.testing.assert_allclose(tilted.rotation, Pose.looking_forward([0, 0, 0], pitch_deg=8.0).rotation, atol=1e-12)
+
+
+def test_bad_commands_are_refused():
+    vehicle = Quadrotor()
+    with pytest.raises(InvalidInputError, match="reset"):
+        vehicle.step({"cmd_v": np.zeros(3)})
+    vehicle.reset(np.zeros(3))
+    with pytest.raises(InvalidInputError, match="cmd_v"):
+        vehicle.step({"cmd_thrust": 1.0})
+    with pytest.raises(InvalidInputError, match="control_abstraction"):
+        Quadrotor(control_abstraction="cmd_motor_speeds")
