@@ -57,11 +57,13 @@ def _write_json(path: Path, obj) -> None:
     path.write_text(json.dumps(obj, indent=2, default=_json_default))
 
 
-def _check_flow_name(flow: str) -> None:
+def _check_flow_name(flow: str, allow_oracle: bool = False) -> None:
+    from .bench.detect import ORACLE_FLOW
     from .flow import available_methods
 
-    if flow not in available_methods():
-        _fail(f"unknown flow method {flow!r}; valid: {', '.join(available_methods())}")
+    valid = available_methods() + ([ORACLE_FLOW] if allow_oracle else [])
+    if flow not in valid:
+        _fail(f"unknown flow method {flow!r}; valid: {', '.join(valid)}")
 
 
 def _check_refine_name(refine: str) -> str | bool:
@@ -204,7 +206,7 @@ def demo(
 def bench_detect(
     trials: Annotated[int, typer.Option(help="Number of seeded trials.")] = 150,
     first_seed: Annotated[int, typer.Option(help="Seed of the first trial; trials use consecutive seeds.")] = 0,
-    flow: Annotated[str, typer.Option(help="Optical flow backend.")] = "dis-medium",
+    flow: Annotated[str, typer.Option(help="Optical flow backend, or 'oracle' for the renderer's exact flow.")] = "dis-medium",
     no_refine: Annotated[bool, typer.Option("--no-refine", help="Skip boundary refinement.")] = False,
     refine: Annotated[str, typer.Option(help="Refinement method when refining.")] = "auto",
     width: Annotated[int, typer.Option(help="Image width, px.")] = 576,
@@ -218,7 +220,7 @@ def bench_detect(
 
     from .bench.detect import DetectionBenchConfig, run_detection_benchmark
 
-    _check_flow_name(flow)
+    _check_flow_name(flow, allow_oracle=True)
     refine_method = False if no_refine else _check_refine_name(refine)
     if trials < 1 or workers < 1 or n_frames < 1:
         _fail("--trials, --workers and --n-frames must be at least 1")

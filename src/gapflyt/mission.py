@@ -46,7 +46,7 @@ from .metrics import score_detection
 from .sim import PinholeCamera, Pose
 from .sim.flight import FlightScene
 from .track import GapTracker, TrackState
-from .vehicle import BEBOP2_TX2_BODY, CameraFrame, CameraMount, OnboardCamera, Quadrotor, VehicleState
+from .vehicle import CameraFrame, CameraMount, OnboardCamera, Quadrotor, VehicleState
 
 __all__ = ["ExitStatus", "MissionPhase", "MissionConfig", "FrameRecord", "MissionResult", "fly_mission"]
 

@@ -22,8 +22,9 @@ class TextureScenario:
         The gapflyt textures standing in for them (:data:`gapflyt.sim.TEXTURES`).
     relief_amplitude_m : float
         Depth relief of the foreground (bumpy paper, leaves), metres.
-    shape : str
-        Gap shape; scenarios 8–10 share their textures and differ here.
+
+    Scenarios 8–10 have the same setups in the paper; here they run on
+    different seed blocks, hence different gaps.
     """
 
     number: int
@@ -31,7 +32,6 @@ class TextureScenario:
     background: str
     textures: tuple[str, str]
     relief_amplitude_m: float
-    shape: str
 
 
 # Stand-ins: bumpy = newspaper with relief; leaves = the grass photo (foliage)
@@ -44,19 +44,18 @@ _STAND_IN = {
     "Cloth": ("noise", 0.0),
 }
 _ROWS = [
-    (1, "Bumpy", "Leaves", "rectangle"), (2, "Bumpy", "Door", "rectangle"), (3, "Bumpy", "Newspaper", "rectangle"),
-    (4, "Bumpy", "Cloth", "rectangle"), (5, "Leaves", "Wall", "rectangle"), (6, "Leaves", "Newspaper", "rectangle"),
-    (7, "Cloth", "Wall", "rectangle"), (8, "Low-Texture", "Leaves", "rectangle"),
-    (9, "Low-Texture", "Leaves", "ellipse"), (10, "Low-Texture", "Leaves", "blob"),
+    (1, "Bumpy", "Leaves"), (2, "Bumpy", "Door"), (3, "Bumpy", "Newspaper"), (4, "Bumpy", "Cloth"),
+    (5, "Leaves", "Wall"), (6, "Leaves", "Newspaper"), (7, "Cloth", "Wall"), (8, "Low-Texture", "Leaves"),
+    (9, "Low-Texture", "Leaves"), (10, "Low-Texture", "Leaves"),
 ]
 
 
-def _scenario(number, fg, bg, shape) -> TextureScenario:
+def _scenario(number, fg, bg) -> TextureScenario:
     fg_tex, relief = _STAND_IN[fg]
     bg_tex, _ = _STAND_IN[bg]
     if fg_tex == bg_tex:  # bumpy newspaper in front of newspaper: a different paper behind
         bg_tex = "page"
-    return TextureScenario(number, fg, bg, (fg_tex, bg_tex), relief, shape)
+    return TextureScenario(number, fg, bg, (fg_tex, bg_tex), relief)
 
 
 #: The ten scenarios of the paper's appendix (Z_F ≈ 2.8 m, Z_B ≈ 5.6 m, N = 3).
@@ -102,7 +101,7 @@ class ReportConfig:
     first_seed: int = 0
     base: DetectionBenchConfig = field(default_factory=DetectionBenchConfig)
     table_trials: int = 150
-    backend_trials: dict = field(default_factory=lambda: {"rlof": 30, "deepflow": 20, "tvl1": 3})
+    backend_trials: dict = field(default_factory=lambda: {"pcaflow": 50, "rlof": 30, "deepflow": 20, "tvl1": 3})
     backends: tuple | None = None
     sweep_trials: int = 50
     scenario_trials: int = 30

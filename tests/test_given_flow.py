@@ -1,0 +1,27 @@
+"""TS²P on given flows: the same result as the backend that computed them; the oracle bounds it."""
+
+import numpy as np
+
+from gapflyt.bench.detect import DetectionBenchConfig, detection_trial, render_trial_scan
+from gapflyt.detect import detect_gap
+from gapflyt.flow import compute_flow
+from gapflyt.given_flow import detect_gap_from_flows
+
+
+def _scan(height, width):
+    _, frames, ref = render_trial_scan(0, DetectionBenchConfig(image_height=height, image_width=width))
+    return frames[ref].image, [f.image for i, f in enumerate(frames) if i != ref]
+
+
+def test_given_flows_reproduce_the_backend():
+    reference, others = _scan(192, 288)
+    flows = [compute_flow(reference, f, method="dis-ultrafast") for f in others]
+    direct = detect_gap(reference, others, flow="dis-ultrafast", refine=False)
+    given = detect_gap_from_flows(reference, others, flows, name="dis", refine=False)
+    assert np.array_equal(direct.opening, given.opening)
+    assert given.params["flow"] == "dis"
+
+
+def test_oracle_trial_finds_the_gap_at_small_sizes():
+    result = detection_trial(0, DetectionBenchConfig(flow="oracle", image_height=48, image_width=72))
+    assert result["found"] and result["coverage"] > 0.75
