@@ -118,6 +118,10 @@ def test_demo_runs_without_arguments(tmp_path, monkeypatch):
     assert "DR=" in result.output and "AFN=" in result.output
     assert (tmp_path / "gapflyt-demo" / "xi.png").exists()
     assert (tmp_path / "gapflyt-demo" / "overlay.png").exists()
+    # The mission part: the default scene is easy, the vehicle must pass.
+    assert "PASSED_THROUGH_GAP" in result.output
+    for name in ("onboard.mp4", "trajectory.png", "flight.json"):
+        assert (tmp_path / "gapflyt-demo" / name).stat().st_size > 0
 
 
 def test_bench_detect_json(tmp_path):

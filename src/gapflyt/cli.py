@@ -167,10 +167,11 @@ def _print_detection_rows(rows: list[dict], title: str) -> None:
 
 @app.command()
 def demo(
-    out: Annotated[Path, typer.Option(help="Output folder for the pictures.")] = Path("gapflyt-demo"),
-    seed: Annotated[int, typer.Option(help="Seed of the sensor noise.")] = 0,
+    out: Annotated[Path, typer.Option(help="Output folder for the pictures and the flight.")] = Path("gapflyt-demo"),
+    seed: Annotated[int, typer.Option(help="Seed of the sensor noise and the wind.")] = 0,
+    no_flight: Annotated[bool, typer.Option("--no-flight", help="Stop after the detection.")] = False,
 ) -> None:
-    """Render the default scene, scan, detect; write Ξ and the overlay; print DR/AFN/AFP."""
+    """The GapFlyt mission on the embedded default scene: scan, detect (Ξ, overlay, DR/AFN/AFP), fly through."""
     from . import sim
     from .detect import detect_gap
     from .metrics import aggregate, score_detection
@@ -190,7 +191,7 @@ def demo(
     save_png(out / "overlay.png", overlay_detection(ref.image, ref.gap_mask, det.opening, contour=det.contour))
     score = score_detection(ref.gap_mask, det.opening)
     stats = aggregate([score])
-    console.print(f"default scene: {scene_obj.to_dict().get('shape', 'gap')} gap, 4 scan frames, 576x384")
+    console.print(f"1. detection on the default scene: {scene_obj.shape} gap, 4 scan frames, 576x384")
     console.print(
         f"found={det.found}  coverage={score.coverage:.3f}  DR={stats.dr:.2f}  AFN={score.false_negative:.3f}  "
         f"AFP={score.false_positive:.3f}  IoU={score.iou:.3f}  time={det.timings_ms['total']:.1f} ms",
@@ -200,6 +201,14 @@ def demo(
         f"wrote {out / 'xi.png'} (Ξ), {out / 'inverse_flow.png'} (inverse stacked flow), "
         f"{out / 'overlay.png'} (green G∩O, yellow missed, red false)"
     )
+    if no_flight:
+        return
+    from .cli_fly import fly_and_report
+    from .mission import MissionConfig
+    from .sim.flight import default_flight_scene
+
+    console.print("2. the mission on the same gap: hover, scan, detect, servo, traverse")
+    fly_and_report(default_flight_scene(), MissionConfig(), seed, out)
 
 
 @bench_app.command("detect")
