@@ -452,7 +452,7 @@ def detect_gap(
         arrays, a textureless reference (:class:`NoTextureError`) or no motion
         between the frames (:class:`NoMotionError`).
     """
-    from .refine import DEFAULT_REFINE_METHOD, refine_opening
+    from .refine import DEFAULT_REFINE_METHOD, choose_refinement, refine_opening
 
     params = params or DetectionParams()
     if params.parallax_model not in ("translation", "lateral"):
@@ -491,15 +491,7 @@ def detect_gap(
 
     t = time.perf_counter()
     flows = scan_flows(ref_gray, grays, flow=flow, max_workers=max_workers)
-    mean_mag, medians = stacked_flow_magnitude(flows)
     timings["flow"] = (time.perf_counter() - t) * 1e3
-    moving = [m for m in medians if m >= params.min_motion_px * upsample]
-    if not moving:
-        raise NoMotionError(
-            f"no motion between the reference and the scan frames (median flow "
-            f"{max(medians) / upsample:.3f} px < {params.min_motion_px} px): the camera must translate "
-            "during the scan"
-        )
 
     t = time.perf_counter()
     shrink = min(1.0, params.analysis_short_side_px / min(fh, fw))
@@ -510,6 +502,15 @@ def detect_gap(
         a_flows = [_resized(f, size, cv2.INTER_AREA) * np.float32(shrink) for f in flows]
     else:
         a_ref, a_grays, a_flows = ref_gray, grays, flows
+    mean_mag, medians = stacked_flow_magnitude(a_flows)
+    # Flow magnitudes in input pixels (the flow ran upsampled, the analysis shrunk).
+    to_input_px = 1.0 / (upsample * shrink)
+    if max(medians) * to_input_px < params.min_motion_px:
+        raise NoMotionError(
+            f"no motion between the reference and the scan frames (median flow "
+            f"{max(medians) * to_input_px:.3f} px < {params.min_motion_px} px): the camera must translate "
+            "during the scan"
+        )
     ah, aw = a_ref.shape
     diag = float(np.hypot(ah, aw))
     sigma = max(0.0, params.smoothing_fraction * diag)
@@ -562,7 +563,7 @@ def detect_gap(
     analysis_per_input = aw / w
     xi_out = _resized(xi, (w, h), cv2.INTER_LINEAR) * np.float32(analysis_per_input)
     proxy_out = _resized(depth_proxy, (w, h), cv2.INTER_LINEAR)
-    mag_out = _resized(mean_mag, (w, h), cv2.INTER_AREA) / np.float32(upsample)
+    mag_out = _resized(mean_mag, (w, h), cv2.INTER_LINEAR) * np.float32(to_input_px)
     if best is None:
         if reasons:
             detail = ", ".join(f"{n} {k}" for k, n in sorted(reasons.items(), key=lambda kv: -kv[1]))
@@ -586,6 +587,9 @@ def detect_gap(
     if refine:
         t = time.perf_counter()
         method = refine if isinstance(refine, str) else DEFAULT_REFINE_METHOD
+        if method == "auto":
+            method = choose_refinement(opening, ref_image)
+        record["refine_used"] = method
         opening = refine_opening(
             opening, ref_image, method=method,
             frames=[grays[k] for k in frames_used], flows=[flows[k] for k in frames_used],

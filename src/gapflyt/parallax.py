@@ -63,7 +63,7 @@ def _centred_grid(h: int, w: int, scale: float):
     return xs, ys
 
 
-def estimate_translation(flow: np.ndarray, samples: int = 3000, iterations: int = 4) -> TranslationEstimate:
+def estimate_translation(flow: np.ndarray, samples: int = 1500, iterations: int = 3) -> TranslationEstimate:
     """Fit the translation direction that best explains `flow` (Ω ≈ 0).
 
     Solves ṗ × a(x) = 0, i.e. ``[v, -u, u·y - v·x] · V = 0`` for every

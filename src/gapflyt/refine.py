@@ -36,12 +36,14 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from ._imgutil import pixel_grid
 from ._validation import as_mask
 from .errors import InvalidInputError
 from .morphology import bounding_slices, dilate, erode, fill_holes, signed_distance
 
-__all__ = ["REFINE_METHODS", "DEFAULT_REFINE_METHOD", "refine_opening", "band_radius_px", "appearance_separation"]
+__all__ = [
+    "REFINE_METHODS", "DEFAULT_REFINE_METHOD", "refine_opening", "choose_refinement",
+    "band_radius_px", "appearance_separation",
+]
 
 REFINE_METHODS = ("auto", "layers", "layers+grabcut", "grabcut")
 DEFAULT_REFINE_METHOD = "auto"
@@ -58,6 +60,9 @@ GRABCUT_SNAP_FRACTION = 0.25
 
 #: Band re-decisions of ``"layers"``; each may move the contour by one band radius.
 LAYERS_MAX_ITERATIONS = 2
+
+#: Flow vectors sampled from the core and from the rim for each layer's affine motion.
+LAYERS_FIT_SAMPLES = 600
 
 
 def band_radius_px(opening: np.ndarray, fraction_of_size: float = 0.12, max_fraction_of_diag: float = 0.03) -> int:
@@ -167,78 +172,90 @@ def appearance_separation(image, opening, radius: int) -> float:
     return float(cv2.compareHist(hists[0], hists[1], cv2.HISTCMP_BHATTACHARYYA))
 
 
-def _fit_affine_flow(flow, mask, stride, xs_grid, ys_grid) -> np.ndarray | None:
-    """Least-squares affine model flow(x, y) = M @ [x, y, 1] over `mask`, (2, 3), robust to outliers."""
-    sel = mask[::stride, ::stride]
-    if np.count_nonzero(sel) < 6:
-        return None
-    xs = xs_grid[::stride, ::stride][sel].astype(np.float64)
-    ys = ys_grid[::stride, ::stride][sel].astype(np.float64)
-    design = np.column_stack([xs, ys, np.ones_like(xs)])
-    target = flow[::stride, ::stride][sel].astype(np.float64)
-    keep = np.ones(len(xs), bool)
-    for _ in range(2):
-        coef, *_ = np.linalg.lstsq(design[keep], target[keep], rcond=None)
-        resid = np.linalg.norm(design @ coef - target, axis=1)
-        # Flow smeared across the contour is the outlier here: drop the worst.
-        keep = resid <= max(2.5 * np.median(resid[keep]), 0.05)
-        if keep.sum() < 6:
-            break
-    return coef.T
+class _AffineFitter:
+    """Robust least-squares affine flow model over a fixed set of sampled pixels.
+
+    The sample and its design matrix are built once per mask and reused for
+    every scan frame's flow.
+    """
+
+    def __init__(self, mask: np.ndarray, origin: tuple[int, int]):
+        ys, xs = np.nonzero(mask)
+        stride = max(1, len(xs) // LAYERS_FIT_SAMPLES)
+        self.ys, self.xs = ys[::stride], xs[::stride]
+        self.design = np.column_stack([
+            self.xs + float(origin[0]), self.ys + float(origin[1]), np.ones(len(self.xs))
+        ])
+
+    def __len__(self) -> int:
+        return len(self.xs)
+
+    def fit(self, flow_crop: np.ndarray) -> np.ndarray:
+        """M (2, 3) with flow(x, y) ≈ M @ [x, y, 1] in full-image coordinates."""
+        target = flow_crop[self.ys, self.xs].astype(np.float64)
+        keep = np.ones(len(target), bool)
+        for _ in range(2):
+            coef, *_ = np.linalg.lstsq(self.design[keep], target[keep], rcond=None)
+            resid = np.linalg.norm(self.design @ coef - target, axis=1)
+            # Flow smeared across the contour is the outlier here: drop the worst.
+            keep = resid <= max(2.5 * np.median(resid[keep]), 0.05)
+            if keep.sum() < 6:
+                break
+        return coef.T
 
 
-def _layer_errors(ref, frame, motion, xs, ys, window):
-    """Box-filtered |ref - frame warped by the affine motion| on a crop."""
-    map_x = (xs + motion[0, 0] * xs + motion[0, 1] * ys + motion[0, 2]).astype(np.float32)
-    map_y = (ys + motion[1, 0] * xs + motion[1, 1] * ys + motion[1, 2]).astype(np.float32)
-    warped = cv2.remap(frame, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    diff = cv2.absdiff(ref, warped).astype(np.float32)
-    return cv2.blur(diff, (window, window))
+def _warp_matrix(motion: np.ndarray, origin: tuple[int, int]) -> np.ndarray:
+    """warpAffine matrix (inverse map) sampling x + motion(x) for crop pixels at `origin`."""
+    x0, y0 = origin
+    linear = np.eye(2) + motion[:, :2]
+    offset = linear @ np.array([x0, y0], float) + motion[:, 2]
+    return np.column_stack([linear, offset])
+
+
+def _layer_errors(ref_crop, frame, motion, origin, window):
+    """Box-filtered |ref − frame warped by the affine motion| on the crop."""
+    h, w = ref_crop.shape
+    warped = cv2.warpAffine(frame, _warp_matrix(motion, origin), (w, h),
+                            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
+    return cv2.blur(cv2.absdiff(ref_crop, warped).astype(np.float32), (window, window))
 
 
 def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX_ITERATIONS):
     # Everything happens on a crop around the opening: the band can move by
     # `radius` per iteration and the rim lies up to 2·radius + 2 outside it.
     rows, cols = bounding_slices(opening, (max_iterations + 1) * radius + 4)
+    origin = (cols.start, rows.start)
     sub = opening[rows, cols]
     ref_crop = reference[rows, cols]
     sd = signed_distance(sub)
-    core = sd > radius
-    rim = (sd <= -radius) & (sd > -(2 * radius + 2))
-    if core.sum() < 12 or rim.sum() < 12:
+    core = _AffineFitter(sd > radius, origin)
+    rim = _AffineFitter((sd <= -radius) & (sd > -(2 * radius + 2)), origin)
+    if len(core) < 12 or len(rim) < 12:
         return opening
-    grid_x, grid_y = pixel_grid(*opening.shape)
-    xx, yy = grid_x[rows, cols], grid_y[rows, cols]
-    stride = max(1, int(np.sqrt(core.sum() / 2000.0)))
-    rim_stride = max(1, int(np.sqrt(rim.sum() / 2000.0)))
     # Near-per-pixel decisions: a wide window would let the more strongly
     # textured layer win pixels of the other next to the contour.
     window = 3
-    centre = np.array([xx.mean(), yy.mean(), 1.0])
-    x_local = xx - cols.start
-    y_local = yy - rows.start
+    h, w = sub.shape
+    centre = np.array([origin[0] + w / 2.0, origin[1] + h / 2.0, 1.0])
     # Per usable frame: (error under background motion) - (error under
     # foreground motion), and the relative motion that says where the
     # background point lands with respect to the moving hole.
     margins, relative = [], []
     for frame, flow in zip(frames, flows):
         flow_crop = flow[rows, cols]
-        bg_motion = _fit_affine_flow(flow_crop, core, stride, xx, yy)
-        fg_motion = _fit_affine_flow(flow_crop, rim, rim_stride, xx, yy)
-        if bg_motion is None or fg_motion is None:
-            continue
+        bg_motion, fg_motion = core.fit(flow_crop), rim.fit(flow_crop)
         rel = bg_motion - fg_motion
         # Where the two layers move alike this frame cannot tell them apart.
         if np.abs(rel @ centre).max() < 0.3:
             continue
         margins.append(
-            _layer_errors(ref_crop, frame, bg_motion, xx, yy, window)
-            - _layer_errors(ref_crop, frame, fg_motion, xx, yy, window)
+            _layer_errors(ref_crop, frame, bg_motion, origin, window)
+            - _layer_errors(ref_crop, frame, fg_motion, origin, window)
         )
-        relative.append((
-            (x_local + rel[0, 0] * xx + rel[0, 1] * yy + rel[0, 2]).astype(np.float32),
-            (y_local + rel[1, 0] * xx + rel[1, 1] * yy + rel[1, 2]).astype(np.float32),
-        ))
+        # The hole mask lives in crop coordinates: shift the warp accordingly.
+        to_crop = _warp_matrix(rel, origin)
+        to_crop[:, 2] -= origin
+        relative.append(to_crop)
     if not margins:
         return opening
     plain_vote = np.sum(margins, axis=0) < 0
@@ -250,8 +267,9 @@ def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX
         hole8 = current.astype(np.uint8)
         vote = np.zeros(sub.shape, np.float32)
         seen = np.zeros(sub.shape, np.float32)
-        for margin, (mx, my) in zip(margins, relative):
-            visible = cv2.remap(hole8, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        for margin, warp in zip(margins, relative):
+            visible = cv2.warpAffine(hole8, warp, (w, h), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+                                     borderMode=cv2.BORDER_CONSTANT, borderValue=0)
             vote += visible * margin
             seen += visible
         background_wins = np.where(seen > 0, vote < 0, plain_vote)
@@ -270,6 +288,23 @@ def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX
     refined = np.zeros_like(opening)
     refined[rows, cols] = current
     return refined
+
+
+def choose_refinement(opening: np.ndarray, image: np.ndarray, band_radius: int | None = None) -> str:
+    """The method ``"auto"`` stands for with this opening and image: "grabcut" or "layers".
+
+    GrabCut when the wall and what is seen through the gap differ in colour
+    (:func:`appearance_separation` ≥ ``MIN_APPEARANCE_SEPARATION``) and the
+    crop around the gap is at most ``GRABCUT_MAX_PIXELS``; the layers test
+    otherwise.
+    """
+    snap = band_radius or band_radius_px(opening)
+    rows, cols = bounding_slices(opening, 2 * snap + 4)
+    if (rows.stop - rows.start) * (cols.stop - cols.start) > GRABCUT_MAX_PIXELS:
+        return "layers"
+    if appearance_separation(image, opening, snap) < MIN_APPEARANCE_SEPARATION:
+        return "layers"
+    return "grabcut"
 
 
 def refine_opening(
@@ -312,22 +347,18 @@ def refine_opening(
         )
     if not opening.any():
         raise InvalidInputError("the opening mask is empty: nothing to refine")
+    if method == "auto":
+        method = choose_refinement(opening, image, band_radius)
     if method == "grabcut":
-        return _grabcut(opening, image, band_radius or band_radius_px(opening))
+        return _grabcut(opening, image, band_radius or band_radius_px(opening), iterations=2)
     if frames is None or flows is None or len(frames) != len(flows) or not len(frames):
         raise InvalidInputError(f"refinement {method!r} needs the scan frames and their flows")
-    if method == "auto":
-        snap = band_radius or band_radius_px(opening)
-        rows, cols = bounding_slices(opening, 2 * snap + 4)
-        affordable = (rows.stop - rows.start) * (cols.stop - cols.start) <= GRABCUT_MAX_PIXELS
-        if affordable and appearance_separation(image, opening, snap) >= MIN_APPEARANCE_SEPARATION:
-            return _grabcut(opening, image, snap, iterations=2)
     # The photometric test decides each pixel on its own, so it can afford a
     # band wide enough to reach the flow's full erosion.
     radius = band_radius or layers_band_radius_px(opening)
     gray = image if image.ndim == 2 else cv2.cvtColor(image[..., :3], cv2.COLOR_RGB2GRAY)
     layered = _layers(opening, gray, frames, flows, radius)
-    if method in ("layers", "auto") or not layered.any():
+    if method == "layers" or not layered.any():
         return layered
     # Motion has put the contour within a few pixels; colour and image edges
     # then place it exactly, in a band too narrow to go astray where both
