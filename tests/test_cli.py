@@ -134,7 +134,7 @@ def test_bench_detect_json(tmp_path):
     assert data["trials"] == 2 and data["seeds"] == [0, 1]
     assert 0.0 <= data["dr"] <= 1.0
     table = _invoke("bench", "table", out)
-    assert table.exit_code == 0 and "| TS2P (dis-medium + auto) | 96×144 | 2 |" in table.output
+    assert table.exit_code == 0 and "| TS2P (dis-balanced→dis-medium + auto) | 96×144 | 2 |" in table.output
     assert "FlowNet2 (paper)" in table.output
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")

@@ -80,7 +80,8 @@ def test_no_gap_is_reported_not_invented():
 def test_detection_result_is_complete():
     scene = sim.make_scene(seed=2)
     ref, others = render_scan_frames(scene, seed=2)
-    det = detect_gap(ref.image, others)
+    # The most accurate backend: the centroid check below is tight.
+    det = detect_gap(ref.image, others, flow="dis-medium")
     assert isinstance(det, Detection)
     h, w = ref.gap_mask.shape
     assert det.xi.shape == (h, w) and det.depth_proxy.shape == (h, w)

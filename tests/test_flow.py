@@ -137,8 +137,8 @@ def test_write_flo_rejects_bad_shape(tmp_path, flow):
 
 
 def test_method_lists():
-    assert DEFAULT_FLOW_METHOD == "dis-medium"
-    assert {"dis-ultrafast", "dis-fast", "dis-medium", "farneback", "deepflow", "rlof",
+    assert DEFAULT_FLOW_METHOD == "dis-balanced"
+    assert {"dis-ultrafast", "dis-fast", "dis-balanced", "dis-medium", "farneback", "deepflow", "rlof",
             "pcaflow", "tvl1"} <= set(FLOW_METHODS)
     assert DEFAULT_FLOW_METHOD in available_methods()
     assert set(BUILTIN_AVAILABLE) <= set(FLOW_METHODS)
@@ -264,7 +264,7 @@ def test_backend_objects_can_be_passed_directly(textured_pair):
     assert np.all(flow[..., 0] == 2.5)
     dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
     np.testing.assert_allclose(
-        compute_flow(*textured_pair, method=dis), compute_flow(*textured_pair), atol=1e-4
+        compute_flow(*textured_pair, method=dis), compute_flow(*textured_pair, method="dis-medium"), atol=1e-4
     )
 
 

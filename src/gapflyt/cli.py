@@ -18,6 +18,8 @@ from rich.console import Console
 from rich.table import Table
 
 from .errors import GapflytError, InvalidInputError
+from .detect import DEFAULT_FALLBACK_FLOW
+from .flow.backends import DEFAULT_FLOW_METHOD
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -66,6 +68,13 @@ def _check_flow_name(flow: str, allow_oracle: bool = False) -> None:
         _fail(f"unknown flow method {flow!r}; valid: {', '.join(valid)}")
 
 
+def _fallback_name(name: str) -> str | None:
+    if name == "none":
+        return None
+    _check_flow_name(name)
+    return name
+
+
 def _check_refine_name(refine: str) -> str | bool:
     from .refine import REFINE_METHODS
 
@@ -80,7 +89,8 @@ def _check_refine_name(refine: str) -> str | bool:
 def detect(
     reference: Annotated[Path, typer.Argument(help="Reference frame (the whole gap in view).", show_default=False)],
     frames: Annotated[Optional[list[Path]], typer.Argument(help="One or more scan frames.", show_default=False)] = None,
-    flow: Annotated[str, typer.Option(help="Optical flow backend.")] = "dis-medium",
+    flow: Annotated[str, typer.Option(help="Optical flow backend.")] = DEFAULT_FLOW_METHOD,
+    fallback_flow: Annotated[str, typer.Option(help="Backend of a second attempt when nothing is found ('none' for one attempt).")] = DEFAULT_FALLBACK_FLOW,
     refine: Annotated[str, typer.Option(help="Boundary refinement: auto, layers, layers+grabcut, grabcut or none.")] = "auto",
     out_mask: Annotated[Optional[Path], typer.Option(help="Write O as an 8-bit PNG (255 inside).")] = None,
     out_json: Annotated[Optional[Path], typer.Option(help="Write contour, centroid, median, timings, parameters.")] = None,
@@ -93,6 +103,7 @@ def detect(
     from .visualize import overlay_opening, save_png, xi_to_color
 
     _check_flow_name(flow)
+    fallback = _fallback_name(fallback_flow)
     refine_method = _check_refine_name(refine)
     frames = frames or []
     if not frames:
@@ -105,7 +116,7 @@ def detect(
         if len(shapes) > 1:
             sizes = ", ".join(f"{n}: {i.shape[0]}x{i.shape[1]}" for n, i in zip(names, [ref_img, *frame_imgs]))
             raise InvalidInputError(f"frame sizes differ ({sizes})")
-        det = detect_gap(ref_img, frame_imgs, flow=flow, refine=refine_method)
+        det = detect_gap(ref_img, frame_imgs, flow=flow, fallback_flow=fallback, refine=refine_method)
     except InvalidInputError as exc:
         _fail(str(exc))
     except GapflytError as exc:  # pragma: no cover - other library errors
@@ -215,7 +226,8 @@ def demo(
 def bench_detect(
     trials: Annotated[int, typer.Option(help="Number of seeded trials.")] = 150,
     first_seed: Annotated[int, typer.Option(help="Seed of the first trial; trials use consecutive seeds.")] = 0,
-    flow: Annotated[str, typer.Option(help="Optical flow backend, or 'oracle' for the renderer's exact flow.")] = "dis-medium",
+    flow: Annotated[str, typer.Option(help="Optical flow backend, or 'oracle' for the renderer's exact flow.")] = DEFAULT_FLOW_METHOD,
+    fallback_flow: Annotated[str, typer.Option(help="Backend of a second attempt when nothing is found ('none' for one attempt).")] = DEFAULT_FALLBACK_FLOW,
     no_refine: Annotated[bool, typer.Option("--no-refine", help="Skip boundary refinement.")] = False,
     refine: Annotated[str, typer.Option(help="Refinement method when refining.")] = "auto",
     width: Annotated[int, typer.Option(help="Image width, px.")] = 576,
@@ -230,10 +242,11 @@ def bench_detect(
     from .bench.detect import DetectionBenchConfig, run_detection_benchmark
 
     _check_flow_name(flow, allow_oracle=True)
+    fallback = _fallback_name(fallback_flow)
     refine_method = False if no_refine else _check_refine_name(refine)
     if trials < 1 or workers < 1 or n_frames < 1:
         _fail("--trials, --workers and --n-frames must be at least 1")
-    config = DetectionBenchConfig(flow=flow, refine=refine_method, image_width=width, image_height=height, n_frames=n_frames)
+    config = DetectionBenchConfig(flow=flow, fallback_flow=fallback, refine=refine_method, image_width=width, image_height=height, n_frames=n_frames)
     t0 = time.perf_counter()
     with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=err_console) as progress:
         task = progress.add_task(f"{flow} {width}x{height}", total=trials)

@@ -42,6 +42,9 @@ from .flow import DEFAULT_FLOW_METHOD, compute_flow
 from .parallax import inverse_depth_from_flows, photometric_weights
 from .morphology import disk, fill_holes, radius_from_fraction, signed_distance
 
+#: Backend of detect_gap's second attempt when the first finds no opening.
+DEFAULT_FALLBACK_FLOW = "dis-medium"
+
 __all__ = [
     "DetectionParams",
     "Detection",
@@ -417,11 +420,17 @@ def detect_gap(
     frames: Sequence,
     *,
     flow: str = DEFAULT_FLOW_METHOD,
+    fallback_flow: str | None = DEFAULT_FALLBACK_FLOW,
     refine: bool | str = True,
     params: DetectionParams | None = None,
     max_workers: int = 2,
 ) -> Detection:
     """Detect the gap seen in `reference` from the parallax in a scan (TS²P).
+
+    When no opening is found with `flow`, the scan is analysed once more with
+    `fallback_flow` (a slower, more accurate backend): most scans are settled
+    by the fast flow, the hard ones (large untextured areas, repetitive
+    texture) get the accurate one. The timings then cover both attempts.
 
     Parameters
     ----------
@@ -430,7 +439,10 @@ def detect_gap(
     frames : sequence of array_like, shape (H, W) or (H, W, 3)
         The N ≥ 1 other scan frames; flow is computed from `reference` to each.
     flow : str
-        Flow backend (default ``"dis-medium"``).
+        Flow backend (default :data:`gapflyt.flow.DEFAULT_FLOW_METHOD`).
+    fallback_flow : str or None
+        Backend of the second attempt when the first finds nothing (default
+        ``"dis-medium"``); None, or the same name as `flow`, for one attempt.
     refine : bool or str
         Refine the boundary of O with the reference image: True for the
         default method, False for none, or a method name of
@@ -452,6 +464,21 @@ def detect_gap(
         arrays, a textureless reference (:class:`NoTextureError`) or no motion
         between the frames (:class:`NoMotionError`).
     """
+    first = _detect_once(reference, frames, flow, refine, params, max_workers)
+    if first.found or not fallback_flow or fallback_flow == flow:
+        return first
+    second = _detect_once(reference, frames, fallback_flow, refine, params, max_workers)
+    second.timings_ms = {
+        **second.timings_ms,
+        "first_attempt": first.timings_ms["total"],
+        "total": first.timings_ms["total"] + second.timings_ms["total"],
+    }
+    second.params["first_attempt"] = {"flow": flow, "reason": first.reason}
+    return second
+
+
+def _detect_once(reference, frames, flow, refine, params, max_workers) -> Detection:
+    """One TS²P analysis of the scan with one flow backend (see :func:`detect_gap`)."""
     from .refine import DEFAULT_REFINE_METHOD, choose_refinement, refine_opening
 
     params = params or DetectionParams()

@@ -99,6 +99,8 @@ def detect_gap_from_flows(reference, frames: Sequence, flows: Sequence[np.ndarra
     from .detect import detect_gap
 
     frames = list(frames)
+    # The flows given are the point of the exercise: no fallback to a backend.
+    detect_kwargs.setdefault("fallback_flow", None)
     det = detect_gap(reference, frames, flow=GivenFlows(frames, flows, name), **detect_kwargs)
     det.params["flow"] = name
     return det

@@ -39,7 +39,7 @@ from .control import (
 from .control.controller_template import level_axes
 from .detect import detect_gap
 from .errors import GapflytError, InvalidInputError
-from .flow import DEFAULT_FLOW_METHOD
+from .detect import DEFAULT_FALLBACK_FLOW as ACCURATE_FLOW_METHOD
 from .gapsize import GapSize, metric_gap_size, scan_translations, wall_depth_from_scan
 from .judge import Crossing, CrossingJudge
 from .metrics import score_detection
@@ -150,7 +150,9 @@ class MissionConfig:
     time_limit_s: float = 30.0
     max_tilt_deg: float = 12.0
     physics_rate_hz: float = 120.0
-    flow: str = DEFAULT_FLOW_METHOD
+    # The vehicle hovers while it detects, so the slower, more accurate flow
+    # costs nothing in flight and its better contour gives a better metric size.
+    flow: str = ACCURATE_FLOW_METHOD
     refine: bool | str = True
     noise_sigma: float = 2.0
 

@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ..detect import DetectionParams, detect_gap
+from ..detect import DEFAULT_FALLBACK_FLOW, DetectionParams, detect_gap
 from ..errors import InvalidInputError
 from ..flow import DEFAULT_FLOW_METHOD
 from ..metrics import TrialScore, aggregate, score_detection
@@ -39,6 +39,8 @@ class DetectionBenchConfig:
     ----------
     flow : str
         Flow backend name, or :data:`ORACLE_FLOW` for the exact flow.
+    fallback_flow : str or None
+        Second attempt's backend when the first finds nothing (None: one attempt).
     refine : bool or str
         Boundary refinement (True: default method).
     image_height, image_width : int
@@ -61,6 +63,7 @@ class DetectionBenchConfig:
     """
 
     flow: str = DEFAULT_FLOW_METHOD
+    fallback_flow: str | None = DEFAULT_FALLBACK_FLOW
     refine: bool | str = True
     image_height: int = 384
     image_width: int = 576
@@ -74,6 +77,11 @@ class DetectionBenchConfig:
     relief_amplitude_m: float = 0.0
     relief_wavelength_m: float = 0.3
     params: DetectionParams = field(default_factory=DetectionParams)
+
+    @property
+    def effective_fallback_flow(self) -> str | None:
+        """The fallback actually used: none behind the oracle (it is the upper bound)."""
+        return None if self.flow == ORACLE_FLOW else self.fallback_flow
 
     def describe(self) -> dict:
         d = asdict(self)
@@ -140,7 +148,8 @@ def detection_trial(seed: int, config: DetectionBenchConfig) -> dict:
     flow = flow_for_trial(scene, frames, ref_index, config)
     t0 = time.perf_counter()
     try:
-        det = detect_gap(reference.image, others, flow=flow, refine=config.refine, params=config.params)
+        det = detect_gap(reference.image, others, flow=flow, fallback_flow=config.effective_fallback_flow,
+                         refine=config.refine, params=config.params)
     except InvalidInputError as exc:
         # The scene is valid by construction, so a refusal here is the
         # method's failure (e.g. a flow that sees no motion): a missed trial.
@@ -165,12 +174,13 @@ def detection_trial(seed: int, config: DetectionBenchConfig) -> dict:
     }
 
 
-def method_label(flow: str, refine: bool | str) -> str:
-    """Row label like ``TS2P (dis-medium + layers)``."""
+def method_label(flow: str, refine: bool | str, fallback_flow: str | None = None) -> str:
+    """Row label like ``TS2P (dis-balanced→dis-medium + auto)``."""
     from ..refine import DEFAULT_REFINE_METHOD
 
     ref = refine if isinstance(refine, str) else (DEFAULT_REFINE_METHOD if refine else "")
-    return f"TS2P ({flow}{' + ' + ref if ref else ''})"
+    fallback = f"→{fallback_flow}" if fallback_flow and fallback_flow != flow else ""
+    return f"TS2P ({flow}{fallback}{' + ' + ref if ref else ''})"
 
 
 def run_detection_benchmark(
@@ -197,7 +207,7 @@ def run_detection_benchmark(
         TrialScore(r["coverage"], r["false_negative"], r["false_positive"], r["iou"]) for r in results
     )
     return {
-        "method": method_label(config.flow, config.refine),
+        "method": method_label(config.flow, config.refine, config.effective_fallback_flow),
         "trials": trials,
         "seeds": seeds,
         "median_ms": float(np.median([r["ms"] for r in results])),

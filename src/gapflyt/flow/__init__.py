@@ -2,7 +2,7 @@
 
 Main entry points
 -----------------
-compute_flow(image0, image1, method="dis-medium")
+compute_flow(image0, image1, method="dis-balanced")
     Flow from one frame to the next, (H, W, 2) float32 pixels.
 available_methods(), FLOW_METHODS, DEFAULT_FLOW_METHOD
     What can be passed as ``method``.

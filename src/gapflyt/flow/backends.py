@@ -136,13 +136,25 @@ class DISBackend(_OpenCVDenseBackend):
 
     Parameters
     ----------
-    preset : {"ultrafast", "fast", "medium"}
+    preset : {"ultrafast", "fast", "balanced", "medium"}
         OpenCV preset: trades accuracy for speed (ultrafast ≈ 4x faster than
         medium on 512x384 frames, with roughly twice the endpoint error).
+        ``"balanced"`` is gapflyt's own: OpenCV's "fast" with patches every
+        3 px instead of 4 (as "medium" has), and its finest pyramid level
+        chosen by image size so that it has a short side of about
+        ``BALANCED_FINEST_SIDE_PX`` (a quarter of 384×576, half of 192×288):
+        the same flow detail whatever the resolution. On the TS²P benchmark
+        it detects nearly as well as "medium" (DR 0.98 against 0.99) at half
+        its cost (see BENCHMARKS.md).
     """
 
+    #: Short side, pixels, of the finest pyramid level that "balanced" computes.
+    BALANCED_FINEST_SIDE_PX = 96
+
     requires = "DISOpticalFlow_create"
-    _PRESETS = {"ultrafast": 0, "fast": 1, "medium": 2}  # DISOPTICAL_FLOW_PRESET_*
+    _PRESETS = {"ultrafast": 0, "fast": 1, "balanced": 1, "medium": 2}  # DISOPTICAL_FLOW_PRESET_*
+    #: Settings that differ from the OpenCV preset a name starts from.
+    _OVERRIDES = {"balanced": {"setPatchStride": 3}}
 
     def __init__(self, preset: str = "medium") -> None:
         if preset not in self._PRESETS:
@@ -154,7 +166,16 @@ class DISBackend(_OpenCVDenseBackend):
         super().__init__()
 
     def _create(self):
-        return cv2.DISOpticalFlow_create(self._PRESETS[self.preset])
+        dis = cv2.DISOpticalFlow_create(self._PRESETS[self.preset])
+        for setter, value in self._OVERRIDES.get(self.preset, {}).items():
+            getattr(dis, setter)(value)
+        return dis
+
+    def calc(self, gray0: np.ndarray, gray1: np.ndarray) -> np.ndarray:
+        if self.preset == "balanced":
+            levels = int(np.floor(np.log2(max(1.0, min(gray0.shape) / self.BALANCED_FINEST_SIDE_PX))))
+            self._algorithm.setFinestScale(levels)
+        return super().calc(gray0, gray1)
 
 
 class FarnebackBackend(_OpenCVDenseBackend):
@@ -315,6 +336,7 @@ class PCAFlowBackend(_OpenCVDenseBackend):
 _BUILTIN_FACTORIES: dict[str, tuple[Callable[[], Any], type[FlowBackend]]] = {
     "dis-ultrafast": (lambda: DISBackend("ultrafast"), DISBackend),
     "dis-fast": (lambda: DISBackend("fast"), DISBackend),
+    "dis-balanced": (lambda: DISBackend("balanced"), DISBackend),
     "dis-medium": (lambda: DISBackend("medium"), DISBackend),
     "farneback": (FarnebackBackend, FarnebackBackend),
     "deepflow": (DeepFlowBackend, DeepFlowBackend),
@@ -326,8 +348,9 @@ _BUILTIN_FACTORIES: dict[str, tuple[Callable[[], Any], type[FlowBackend]]] = {
 #: Names of all built-in methods, whether or not this OpenCV build has them.
 FLOW_METHODS: tuple[str, ...] = tuple(_BUILTIN_FACTORIES)
 
-#: Method used when none is given: fast and accurate enough for TS²P.
-DEFAULT_FLOW_METHOD = "dis-medium"
+#: Method used when none is given: the best detection within TS²P's time
+#: budget on a 2-core CPU (BENCHMARKS.md).
+DEFAULT_FLOW_METHOD = "dis-balanced"
 
 # User backends added with register_backend; guarded by a lock because
 # registration may race with lookups from worker threads.

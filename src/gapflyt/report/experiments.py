@@ -131,7 +131,7 @@ def example_detection(task: int, tasks: tuple) -> dict:
     out = {"seed": seed, "image": reference.image, "gap_mask": reference.gap_mask, "xi": None}
     try:
         det = detect_gap(reference.image, others, flow=flow_for_trial(scene, frames, ref_index, config),
-                         refine=config.refine, params=config.params)
+                         fallback_flow=config.effective_fallback_flow, refine=config.refine, params=config.params)
     except InvalidInputError as exc:
         return {**out, "found": False, "reason": f"refused: {exc}", "coverage": 0.0}
     score = score_detection(reference.gap_mask, det.opening)
@@ -155,7 +155,7 @@ def real_frames_detection(task: int, methods: tuple, scene_dir: str) -> dict:
             flow = read_flo(folder / "flownet2_0013_to_0015.flo")
             det = detect_gap_from_flows(reference, [target], [flow], name="flownet2 (authors' .flo)")
         else:
-            det = detect_gap(reference, [target], flow=method)
+            det = detect_gap(reference, [target], flow=method, fallback_flow=None)
     except InvalidInputError as exc:
         return {**out, "found": False, "reason": f"refused: {exc}", "ms": float("nan")}
     return {**out, "xi": det.xi, "opening": det.opening, "contour": det.contour, "found": det.found,
