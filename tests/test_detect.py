@@ -106,6 +106,18 @@ def test_xi_peaks_on_the_contour():
     assert det.xi[near].mean() > 5 * det.xi[~near].mean()
 
 
+@pytest.mark.parametrize("preset", ["fast", "accurate"])
+def test_presets_detect_the_default_scene(preset):
+    from gapflyt.detect import detection_preset
+
+    ref, others = render_scan_frames(sim.make_scene(seed=6), seed=6)
+    det = detect_gap(ref.image, others, **detection_preset(preset))
+    s = score_detection(ref.gap_mask, det.opening)
+    assert det.found and s.coverage >= 0.85 and s.false_positive <= 0.05, s
+    with pytest.raises(InvalidInputError, match="valid: default, accurate, fast"):
+        detection_preset("warp-speed")
+
+
 def test_bad_inputs_are_named():
     scene = sim.make_scene()
     ref, others = render_scan_frames(scene)

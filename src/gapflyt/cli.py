@@ -68,6 +68,15 @@ def _check_flow_name(flow: str, allow_oracle: bool = False) -> None:
         _fail(f"unknown flow method {flow!r}; valid: {', '.join(valid)}")
 
 
+def _preset_options(name: str) -> dict:
+    from .detect import detection_preset
+
+    try:
+        return detection_preset(name)
+    except InvalidInputError as exc:
+        _fail(str(exc))
+
+
 def _fallback_name(name: str) -> str | None:
     if name == "none":
         return None
@@ -89,6 +98,7 @@ def _check_refine_name(refine: str) -> str | bool:
 def detect(
     reference: Annotated[Path, typer.Argument(help="Reference frame (the whole gap in view).", show_default=False)],
     frames: Annotated[Optional[list[Path]], typer.Argument(help="One or more scan frames.", show_default=False)] = None,
+    preset: Annotated[Optional[str], typer.Option(help="default, accurate or fast; overrides --flow/--fallback-flow/--refine.")] = None,
     flow: Annotated[str, typer.Option(help="Optical flow backend.")] = DEFAULT_FLOW_METHOD,
     fallback_flow: Annotated[str, typer.Option(help="Backend of a second attempt when nothing is found ('none' for one attempt).")] = DEFAULT_FALLBACK_FLOW,
     refine: Annotated[str, typer.Option(help="Boundary refinement: auto, layers, layers+grabcut, grabcut or none.")] = "auto",
@@ -103,8 +113,9 @@ def detect(
     from .visualize import overlay_opening, save_png, xi_to_color
 
     _check_flow_name(flow)
-    fallback = _fallback_name(fallback_flow)
-    refine_method = _check_refine_name(refine)
+    options = dict(flow=flow, fallback_flow=_fallback_name(fallback_flow), refine=_check_refine_name(refine))
+    if preset is not None:
+        options = _preset_options(preset)
     frames = frames or []
     if not frames:
         _fail("fewer than two images: give the reference frame and at least one scan frame")
@@ -116,7 +127,7 @@ def detect(
         if len(shapes) > 1:
             sizes = ", ".join(f"{n}: {i.shape[0]}x{i.shape[1]}" for n, i in zip(names, [ref_img, *frame_imgs]))
             raise InvalidInputError(f"frame sizes differ ({sizes})")
-        det = detect_gap(ref_img, frame_imgs, flow=flow, fallback_flow=fallback, refine=refine_method)
+        det = detect_gap(ref_img, frame_imgs, **options)
     except InvalidInputError as exc:
         _fail(str(exc))
     except GapflytError as exc:  # pragma: no cover - other library errors
@@ -226,6 +237,7 @@ def demo(
 def bench_detect(
     trials: Annotated[int, typer.Option(help="Number of seeded trials.")] = 150,
     first_seed: Annotated[int, typer.Option(help="Seed of the first trial; trials use consecutive seeds.")] = 0,
+    preset: Annotated[Optional[str], typer.Option(help="default, accurate or fast; overrides --flow/--fallback-flow/--refine.")] = None,
     flow: Annotated[str, typer.Option(help="Optical flow backend, or 'oracle' for the renderer's exact flow.")] = DEFAULT_FLOW_METHOD,
     fallback_flow: Annotated[str, typer.Option(help="Backend of a second attempt when nothing is found ('none' for one attempt).")] = DEFAULT_FALLBACK_FLOW,
     no_refine: Annotated[bool, typer.Option("--no-refine", help="Skip boundary refinement.")] = False,
@@ -246,15 +258,21 @@ def bench_detect(
     refine_method = False if no_refine else _check_refine_name(refine)
     if trials < 1 or workers < 1 or n_frames < 1:
         _fail("--trials, --workers and --n-frames must be at least 1")
-    config = DetectionBenchConfig(flow=flow, fallback_flow=fallback, refine=refine_method, image_width=width, image_height=height, n_frames=n_frames)
+    options = dict(flow=flow, fallback_flow=fallback, refine=refine_method)
+    if preset is not None:
+        options = _preset_options(preset)
+    config = DetectionBenchConfig(**options, image_width=width, image_height=height, n_frames=n_frames)
     t0 = time.perf_counter()
     with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=err_console) as progress:
-        task = progress.add_task(f"{flow} {width}x{height}", total=trials)
+        task = progress.add_task(f"{config.flow} {width}x{height}", total=trials)
         result = run_detection_benchmark(
             trials=trials, first_seed=first_seed, config=config, workers=workers,
             on_result=lambda _r: progress.advance(task),
         )
     result["wall_s"] = time.perf_counter() - t0
+    if preset is not None:
+        result["method"] = f"{result['method']} [preset {preset}]"
+        result["preset"] = preset
     _print_detection_rows([result], f"TS²P detection, {trials} trials, {height}x{width}, N={n_frames}")
     m = result["machine"]
     console.print(f"seeds {first_seed}..{first_seed + trials - 1}; {m['machine']}; gapflyt {m['gapflyt']}, OpenCV {m['opencv']}; {m['date']}", highlight=False)

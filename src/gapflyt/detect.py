@@ -31,6 +31,7 @@ import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -46,6 +47,8 @@ from .morphology import disk, fill_holes, radius_from_fraction, signed_distance
 DEFAULT_FALLBACK_FLOW = "dis-medium"
 
 __all__ = [
+    "DETECTION_PRESETS",
+    "detection_preset",
     "DetectionParams",
     "Detection",
     "detect_gap",
@@ -114,6 +117,7 @@ class DetectionParams:
     analysis_short_side_px: int = 192
     parallax_model: str = "translation"
     level_fractions: tuple[float, ...] = (0.25, 0.5)
+    refine_at_analysis_size: bool = False
     photometric_weighting: bool = True
     min_relative_frame_quality: float = 0.8
 
@@ -204,6 +208,14 @@ class Detection:
         }
 
 
+@lru_cache(maxsize=4)
+def _flow_pool(workers: int) -> ThreadPoolExecutor:
+    # Kept for the life of the process: its threads keep their flow backends
+    # (and the backends their buffers) from one detection to the next, which
+    # a pool made per call would rebuild every time.
+    return ThreadPoolExecutor(max_workers=workers, thread_name_prefix="gapflyt-flow")
+
+
 def scan_flows(
     reference: np.ndarray,
     frames: Sequence[np.ndarray],
@@ -215,8 +227,8 @@ def scan_flows(
     The flows are computed in `max_workers` threads (OpenCV releases the GIL).
     """
     if max_workers > 1 and len(frames) > 1:
-        with ThreadPoolExecutor(max_workers=min(max_workers, len(frames))) as pool:
-            return list(pool.map(lambda f: compute_flow(reference, f, method=flow), frames))
+        pool = _flow_pool(min(max_workers, len(frames)))
+        return list(pool.map(lambda f: compute_flow(reference, f, method=flow), frames))
     return [compute_flow(reference, f, method=flow) for f in frames]
 
 
@@ -415,6 +427,44 @@ def contour_of(mask: np.ndarray) -> np.ndarray:
     return biggest[:, 0, :].astype(np.float64)
 
 
+def detection_preset(name: str) -> dict:
+    """Keyword arguments of :func:`detect_gap` for a named speed/accuracy trade-off.
+
+    ``"default"``
+        dis-balanced flow (dis-medium when it finds nothing), translation-aware
+        parallax with photometric weights, ``"auto"`` refinement.
+    ``"accurate"``
+        dis-medium flow throughout.
+    ``"fast"``
+        dis-ultrafast flow, the paper's lateral-scan parallax without
+        photometric weights (so no forward drift during the scan), edge and
+        mid-level candidates only, layers refinement at the analysis size.
+
+    Raises
+    ------
+    InvalidInputError
+        For an unknown preset name, listing the valid ones.
+    """
+    presets = {
+        "default": dict(flow=DEFAULT_FLOW_METHOD, fallback_flow=DEFAULT_FALLBACK_FLOW, refine=True,
+                        params=DetectionParams()),
+        "accurate": dict(flow=DEFAULT_FALLBACK_FLOW, fallback_flow=None, refine=True, params=DetectionParams()),
+        "fast": dict(
+            flow="dis-ultrafast", fallback_flow=None, refine="layers",
+            params=DetectionParams(
+                parallax_model="lateral", photometric_weighting=False, min_relative_frame_quality=0.0,
+                level_fractions=(0.5,), refine_at_analysis_size=True,
+            ),
+        ),
+    }
+    if name not in presets:
+        raise InvalidInputError(f"unknown detection preset {name!r}; valid: {', '.join(presets)}")
+    return presets[name]
+
+
+DETECTION_PRESETS = ("default", "accurate", "fast")
+
+
 def detect_gap(
     reference,
     frames: Sequence,
@@ -550,8 +600,9 @@ def _detect_once(reference, frames, flow, refine, params, max_workers) -> Detect
         # displacement, motion blur) would only add noise to the stack.
         best_quality = max(quality)
         frames_used = [k for k, q in enumerate(quality) if q >= params.min_relative_frame_quality * best_quality]
-        a_flows = [a_flows[k] for k in frames_used]
         weights = [weights[k] for k in frames_used] if params.photometric_weighting else None
+    a_flows_all = a_flows
+    a_flows = [a_flows[k] for k in frames_used]
     if params.parallax_model == "translation":
         parallax, _, _ = inverse_depth_from_flows(a_flows, weights)
     else:
@@ -607,19 +658,24 @@ def _detect_once(reference, frames, flow, refine, params, max_workers) -> Detect
 
     labels, lab, grow = best
     opening = fill_holes(cv2.dilate((labels == lab).astype(np.uint8), disk(grow)) > 0)
-    # Back to the flow's resolution, where refinement has the full images.
-    opening = _resized_mask(opening, (fw, fh))
+    if params.refine_at_analysis_size:
+        refine_image = _resized(ref_image, (aw, ah), cv2.INTER_AREA)
+        refine_frames, refine_flows = a_grays, a_flows_all
+    else:
+        # Back to the flow's resolution, where refinement has the full images.
+        opening = _resized_mask(opening, (fw, fh))
+        refine_image, refine_frames, refine_flows = ref_image, grays, flows
     unrefined = opening
 
     if refine:
         t = time.perf_counter()
         method = refine if isinstance(refine, str) else DEFAULT_REFINE_METHOD
         if method == "auto":
-            method = choose_refinement(opening, ref_image)
+            method = choose_refinement(opening, refine_image)
         record["refine_used"] = method
         opening = refine_opening(
-            opening, ref_image, method=method,
-            frames=[grays[k] for k in frames_used], flows=[flows[k] for k in frames_used],
+            opening, refine_image, method=method,
+            frames=[refine_frames[k] for k in frames_used], flows=[refine_flows[k] for k in frames_used],
         )
         timings["refine"] = (time.perf_counter() - t) * 1e3
 
