@@ -605,6 +605,8 @@ def _detect_once(reference, frames, flow, refine, params, max_workers) -> Detect
     a_flows = [a_flows[k] for k in frames_used]
     if params.parallax_model == "translation":
         parallax, _, _ = inverse_depth_from_flows(a_flows, weights)
+    elif weights is None and len(a_flows) == len(a_flows_all):
+        parallax = mean_mag  # the paper's stack, already computed for the motion check
     else:
         parallax = stacked_flow_magnitude(a_flows, weights)[0]
     depth_proxy = depth_proxy_from_flow(parallax, smoothing_px=sigma)
