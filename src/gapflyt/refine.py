@@ -38,7 +38,7 @@ import numpy as np
 
 from ._validation import as_mask
 from .errors import InvalidInputError
-from .morphology import bounding_slices, dilate, erode, fill_holes, signed_distance
+from .morphology import bounding_slices, fill_holes, signed_distance
 
 __all__ = [
     "REFINE_METHODS", "DEFAULT_REFINE_METHOD", "refine_opening", "choose_refinement",
