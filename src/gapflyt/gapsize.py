@@ -18,11 +18,11 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from ._validation import as_mask
 from .errors import InvalidInputError
+from .morphology import dilate
 from .safepoint import largest_inscribed_ellipse
 from .sim import PinholeCamera, Pose
 from .vehicle.body import ClearanceEllipsoid
@@ -119,8 +119,7 @@ def wall_depth_from_scan(mean_flow_magnitude, opening, translations_camera, came
     if t.shape[0] == 0 or float(image_motion.mean()) <= 0.0:
         raise InvalidInputError("the scan has no sideways translation: the wall's depth cannot be measured")
     radius = max(1, int(round(exclusion_fraction * math.hypot(*mag.shape))))
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
-    wall = ~(cv2.dilate(o.view(np.uint8), kernel) > 0)
+    wall = ~dilate(o, radius)
     values = mag[wall & np.isfinite(mag)]
     if values.size == 0:
         raise InvalidInputError("no wall pixels are left around the opening to measure the depth")
