@@ -304,12 +304,15 @@ def _check_texture(gray: np.ndarray, min_texture: float, name: str) -> None:
         )
 
 
+def _far_side_span(depth_proxy: np.ndarray) -> float:
+    """How far the farthest depth level (99.5th percentile) lies above the wall's 1."""
+    return max(image_percentile(depth_proxy, 99.5) - 1.0, 1e-3)
+
+
 def _candidate_masks(
-    depth_proxy: np.ndarray, xi: np.ndarray, params: DetectionParams, diag: float
+    depth_proxy: np.ndarray, xi: np.ndarray, span: float, params: DetectionParams, diag: float
 ):
     """Edges of the depth proxy → closed → filled → opened → labelled blobs."""
-    hi_level = image_percentile(depth_proxy, 99.5)
-    span = max(hi_level - 1.0, 1e-3)
     # Canny works on 8-bit images: map [1 - span/4, 1 + span] to [0, 255] so the
     # thresholds are fractions of the fore/background contrast.
     lo = 1.0 - 0.25 * span
@@ -341,7 +344,7 @@ def _candidate_masks(
     return labels, n_labels, stats, grow
 
 
-def _level_candidates(depth_proxy: np.ndarray, fraction: float, params: DetectionParams, diag: float):
+def _level_candidates(depth_proxy: np.ndarray, fraction: float, span: float, params: DetectionParams, diag: float):
     """Blobs of the depth proxy above 1 + `fraction` of its far-side span.
 
     Thresholding the depth proxy is the region-based dual of the edge
@@ -349,8 +352,7 @@ def _level_candidates(depth_proxy: np.ndarray, fraction: float, params: Detectio
     gap), the level set at the middle of the depth step still closes around
     the opening, and it lies on the step's midpoint, the contour itself.
     """
-    hi_level = image_percentile(depth_proxy, 99.5)
-    level = 1.0 + fraction * max(hi_level - 1.0, 1e-3)
+    level = 1.0 + fraction * span
     above = (depth_proxy > level).astype(np.uint8)
     open_r = radius_from_fraction(params.open_radius_fraction, diag)
     above = cv2.morphologyEx(above, cv2.MORPH_OPEN, disk(open_r))
@@ -614,8 +616,9 @@ def _detect_once(reference, frames, flow, refine, params, max_workers) -> Detect
     timings["xi"] = (time.perf_counter() - t) * 1e3
 
     t = time.perf_counter()
-    sources = [_candidate_masks(depth_proxy, xi, params, diag)]
-    sources += [_level_candidates(depth_proxy, f, params, diag) for f in params.level_fractions]
+    span = _far_side_span(depth_proxy)
+    sources = [_candidate_masks(depth_proxy, xi, span, params, diag)]
+    sources += [_level_candidates(depth_proxy, f, span, params, diag) for f in params.level_fractions]
     best, best_score, best_contrast = None, 0.0, 0.0
     reasons: dict[str, int] = {}
     for labels, n_labels, stats, grow in sources:
