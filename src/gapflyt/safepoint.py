@@ -453,9 +453,15 @@ class SafePointFilter:
         if z is None:
             return FilterUpdate(self.position, self.velocity, False, False, True, False, float("nan"))
 
-        innovation = z - (self.kf.H @ self.kf.x).ravel()
-        s = self.kf.H @ self.kf.P @ self.kf.H.T + self.kf.R
-        d = float(np.sqrt(innovation @ np.linalg.solve(s, innovation)))
+        # H selects the position, so H x and H P H^T are slices; the 2x2
+        # innovation covariance is inverted in closed form.
+        ix = z[0] - self.kf.x[0, 0]
+        iy = z[1] - self.kf.x[1, 0]
+        p = self.kf.P
+        r = self.kf.R
+        sxx, sxy, syy = p[0, 0] + r[0, 0], p[0, 1] + r[0, 1], p[1, 1] + r[1, 1]
+        det = sxx * syy - sxy * sxy
+        d = math.sqrt(max(0.0, (syy * ix * ix - 2.0 * sxy * ix * iy + sxx * iy * iy) / det))
         if d > self.gate_sigma:
             self.consecutive_rejections += 1
             if self.consecutive_rejections >= self.max_rejections:

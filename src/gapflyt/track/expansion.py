@@ -162,27 +162,55 @@ def _as_points(points, name: str) -> np.ndarray:
     return arr
 
 
-def _least_squares(p0: np.ndarray, d: np.ndarray, alpha_from: str) -> tuple[float, float, float]:
+def _as_complex(points: np.ndarray) -> np.ndarray:
+    """(N, 2) float64 points as N complex numbers ``x + iy`` (a view where possible).
+
+    The model ``d = alpha z - b`` has a real ``alpha`` and a complex ``b``, so
+    in complex form every step is half as many array operations as with
+    separate x and y arrays; on arrays this small NumPy's per-call overhead,
+    not the arithmetic, sets the cost (the fit runs twice per tracked frame).
+    """
+    return np.ascontiguousarray(points, dtype=np.float64).view(np.complex128).ravel()
+
+
+def _least_squares(z: np.ndarray, e: np.ndarray, alpha_from: str) -> tuple[float, complex, float]:
     """Pseudo-inverse solution of the stacked model equations, in closed form.
 
     For ``alpha_from="xy"`` the system is ``[[x_i, -1, 0], [y_i, 0, -1]] [alpha,
     beta, beta_y]^T = [dx_i, dy_i]`` over all points; eliminating the offsets
-    gives ``alpha = sum(c . e) / sum(c . c)`` with ``c``, ``e`` the centred points
+    gives ``alpha = sum(c . r) / sum(c . c)`` with ``c``, ``r`` the centred points
     and displacements. For ``"x"`` only the x rows determine ``alpha``.
+
+    Parameters
+    ----------
+    z, e : ndarray of complex, shape (N,)
+        Points and displacements as ``x + iy``.
+
+    Returns
+    -------
+    alpha : float
+    b : complex
+        ``beta + i beta_y``, so that the model displacement is ``alpha z - b``.
+    sxx : float
+        ``sum |c|^2`` over the coordinates used (N times the squared RMS spread).
     """
-    n = len(p0)
-    mean_p = p0.sum(axis=0) / n
-    mean_d = d.sum(axis=0) / n
-    c = p0 - mean_p
-    e = d - mean_d
+    n = len(z)
+    mean_z = z.sum() / n  # sum() / n: ndarray.mean() costs 3x more on arrays this small
+    mean_e = e.sum() / n
+    c = z - mean_z
+    r = e - mean_e
     if alpha_from == "x":
-        den = float(np.dot(c[:, 0], c[:, 0]))
-        num = float(np.dot(c[:, 0], e[:, 0]))
+        sxx = float(np.dot(c.real, c.real))
+        num = float(np.dot(c.real, r.real))
     else:
-        den = float(np.vdot(c, c))
-        num = float(np.vdot(c, e))
-    alpha = num / den if den > 0 else 0.0
-    return alpha, float(alpha * mean_p[0] - mean_d[0]), float(alpha * mean_p[1] - mean_d[1])
+        sxx = float(np.vdot(c, c).real)
+        num = float(np.vdot(c, r).real)
+    alpha = num / sxx if sxx > 0 else 0.0
+    return alpha, alpha * mean_z - mean_e, sxx
+
+
+def _abs2(v: np.ndarray) -> np.ndarray:
+    return v.real * v.real + v.imag * v.imag
 
 
 def fit_expansion(
@@ -263,14 +291,11 @@ def fit_expansion(
 
     if n < max(min_points, 2):
         return failed(FitStatus.TOO_FEW_POINTS, f"too few points: {n} < {max(min_points, 2)}")
-    d = p1 - p0
+    z = _as_complex(p0)
+    e = _as_complex(p1 - p0)
 
-    def spread(pts: np.ndarray) -> float:
-        coord = pts[:, :1] if alpha_from == "x" else pts
-        c = coord - coord.sum(axis=0) / len(coord)
-        return math.sqrt(float(np.vdot(c, c)) / len(coord))
-
-    spread_all = spread(p0)
+    alpha, b, sxx = _least_squares(z, e, alpha_from)
+    spread_all = math.sqrt(sxx / n)
     if spread_all < min_spread_px:
         return failed(
             FitStatus.SMALL_SPREAD,
@@ -278,17 +303,20 @@ def fit_expansion(
         )
 
     inliers = np.ones(n, bool)
+    m = n
     if robust and n >= 4:
-        inliers = _lmeds_inliers(p0, d, n_hypotheses, min_points, min_inlier_px, alpha_from, rng)
-    m = int(np.count_nonzero(inliers))
+        inliers = _lmeds_inliers(z, e, n_hypotheses, min_points, min_inlier_px, alpha_from, rng)
+        m = int(np.count_nonzero(inliers))
     if m < max(min_points, 2):
         return failed(
             FitStatus.TOO_FEW_POINTS,
             f"too few points agree on one expansion: {m} inliers of {n}",
             inliers=inliers,
         )
-    pin, din = (p0, d) if m == n else (p0[inliers], d[inliers])
-    spread_in = spread_all if m == n else spread(pin)
+    zin, ein = (z, e) if m == n else (z[inliers], e[inliers])
+    if m < n:
+        alpha, b, sxx = _least_squares(zin, ein, alpha_from)
+    spread_in = math.sqrt(sxx / m)
     if spread_in < min_spread_px:
         return failed(
             FitStatus.SMALL_SPREAD,
@@ -296,16 +324,15 @@ def fit_expansion(
             inliers=inliers,
         )
 
-    alpha, beta, beta_y = _least_squares(pin, din, alpha_from)
-    model = alpha * pin - np.array([beta, beta_y])  # model displacement, (m, 2)
-    res = din - model
-    ss_res = float(np.vdot(res, res))
+    model = alpha * zin - b  # model displacement, complex (m,)
+    res = ein - model
+    ss_res = float(np.vdot(res, res).real)
     residual = math.sqrt(ss_res / m)
     sigma_axis = math.sqrt(ss_res / max(2 * m - 3, 1))
     # Var(alpha) = sigma^2 / sum |p - mean p|^2 (over the coordinates used).
-    sxx = len(pin) * (spread_in**2)
     alpha_std = sigma_axis / math.sqrt(sxx) if sxx > 0 else float("inf")
-    motion = math.sqrt(float(np.vdot(model, model)) / m)
+    motion = math.sqrt(float(np.vdot(model, model).real) / m)
+    beta, beta_y = float(b.real), float(b.imag)
     common = dict(
         alpha=alpha, beta=beta, beta_y=beta_y, n_points=n, residual_px=residual,
         n_inliers=m, alpha_std=float(alpha_std), inliers=inliers,
@@ -331,50 +358,44 @@ def fit_expansion(
     )
 
 
-def _lmeds_inliers(p0, d, n_hypotheses, min_points, min_inlier_px, alpha_from, rng) -> np.ndarray:
+def _lmeds_inliers(z, e, n_hypotheses, min_points, min_inlier_px, alpha_from, rng) -> np.ndarray:
     """Inlier mask from LMedS over two-point hypotheses, refined by least squares.
 
-    Points and displacements are complex numbers ``x + iy``, so that the model
-    is ``d = alpha z - b`` with real ``alpha`` and complex ``b``: every step is
-    half as many array operations as with separate x and y arrays, and on
-    arrays this small NumPy's per-call overhead, not the arithmetic, sets the
-    cost (the fit runs twice per tracked frame).
+    `z` and `e` are the points and displacements as complex numbers (see
+    :func:`_as_complex`).
     """
-    n = len(p0)
+    n = len(z)
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-    z = p0[:, 0] + 1j * p0[:, 1]
-    e = d[:, 0] + 1j * d[:, 1]
     # random() scaled and truncated: a third of the cost of integers() here.
     i, k = (gen.random((2, n_hypotheses)) * n).astype(np.intp)
-    dz, de = z[i] - z[k], e[i] - e[k]
+    zi, zk, ei, ek = z[i], z[k], e[i], e[k]
+    dz, de = zi - zk, ei - ek
     if alpha_from == "x":
         num, den = dz.real * de.real, dz.real * dz.real
     else:
-        num, den = (dz.conj() * de).real, dz.real * dz.real + dz.imag * dz.imag
+        num, den = (dz.conj() * de).real, _abs2(dz)
     # Pairs of (nearly) coincident points give a wild alpha; they lose the
     # median contest below, so they need no special case.
     a = num / np.maximum(den, 1e-9)
-    b = 0.5 * (a * (z[i] + z[k]) - (e[i] + e[k]))
+    b = 0.5 * (a * (zi + zk) - (ei + ek))
     # Score the hypotheses on an evenly strided subsample of <= 48 points: the
     # median of 48 residuals ranks them well and keeps the cost flat in N.
     step = max(1, n // 48)
-    r = e[::step] - (a[:, None] * z[::step] - b[:, None])  # (H, S)
-    r2 = r.real * r.real + r.imag * r.imag
-    kth = r2.shape[1] // 2
-    med2 = np.partition(r2, kth, axis=1)[:, kth]
-    best = int(np.argmin(med2))
+    r = np.abs((e[::step] + b[:, None]) - a[:, None] * z[::step])  # (H, S)
+    kth = r.shape[1] // 2
+    med = np.partition(r, kth, axis=1)[:, kth]
+    best = int(np.argmin(med))
     # Robust per-axis sigma from the median 2-D residual (the Rayleigh median
     # is 1.1774 sigma), with the LMedS small-sample correction.
-    sigma = (1.0 + 5.0 / max(r2.shape[1] - 3, 1)) * math.sqrt(float(med2[best])) / 1.1774
+    sigma = (1.0 + 5.0 / max(r.shape[1] - 3, 1)) * float(med[best]) / 1.1774
     threshold2 = max(min_inlier_px, 3.03 * sigma) ** 2  # chi2(2) at 99 %
-    r = e - (a[best] * z - b[best])
-    inliers = r.real * r.real + r.imag * r.imag <= threshold2
+    inliers = _abs2(e - (a[best] * z - b[best])) <= threshold2
     if np.count_nonzero(inliers) >= max(min_points, 2):
         # One least-squares refinement: re-select with the fitted model's RMS.
-        alpha, beta, beta_y = _least_squares(p0[inliers], d[inliers], alpha_from)
-        r = e - (alpha * z - complex(beta, beta_y))
-        r2_all = r.real * r.real + r.imag * r.imag
-        sigma2 = float(r2_all[inliers].mean()) / 2.0
+        alpha, b_ls, _ = _least_squares(z[inliers], e[inliers], alpha_from)
+        r2_all = _abs2(e - (alpha * z - b_ls))
+        r2_in = r2_all[inliers]
+        sigma2 = float(r2_in.sum()) / (2.0 * len(r2_in))
         inliers = r2_all <= max(min_inlier_px**2, 3.03**2 * sigma2)
     return inliers
 

@@ -193,7 +193,8 @@ def track_corners(
         frame's motion). Both passes then start from the prediction (the
         backward one at the forward result minus the predicted motion, never
         at the original point), and `pyramid_levels` need only cover the
-        prediction's error.
+        prediction's error; the backward pass uses one level fewer, since it
+        only has to undo the forward pass's correction of the prediction.
 
     Returns
     -------
@@ -254,11 +255,13 @@ def _track(g0, g1, p0, win, levels, fb_max, iters, fb_mode="independent", p1_gue
     # Python binding cannot take prebuilt pyramids, opencv/opencv#4777, so
     # each call builds its own.)
     margin = (win // 2 + 2) * (1 << levels)
-    reach = p0 if p1_guess is None else np.concatenate([p0, p1_guess])
-    x0 = max(int(reach[:, 0].min()) - margin, 0)
-    y0 = max(int(reach[:, 1].min()) - margin, 0)
-    x1 = min(int(reach[:, 0].max()) + margin + 2, w)
-    y1 = min(int(reach[:, 1].max()) + margin + 2, h)
+    lo, hi = p0.min(axis=0), p0.max(axis=0)
+    if p1_guess is not None:
+        lo, hi = np.minimum(lo, p1_guess.min(axis=0)), np.maximum(hi, p1_guess.max(axis=0))
+    x0 = max(int(lo[0]) - margin, 0)
+    y0 = max(int(lo[1]) - margin, 0)
+    x1 = min(int(hi[0]) + margin + 2, w)
+    y1 = min(int(hi[1]) + margin + 2, h)
     offset = np.array([x0, y0], np.float32)
     a, b = g0[y0:y1, x0:x1], g1[y0:y1, x0:x1]
     p0c = (p0 - offset).reshape(-1, 1, 2)
@@ -287,20 +290,23 @@ def _track(g0, g1, p0, win, levels, fb_max, iters, fb_mode="independent", p1_gue
             b, a, p1, None, winSize=(win, win), maxLevel=levels, criteria=crit
         )
     else:
+        # The backward pass starts at p1 minus the predicted motion, so its
+        # start is off by exactly the forward pass's correction of the
+        # prediction: small for a prediction worth using, within reach of a
+        # pyramid one level shallower (a point it cannot bring back fails the
+        # check and is dropped, never kept wrongly). Building one level less
+        # of two pyramids is a tenth of the frame's budget.
         p0b, st2, _ = cv2.calcOpticalFlowPyrLK(
-            b, a, p1, p1 - predicted_motion, winSize=(win, win), maxLevel=levels, criteria=crit,
-            flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+            b, a, p1, p1 - predicted_motion, winSize=(win, win), maxLevel=max(0, levels - 1),
+            criteria=crit, flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
         )
-    fb = np.hypot(*(p0b - p0c).reshape(-1, 2).T)
+    fb = (p0b - p0c).reshape(-1, 2)
     p1 = p1.reshape(-1, 2) + offset
     keep = (
-        (st1.ravel() == 1)
-        & (st2.ravel() == 1)
-        & (fb <= fb_max)
+        (st1.ravel() & st2.ravel()).astype(bool)
+        & (np.einsum("ij,ij->i", fb, fb) <= fb_max * fb_max)
         & photometric_ok
-        & (p1[:, 0] >= 0)
-        & (p1[:, 1] >= 0)
-        & (p1[:, 0] <= w - 1)
-        & (p1[:, 1] <= h - 1)
+        & (p1 >= 0).all(axis=1)
+        & (p1 <= np.array([w - 1, h - 1], np.float32)).all(axis=1)
     )
     return p0[keep], np.ascontiguousarray(p1[keep]), keep
