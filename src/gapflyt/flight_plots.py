@@ -20,7 +20,7 @@ CONTOUR_RGB = (250, 220, 0)
 
 #: Trajectory colours by phase (the paper: cyan detection, red traversal).
 PHASE_COLOURS = {
-    MissionPhase.HOVER: "0.5", MissionPhase.SCAN: "c", MissionPhase.ALIGN: "tab:orange",
+    MissionPhase.HOVER: "0.5", MissionPhase.SCAN: "c", MissionPhase.ALIGN: "tab:orange", MissionPhase.BACK_OFF: "tab:olive",
     MissionPhase.APPROACH: "r", MissionPhase.TRAVERSE: "darkred", MissionPhase.RECOVER: "m", MissionPhase.HOLD: "k",
 }
 

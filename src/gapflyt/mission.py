@@ -76,6 +76,7 @@ class MissionPhase(str, enum.Enum):
     HOVER = "hover"
     SCAN = "active scan"
     ALIGN = "align"
+    BACK_OFF = "back off for a run-up"
     APPROACH = "approach"
     TRAVERSE = "traverse"
     RECOVER = "stop and hover"
@@ -109,6 +110,19 @@ class MissionConfig:
     align_frames : int
     align_timeout_s : float
         The approach starts anyway after this long, seconds.
+    run_up : bool
+        Back away from the wall, still tracking and servoing, when it is too
+        close for the vehicle to reach `forward_speed_mps` before the gap
+        (the scan happens at Z_F, often 1.5-3 m, and the tilt limit caps the
+        acceleration). Without it a fast approach crosses the wall slower
+        than asked.
+    back_off_speed_mps : float
+        Speed of the back-off, m/s.
+    run_up_margin_m : float
+        Distance added to the set-point's speed-up distance for the velocity
+        loop's lag, metres.
+    max_back_off_m : float
+        Longest back-off, metres (the space behind the vehicle is not mapped).
     commit_distance_m : float
         Camera-to-wall distance below which the vehicle no longer stops, metres.
     lost_frames : int
@@ -143,6 +157,10 @@ class MissionConfig:
     align_tolerance_m: float = 0.015
     align_frames: int = 6
     align_timeout_s: float = 4.0
+    run_up: bool = True
+    back_off_speed_mps: float = 1.0
+    run_up_margin_m: float = 0.4
+    max_back_off_m: float = 4.0
     commit_distance_m: float = 0.6
     lost_frames: int = 6
     max_redetections: int = 2
@@ -161,9 +179,12 @@ class MissionConfig:
             raise InvalidInputError(f"forward_speed_mps must lie in (0, 10] m/s, got {self.forward_speed_mps!r}")
         if self.control_abstraction not in ("cmd_vel", "cmd_ctatt"):
             raise InvalidInputError(f"control_abstraction must be cmd_vel or cmd_ctatt, got {self.control_abstraction!r}")
+        for name in ("run_up_margin_m", "max_back_off_m"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise InvalidInputError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         if int(self.scan_frames) < 1 or int(self.max_scans) < 1:
             raise InvalidInputError("scan_frames and max_scans must be at least 1")
-        for name in ("scan_speed_mps", "scan_step_m", "time_limit_s", "commit_distance_m"):
+        for name in ("scan_speed_mps", "scan_step_m", "time_limit_s", "commit_distance_m", "back_off_speed_mps"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise InvalidInputError(f"{name} must be positive, got {getattr(self, name)!r}")
 
@@ -300,6 +321,10 @@ class _Track:
     stale_frames: int = 0
 
 
+#: Phases in which every frame is tracked and the servo runs.
+_SERVO_PHASES = (MissionPhase.ALIGN, MissionPhase.BACK_OFF, MissionPhase.APPROACH, MissionPhase.TRAVERSE)
+
+
 class _Mission:
     """State of one mission run; :func:`fly_mission` drives it."""
 
@@ -333,6 +358,11 @@ class _Mission:
         self.detection_iou: float | None = None
         self.true_depth: float | None = None
         self.aligned_frames = 0
+        self.back_off_start: np.ndarray | None = None
+        # Camera-to-wall distance from which the vehicle reaches the forward
+        # speed at the wall, less the drift back while the back-off stops.
+        self.run_up_distance_m = (self.vehicle.speed_up_distance_m(config.forward_speed_mps) + config.run_up_margin_m
+                                  + self.vehicle.speed_up_distance_m(0.0, -config.back_off_speed_mps))
         self.crossing_speed: float | None = None
         self.frames: list[FrameRecord] = []
 
@@ -360,7 +390,7 @@ class _Mission:
     def needs_frames(self) -> bool:
         if self.phase is MissionPhase.SCAN:
             return self.state.time_s - self.phase_start >= self.config.scan_settle_s
-        return self.phase in (MissionPhase.ALIGN, MissionPhase.APPROACH, MissionPhase.TRAVERSE) or (
+        return self.phase in _SERVO_PHASES or (
             self.record_frames and self.phase is not MissionPhase.HOLD)
 
     def scan_command(self) -> dict:
@@ -394,7 +424,7 @@ class _Mission:
             spacing = max(1, round(self.config.scan_step_m * self.mount.frame_rate_hz / self.config.scan_speed_mps))
             if len(self.scan_frames) >= self.config.scan_frames * spacing + 1:
                 self.detect(spacing)
-        elif self.phase in (MissionPhase.ALIGN, MissionPhase.APPROACH, MissionPhase.TRAVERSE):
+        elif self.phase in _SERVO_PHASES:
             self.servo(frame)
         if self.record_frames and frame is not None:
             self.record(frame)
@@ -405,8 +435,14 @@ class _Mission:
         ref_i = len(chosen) // 2
         ref_frame, ref_state = chosen[ref_i]
         others = [c for i, c in enumerate(chosen) if i != ref_i]
+        # TS²P wants a scan without rotation (Ω ≈ 0); what rotation the
+        # autopilot leaves (a few tenths of a degree, i.e. pixels of flow, as
+        # the attitude settles) the IMU removes: every scan frame is warped to
+        # the reference frame's attitude.
+        ref_pose = self.mount.pose_of(ref_state)
+        scan_images = [self.derotated(f.image, self.mount.pose_of(s), ref_pose.rotation)[0] for f, s in others]
         try:
-            det = detect_gap(ref_frame.image, [f.image for f, _ in others], flow=self.config.flow,
+            det = detect_gap(ref_frame.image, scan_images, flow=self.config.flow,
                              refine=self.config.refine, max_workers=1)
         except InvalidInputError:
             det = None
@@ -421,7 +457,6 @@ class _Mission:
             return
         self.detection_iou = float(score_detection(ref_frame.gap_mask, det.opening).iou)
         # Odometry poses of the camera (the true state stands in for the Bebop's estimate).
-        ref_pose = self.mount.pose_of(ref_state)
         translations = scan_translations(ref_pose, [self.mount.pose_of(s) for _, s in others])
         try:
             depth = wall_depth_from_scan(det.mean_flow_magnitude, det.opening, translations, self.camera_model)
@@ -455,21 +490,30 @@ class _Mission:
             if f.index > ref_frame.index:
                 tracker.step(self.stabilised(f.image, self.mount.pose_of(s))[0])
 
-    def stabilised(self, image: np.ndarray, camera_pose: Pose) -> tuple[np.ndarray, np.ndarray]:
-        """The gray frame re-rendered for the reference attitude, and the homography used.
+    def derotated(self, image: np.ndarray, camera_pose: Pose, reference_rotation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`image` re-rendered for the attitude `reference_rotation`, and the homography used.
 
-        The odometry's attitude (the IMU) derotates every frame to the
-        attitude of the reference frame, ``H = K R_ref^T R K^-1``, so the
-        tracker sees the translation-only motion its FOE model assumes even
-        while the vehicle pitches to accelerate.
+        The odometry's attitude (the IMU) gives ``H = K R_ref^T R K^-1``, exact
+        for the rotational part of the motion: what is left is the
+        translation-only motion that TS²P and the FOE model assume.
         """
         import cv2
 
         k = self.camera_model.K
-        h = k @ self.track.reference_rotation.T @ camera_pose.rotation @ np.linalg.inv(k)
-        gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+        h = k @ reference_rotation.T @ camera_pose.rotation @ np.linalg.inv(k)
         size = (self.camera_model.width, self.camera_model.height)
-        return cv2.warpPerspective(gray, h, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE), h
+        return cv2.warpPerspective(image, h, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE), h
+
+    def stabilised(self, image: np.ndarray, camera_pose: Pose) -> tuple[np.ndarray, np.ndarray]:
+        """The gray frame derotated to the tracked reference attitude (see :meth:`derotated`).
+
+        The tracker then sees the translation-only motion its FOE model
+        assumes even while the vehicle pitches to accelerate.
+        """
+        import cv2
+
+        gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+        return self.derotated(gray, camera_pose, self.track.reference_rotation)
 
     # ---------------------------------------------------------------- servoing
     def target_for(self, frame: CameraFrame | None) -> ServoTarget | None:
@@ -508,6 +552,14 @@ class _Mission:
         self._last_overlay = (tuple(safe), tuple(body_px[0]), step, homography)
         return ServoTarget(tuple(map(float, safe)), tuple(map(float, body_px[0])), cam_depth, self.camera_model.fx)
 
+    def needs_run_up(self) -> bool:
+        """True while the wall is too close to reach the forward speed and the back-off may go on."""
+        if not self.config.run_up or self.camera_distance() >= self.run_up_distance_m:
+            return False
+        if self.back_off_start is None or self.phase is not MissionPhase.BACK_OFF:
+            return True
+        return float(np.linalg.norm(self.state.position - self.back_off_start)) < self.config.max_back_off_m
+
     def camera_distance(self) -> float:
         tr = self.track
         return float((tr.wall_point - self.mount.pose_of(self.state).position) @ tr.wall_normal)
@@ -542,6 +594,14 @@ class _Mission:
                 self.aligned_frames = 0
             timed_out = self.state.time_s - self.phase_start > cfg.align_timeout_s
             if self.aligned_frames >= cfg.align_frames or timed_out:
+                if self.needs_run_up():
+                    self.back_off_start = self.state.position.copy()
+                    self.enter(MissionPhase.BACK_OFF)
+                else:
+                    self.enter(MissionPhase.APPROACH)
+        elif self.phase is MissionPhase.BACK_OFF:
+            speed = -cfg.back_off_speed_mps if target is not None else 0.0
+            if not self.needs_run_up():
                 self.enter(MissionPhase.APPROACH)
         else:
             speed = cfg.forward_speed_mps if target is not None else 0.0

@@ -82,8 +82,8 @@ class VisualServoVelocityPID(_ImageErrorPID):
         )
 
     def update(self, t: float, observation: Observation, forward_speed_mps: float) -> dict:
-        if not (math.isfinite(forward_speed_mps) and forward_speed_mps >= 0):
-            raise InvalidInputError(f"forward_speed_mps must be >= 0, got {forward_speed_mps!r}")
+        if not math.isfinite(forward_speed_mps):
+            raise InvalidInputError(f"forward_speed_mps must be a finite number (negative: backwards), got {forward_speed_mps!r}")
         forward, right, up = level_axes(observation.odometry)
         v_right, v_up = self._corrections(t, observation)
         return {"cmd_v": forward_speed_mps * forward + v_right * right + v_up * up}

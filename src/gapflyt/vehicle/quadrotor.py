@@ -107,6 +107,9 @@ class Quadrotor:
         Limit on the change of the set-point's acceleration, m/s³ (cmd_vel only).
     setpoint_time_constant_s : float
         Time constant with which the set-point follows the command, seconds.
+    velocity_integral_gain_per_s : float
+        Integral gain of the emulated autopilot's velocity loop, 1/s (cmd_vel
+        only; 0 leaves rotorpy's proportional loop and its drag lag alone).
     wind_mps : array_like, shape (3,)
         Constant wind in the world frame, m/s (it drags the vehicle off its
         course, so the controller has drift to correct).
@@ -123,10 +126,14 @@ class Quadrotor:
     mission starts in the air).
     """
 
+    #: Anti-windup bound of the velocity integral, m/s.
+    MAX_VELOCITY_INTEGRAL_MPS = 1.0
+
     def __init__(self, params: dict | None = None, body: ClearanceEllipsoid = BEBOP2_TX2_BODY,
                  control_abstraction: str = "cmd_vel", max_tilt_deg: float = 12.0,
                  physics_rate_hz: float = 120.0, wind_mps=(0.0, 0.0, 0.0), *, max_jerk_mps3: float = 10.0,
-                 setpoint_time_constant_s: float = 0.1, integrator: str = "rk4"):
+                 setpoint_time_constant_s: float = 0.1, velocity_integral_gain_per_s: float = 2.0,
+                 integrator: str = "rk4"):
         from rotorpy.vehicles.multirotor import Multirotor
 
         if control_abstraction not in CONTROL_ABSTRACTIONS:
@@ -141,6 +148,8 @@ class Quadrotor:
             raise InvalidInputError(f"max_jerk_mps3 must be positive, got {max_jerk_mps3!r}")
         if not (math.isfinite(setpoint_time_constant_s) and setpoint_time_constant_s > 0):
             raise InvalidInputError(f"setpoint_time_constant_s must be positive, got {setpoint_time_constant_s!r}")
+        if not (math.isfinite(velocity_integral_gain_per_s) and velocity_integral_gain_per_s >= 0):
+            raise InvalidInputError(f"velocity_integral_gain_per_s must be >= 0, got {velocity_integral_gain_per_s!r}")
         if integrator not in ("rk4", "solve_ivp"):
             raise InvalidInputError(f'integrator must be "rk4" or "solve_ivp", got {integrator!r}')
         self.integrator = integrator
@@ -162,6 +171,9 @@ class Quadrotor:
         self._sim_state: dict | None = None
         self._setpoint = np.zeros(3)
         self._setpoint_acceleration = np.zeros(3)
+        self._velocity_integral = np.zeros(3)
+        self._velocity_gain = float(self.params["k_v"])
+        self.velocity_integral_gain_per_s = float(velocity_integral_gain_per_s)
         self.time_s = 0.0
 
     # ------------------------------------------------------------------ state
@@ -181,6 +193,7 @@ class Quadrotor:
         }
         self._setpoint = vel.copy()
         self._setpoint_acceleration = np.zeros(3)
+        self._velocity_integral = np.zeros(3)
         self.time_s = 0.0
         return self.state
 
@@ -197,6 +210,47 @@ class Quadrotor:
     def velocity_setpoint(self) -> np.ndarray:
         """The slewed velocity set-point the autopilot tracks now, world, m/s."""
         return self._setpoint.copy()
+
+    def speed_up_distance_m(self, speed_mps: float, from_speed_mps: float = 0.0, reached_fraction: float = 0.98) -> float:
+        """Distance the velocity set-point covers while it slews from `from_speed_mps` to `speed_mps`.
+
+        The set-point shaper (time constant, acceleration limit ``g tan(max_tilt)``,
+        jerk limit) is integrated along one axis until the set-point reaches
+        `reached_fraction` of the change. The vehicle's velocity loop lags the
+        set-point slightly, so the vehicle itself needs a little more: the
+        mission adds a margin.
+
+        Parameters
+        ----------
+        speed_mps, from_speed_mps : float
+            Final and initial speed along the axis, m/s (negative: backwards).
+        reached_fraction : float
+            Part of the change in speed that counts as reached, in (0, 1).
+
+        Returns
+        -------
+        float
+            Signed distance along the axis, metres.
+        """
+        if not (math.isfinite(speed_mps) and math.isfinite(from_speed_mps)):
+            raise InvalidInputError(f"speeds must be finite, got {speed_mps!r} and {from_speed_mps!r}")
+        if not 0.0 < reached_fraction < 1.0:
+            raise InvalidInputError(f"reached_fraction must lie in (0, 1), got {reached_fraction!r}")
+        change = speed_mps - from_speed_mps
+        v, a, distance = from_speed_mps, 0.0, 0.0
+        # A slew from rest at the acceleration limit takes |change| / a_max; ten
+        # times that bounds the loop for any time constant and jerk limit.
+        steps = int(10.0 * (abs(change) / self.max_acceleration_mps2 + self.setpoint_time_constant_s
+                            + self.max_acceleration_mps2 / self.max_jerk_mps3) / self.dt) + 1
+        for _ in range(steps):
+            if abs(v - from_speed_mps) >= reached_fraction * abs(change):
+                break
+            wanted = float(np.clip((speed_mps - v) / self.setpoint_time_constant_s,
+                                   -self.max_acceleration_mps2, self.max_acceleration_mps2))
+            a += float(np.clip(wanted - a, -self.max_jerk_mps3 * self.dt, self.max_jerk_mps3 * self.dt))
+            v += a * self.dt
+            distance += v * self.dt
+        return distance
 
     # ------------------------------------------------------------------- step
     def step(self, command: dict) -> VehicleState:
@@ -253,7 +307,18 @@ class Quadrotor:
             if target.shape != (3,) or not np.all(np.isfinite(target)):
                 raise InvalidInputError(f"cmd_v must be three finite numbers, got {command['cmd_v']!r}")
             self._shape_setpoint(target)
-            return {"cmd_v": R_WORLD_FROM_SIM.T @ self._setpoint}
+            # rotorpy's velocity loop is proportional (a = k_v (v_cmd - v)), so
+            # rotor drag leaves a steady lag (0.2 m/s at 4 m/s); the Bebop's
+            # autopilot holds the commanded speed. Emulate that with an
+            # integral of the velocity error and a feed-forward of the
+            # set-point's acceleration.
+            velocity = R_WORLD_FROM_SIM @ self._sim_state["v"]
+            self._velocity_integral = _clip_norm(
+                self._velocity_integral + self.velocity_integral_gain_per_s * (self._setpoint - velocity) * self.dt,
+                self.MAX_VELOCITY_INTEGRAL_MPS,
+            )
+            sent = self._setpoint + self._setpoint_acceleration / self._velocity_gain + self._velocity_integral
+            return {"cmd_v": R_WORLD_FROM_SIM.T @ sent}
         try:
             thrust = float(command["cmd_thrust"])
             r_world_body = Rotation.from_quat(np.asarray(command["cmd_q"], dtype=float)).as_matrix()
