@@ -68,3 +68,16 @@ def test_thrust_and_attitude_policy_flies_through_too():
     config = MissionConfig(forward_speed_mps=2.0, control_abstraction="cmd_ctatt")
     result = fly_mission(flight(scene), config, seed=4)
     assert result.status is ExitStatus.PASSED_THROUGH_GAP, result.summary()
+
+
+def test_fast_mission_backs_off_for_its_run_up():
+    # Detected from 2.2 m, 4 m/s needs ~3.8 m of acceleration at the 12° tilt
+    # limit: the vehicle backs away, still tracking, then crosses at speed.
+    scene = make_scene("rectangle", 2.2, 5.0, gap_size_m=(0.7, 0.5), gap_center_m=(0.15, 0.2), seed=1)
+    result = fly_mission(flight(scene), MissionConfig(forward_speed_mps=4.0), seed=1)
+    assert result.status is ExitStatus.PASSED_THROUGH_GAP, result.summary()
+    assert "back off for a run-up" in [p for _, p in result.summary()["phases"]]
+    assert result.positions[:, 1].min() < -1.0
+    assert result.crossing_speed_mps == pytest.approx(4.0, abs=0.15)
+    no_run_up = fly_mission(flight(scene), MissionConfig(forward_speed_mps=4.0, run_up=False), seed=1)
+    assert no_run_up.crossing_speed_mps is None or no_run_up.crossing_speed_mps < 3.5

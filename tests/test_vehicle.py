@@ -82,3 +82,32 @@ def test_bad_commands_are_refused():
         vehicle.step({"cmd_thrust": 1.0})
     with pytest.raises(InvalidInputError, match="control_abstraction"):
         Quadrotor(control_abstraction="cmd_motor_speeds")
+
+
+def test_speed_up_distance_matches_the_flown_distance():
+    vehicle = Quadrotor(max_tilt_deg=12.0)
+    predicted = vehicle.speed_up_distance_m(4.0)
+    # Acceleration-limited slew: close to v^2 / (2 g tan(tilt)).
+    assert predicted == pytest.approx(4.0**2 / (2 * 9.81 * np.tan(np.radians(12.0))), rel=0.1)
+    assert vehicle.speed_up_distance_m(0.0, -1.0) < 0  # stopping a back-off drifts further back
+    vehicle.reset(np.zeros(3))
+    state = vehicle.state
+    while state.velocity[1] < 0.97 * 4.0:
+        state = vehicle.step({"cmd_v": np.array([0.0, 4.0, 0.0])})
+        assert state.time_s < 5.0
+    # The vehicle lags its set-point a little: the mission's 0.4 m margin covers it.
+    assert 0.8 * predicted < state.position[1] < predicted + 0.4
+    with pytest.raises(InvalidInputError, match="reached_fraction"):
+        vehicle.speed_up_distance_m(1.0, reached_fraction=1.0)
+
+
+def test_autopilot_holds_the_commanded_speed_against_drag():
+    # rotorpy's velocity loop alone is proportional and lags by ~0.2 m/s at 4 m/s.
+    for gain, tolerance in ((2.0, 0.03), (0.0, None)):
+        vehicle = Quadrotor(velocity_integral_gain_per_s=gain)
+        vehicle.reset(np.zeros(3))
+        state = fly(vehicle, {"cmd_v": np.array([0.0, 4.0, 0.0])}, 5.0)
+        if tolerance is None:
+            assert state.velocity[1] < 3.95
+        else:
+            assert state.velocity[1] == pytest.approx(4.0, abs=tolerance)

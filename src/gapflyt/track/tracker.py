@@ -225,10 +225,15 @@ class _LabelSet:
         alpha, beta, beta_y = self.motion
         return (1.0 + alpha) * points - np.array([beta, beta_y], np.float32)
 
-    def contains(self, points: np.ndarray) -> np.ndarray:
-        """Which (x, y) points of the current frame lie in the propagated set, bool (N,)."""
+    def contains(self, points: np.ndarray, carrier: "_LabelSet | None" = None) -> np.ndarray:
+        """Which (x, y) points of the current frame lie in the propagated set, bool (N,).
+
+        With `carrier`, the set's reference mask is propagated with the
+        carrier's similarity instead of its own.
+        """
+        c = carrier or self
         h, w = self.reference_mask.shape
-        ref = np.rint((points - np.array([self.tx, self.ty])) / self.scale).astype(np.int64)
+        ref = np.rint((points - np.array([c.tx, c.ty])) / c.scale).astype(np.int64)
         inside = (ref[:, 0] >= 0) & (ref[:, 0] < w) & (ref[:, 1] >= 0) & (ref[:, 1] < h)
         out = np.zeros(len(points), bool)
         out[inside] = self.reference_mask[ref[inside, 1], ref[inside, 0]]
@@ -237,8 +242,8 @@ class _LabelSet:
     def map_point(self, p: tuple[float, float]) -> tuple[float, float]:
         return (self.scale * p[0] + self.tx, self.scale * p[1] + self.ty)
 
-    def current_mask(self) -> np.ndarray:
-        return warp_mask(self.reference_mask, self.matrix)
+    def current_mask(self, carrier: "_LabelSet | None" = None) -> np.ndarray:
+        return warp_mask(self.reference_mask, (carrier or self).matrix)
 
 
 class GapTracker:
@@ -478,8 +483,26 @@ class GapTracker:
         for s in (self._fg, self._bg):
             resets[s.name] = len(s.corners) <= s.reset_threshold
             if resets[s.name]:
-                s.seed(self._seed(gray, s.current_mask(), s.max_corners))
+                mask = s.current_mask()
+                if s is self._bg and self._fg.motion is not None:
+                    mask &= s.current_mask(carrier=self._fg)  # only where the opening shows it
+                s.seed(self._seed(gray, mask, s.max_corners))
         return resets
+
+    def _drop_occluded_background(self) -> None:
+        """Forget corners of B that the opening, which moves with F, no longer shows.
+
+        B is the background seen through the opening, propagated with the
+        background's motion; the opening's outline lies on the foreground
+        wall and moves with F. Approaching, the opening grows faster than the
+        background behind it and B stays inside; moving away (a back-off,
+        or drift), the foreground wall occludes B's outer part, and corners
+        tracked there would slide along the occluding edge.
+        """
+        fg, bg = self._fg, self._bg
+        if fg.motion is None or len(bg.corners) == 0 or fg.scale >= bg.scale:
+            return
+        bg.corners = bg.corners[bg.contains(bg.corners, carrier=fg)]
 
     def _make_step(self, state, raw, filtered, stale, source, n_fg, n_bg, reset_fg, reset_bg,
                    fit_fg, fit_bg, fg_from, bg_from, t_ms, rejected=False) -> TrackStep:
@@ -622,6 +645,7 @@ class GapTracker:
                 s.motion = None  # nothing to extrapolate from next frame
 
         # 4. Re-seed sets that have dwindled to k corners or fewer.
+        self._drop_occluded_background()
         resets = self._reseed(gray)
         self._prev = gray
 
@@ -631,6 +655,9 @@ class GapTracker:
         usable_bg = fit_bg.usable
         area_fg = self._visible_area(fg) if usable_fg else 0.0
         area_bg = self._visible_area(bg) if usable_bg else 0.0
+        if fg.motion is not None and fg.scale < bg.scale:
+            # Only the part of B inside the opening (which moves with F) is seen.
+            area_bg *= (fg.scale / bg.scale) ** 2
         if usable_fg and (area_fg >= area_bg or not usable_bg):
             primary, source, fit = fg, "foreground", fit_fg
         elif usable_bg:
