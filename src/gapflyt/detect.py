@@ -100,6 +100,10 @@ class DetectionParams:
         Ξ is computed on the flow reduced to this size (the flow holds no
         finer depth detail, and the candidate search is 4× cheaper at half
         size). Results come back at the input size.
+    flow_at_analysis_size : bool
+        Run the flow itself on frames reduced to `analysis_short_side_px`
+        (the fast preset): at 384×576 a quarter of the pixels, at the price
+        of the full-size flow's detail at the boundary for the refinement.
     """
 
     smoothing_fraction: float = 0.002
@@ -118,6 +122,7 @@ class DetectionParams:
     parallax_model: str = "translation"
     level_fractions: tuple[float, ...] = (0.25, 0.5)
     refine_at_analysis_size: bool = False
+    flow_at_analysis_size: bool = False
     photometric_weighting: bool = True
     min_relative_frame_quality: float = 0.8
 
@@ -565,6 +570,12 @@ def _detect_once(reference, frames, flow, refine, params, max_workers) -> Detect
         ref_gray = _resized(ref_gray, size, cv2.INTER_LINEAR)
         grays = [_resized(g, size, cv2.INTER_LINEAR) for g in grays]
         ref_image = _resized(ref_image, size, cv2.INTER_LINEAR)
+    elif params.flow_at_analysis_size and min(h, w) > params.analysis_short_side_px:
+        upsample = params.analysis_short_side_px / min(h, w)  # < 1: the flow's scale
+        size = (int(round(w * upsample)), int(round(h * upsample)))
+        ref_gray = _resized(ref_gray, size, cv2.INTER_AREA)
+        grays = [_resized(g, size, cv2.INTER_AREA) for g in grays]
+        ref_image = _resized(ref_image, size, cv2.INTER_AREA)
     fh, fw = ref_gray.shape
     timings["validate"] = (time.perf_counter() - t0) * 1e3
 
