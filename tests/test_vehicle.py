@@ -111,3 +111,57 @@ def test_autopilot_holds_the_commanded_speed_against_drag():
             assert state.velocity[1] < 3.95
         else:
             assert state.velocity[1] == pytest.approx(4.0, abs=tolerance)
+
+
+def _sideways_state(speed_mps):
+    from gapflyt.vehicle import VehicleState
+
+    # Level, facing the walls (+y), flying right (+x) at `speed_mps`.
+    return VehicleState(0.5, np.zeros(3), np.array([speed_mps, 0.0, 0.0]), R_WORLD_FROM_SIM.copy(), np.zeros(3))
+
+
+def _left_edge_px(mask, rows):
+    return np.mean([np.flatnonzero(mask[r])[0] for r in rows])
+
+
+def test_rolling_shutter_slants_vertical_edges():
+    from gapflyt.sim import Effects, make_scene
+    from gapflyt.vehicle import OnboardCamera
+
+    scene = make_scene("rectangle", 2.0, 5.0, gap_size_m=(0.6, 0.4), seed=0)
+    mount = CameraMount(rotation_body_camera=camera_rotation(0.0))
+    state = _sideways_state(3.0)
+    global_shutter = OnboardCamera(scene, mount, Effects(), seed=0).capture(state)
+    rolling = OnboardCamera(scene, mount, Effects(), seed=0, readout_s=0.030).capture(state)
+    rows = np.flatnonzero(global_shutter.gap_mask.any(axis=1))
+    top, bottom = rows[2:6], rows[-6:-2]
+    assert abs(_left_edge_px(global_shutter.gap_mask, top) - _left_edge_px(global_shutter.gap_mask, bottom)) < 0.6
+    # Earlier rows see the camera further left, so the gap further right:
+    # 3 m/s x 30 ms x f / Z = 0.09 m x 411 px / 1.9 m over the whole height.
+    f, depth = mount.camera.fx, 2.0 - 0.10
+    expected = 3.0 * 0.030 * f / depth * (bottom.mean() - top.mean()) / (mount.camera.height - 1)
+    slant = _left_edge_px(rolling.gap_mask, top) - _left_edge_px(rolling.gap_mask, bottom)
+    assert slant == pytest.approx(expected, abs=1.5)
+    # Row r ends its exposure readout (1 - r / (H - 1)) before the frame's time (the last row at it).
+    r = rows[-3:]
+    lag_s = 0.030 * (1.0 - r.mean() / (mount.camera.height - 1))
+    offset = _left_edge_px(rolling.gap_mask, r) - _left_edge_px(global_shutter.gap_mask, r)
+    assert offset == pytest.approx(3.0 * lag_s * f / depth, abs=1.5)
+
+
+def test_motion_blur_smears_along_the_motion():
+    from gapflyt.sim import Effects, make_scene
+    from gapflyt.vehicle import OnboardCamera
+
+    scene = make_scene("rectangle", 2.0, 5.0, gap_size_m=(0.6, 0.4), seed=0)
+    state = _sideways_state(3.0)
+    sharp = OnboardCamera(scene, effects=Effects(), seed=0).capture(state).image.astype(float).mean(axis=2)
+    blurred = OnboardCamera(scene, effects=Effects(), seed=0, exposure_s=0.010).capture(state).image
+    blurred = blurred.astype(float).mean(axis=2)
+    # 3 m/s x 10 ms = 3 cm, about 6 px at 2 m: horizontal detail goes, vertical stays.
+    def energy(img, axis):
+        return float(np.mean(np.diff(img, axis=axis) ** 2))
+    assert energy(blurred, 1) < 0.3 * energy(sharp, 1)
+    assert energy(blurred, 0) > 0.6 * energy(sharp, 0)
+    with pytest.raises(InvalidInputError, match="exposure_s"):
+        OnboardCamera(scene, exposure_s=-1.0)

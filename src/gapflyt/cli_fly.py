@@ -18,11 +18,11 @@ from .errors import InvalidInputError
 EXIT_MISSION_FAILED = 1
 
 
-def _mission_config(speed: float):
+def _mission_config(speed: float, exposure_ms: float = 0.0, readout_ms: float = 0.0):
     from .mission import MissionConfig
 
     try:
-        return MissionConfig(forward_speed_mps=speed)
+        return MissionConfig(forward_speed_mps=speed, exposure_s=exposure_ms / 1e3, readout_s=readout_ms / 1e3)
     except InvalidInputError as exc:
         _fail(str(exc))
 
@@ -33,6 +33,8 @@ def fly(
     speed: Annotated[float, typer.Option(help="Forward speed of the approach, m/s.")] = 2.5,
     shape: Annotated[Optional[str], typer.Option(help="Gap shape (default: drawn from all shapes).")] = None,
     out: Annotated[Path, typer.Option(help="Folder for onboard.mp4, trajectory.png and flight.json.")] = Path("gapflyt-fly"),
+    exposure_ms: Annotated[float, typer.Option(help="Camera exposure, ms: motion blur (0: off; ~5x slower).")] = 0.0,
+    readout_ms: Annotated[float, typer.Option(help="Rolling-shutter readout, ms (0: global shutter; ~16x slower).")] = 0.0,
 ) -> None:
     """Fly one GapFlyt mission (scan, detect, servo, traverse) in a seeded random scene.
 
@@ -42,7 +44,7 @@ def fly(
     from .bench.fly import FlightBenchConfig, flight_scene
     from .sim.shapes import normalise_shape_name
 
-    config = _mission_config(speed)
+    config = _mission_config(speed, exposure_ms, readout_ms)
     try:
         shapes = (normalise_shape_name(shape),) if shape else FlightBenchConfig().shapes
         flight = flight_scene(seed, FlightBenchConfig(mission=config, shapes=shapes))

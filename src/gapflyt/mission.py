@@ -142,6 +142,10 @@ class MissionConfig:
         Boundary refinement of TS²P.
     noise_sigma : float
         Camera noise, grey levels.
+    exposure_s, readout_s : float
+        Motion blur (exposure time) and rolling shutter (readout time) of the
+        onboard camera, seconds; 0 turns each off (see
+        :class:`gapflyt.vehicle.OnboardCamera`).
     """
 
     forward_speed_mps: float = 2.5
@@ -173,13 +177,15 @@ class MissionConfig:
     flow: str = ACCURATE_FLOW_METHOD
     refine: bool | str = True
     noise_sigma: float = 2.0
+    exposure_s: float = 0.0
+    readout_s: float = 0.0
 
     def __post_init__(self):
         if not (math.isfinite(self.forward_speed_mps) and 0 < self.forward_speed_mps <= 10):
             raise InvalidInputError(f"forward_speed_mps must lie in (0, 10] m/s, got {self.forward_speed_mps!r}")
         if self.control_abstraction not in ("cmd_vel", "cmd_ctatt"):
             raise InvalidInputError(f"control_abstraction must be cmd_vel or cmd_ctatt, got {self.control_abstraction!r}")
-        for name in ("run_up_margin_m", "max_back_off_m"):
+        for name in ("run_up_margin_m", "max_back_off_m", "exposure_s", "readout_s"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise InvalidInputError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         if int(self.scan_frames) < 1 or int(self.max_scans) < 1:
@@ -337,7 +343,8 @@ class _Mission:
         self.vehicle = Quadrotor(control_abstraction=config.control_abstraction, max_tilt_deg=config.max_tilt_deg,
                                  physics_rate_hz=config.physics_rate_hz, wind_mps=flight.wind_mps)
         self.state = self.vehicle.reset(flight.start_position)
-        self.camera = OnboardCamera(flight.scene, mount, Effects(noise_sigma=config.noise_sigma), seed=seed)
+        self.camera = OnboardCamera(flight.scene, mount, Effects(noise_sigma=config.noise_sigma), seed=seed,
+                                    exposure_s=config.exposure_s, readout_s=config.readout_s)
         self.controller = _make_controller(config, self.vehicle)
         self.judge = CrossingJudge(flight.scene, self.vehicle.body)
         self.record_frames = record_frames

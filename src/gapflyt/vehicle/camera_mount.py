@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ..errors import InvalidInputError
 from ..sim import Effects, PinholeCamera, Pose, Scene, render, rotation_about_axis
@@ -28,6 +29,11 @@ R_BODY_FROM_CAMERA = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.
 #: at speed; a camera tilted up like a racing quadrotor's keeps the gap in its
 #: 50° vertical field of view during the approach.
 DEFAULT_CAMERA_UPTILT_DEG = 8.0
+
+
+def rotation_from_vector(rotation_vector) -> np.ndarray:
+    """Rotation matrix of a rotation vector (axis times angle, radians)."""
+    return Rotation.from_rotvec(np.asarray(rotation_vector, dtype=float)).as_matrix()
 
 
 def camera_rotation(uptilt_deg: float = DEFAULT_CAMERA_UPTILT_DEG) -> np.ndarray:
@@ -121,6 +127,18 @@ class OnboardCamera:
         Sensor noise and blur (default: Gaussian noise of 2 grey levels).
     seed : int
         Seeds the noise.
+    exposure_s : float
+        Exposure time, seconds (0: no motion blur). Each row then averages
+        `blur_samples` renderings spread over its exposure.
+    readout_s : float
+        Rolling-shutter readout time from the first row to the last, seconds
+        (0: global shutter). Row ``r`` ends its exposure at
+        ``t - readout_s (1 - r / (H - 1))``, ``t`` being the frame's time.
+    blur_samples : int
+        Renderings per row band averaged for the motion blur.
+    shutter_bands : int
+        Bands of rows rendered at their own time for the rolling shutter
+        (the readout is piecewise constant over a band).
 
     Notes
     -----
@@ -129,12 +147,30 @@ class OnboardCamera:
     larger than the image, and each frame adds a window of it at a fresh
     random offset (the pattern moves between frames, so flow and tracking
     do not lock onto it).
+
+    Motion blur and the rolling shutter need the camera's pose shortly
+    before the frame's time: it is extrapolated from the vehicle's state
+    with constant velocity and body rates (exposures and readouts last
+    milliseconds). They cost ``blur_samples`` and ``shutter_bands``
+    renderings per frame, so both are off by default. The frame's ground
+    truth mask is composed band by band like the image (the majority of
+    the blur samples).
     """
 
     def __init__(self, scene: Scene, mount: CameraMount | None = None, effects: Effects | None = None,
-                 seed: int = 0):
+                 seed: int = 0, *, exposure_s: float = 0.0, readout_s: float = 0.0, blur_samples: int = 5,
+                 shutter_bands: int = 16):
         if not isinstance(scene, Scene):
             raise InvalidInputError(f"scene must be a Scene, got {type(scene).__name__}")
+        for name, value in (("exposure_s", exposure_s), ("readout_s", readout_s)):
+            if not (math.isfinite(value) and value >= 0):
+                raise InvalidInputError(f"{name} must be a number of seconds >= 0, got {value!r}")
+        if int(blur_samples) < 1 or int(shutter_bands) < 1:
+            raise InvalidInputError(f"blur_samples and shutter_bands must be >= 1, got {blur_samples} and {shutter_bands}")
+        self.exposure_s = float(exposure_s)
+        self.readout_s = float(readout_s)
+        self.blur_samples = int(blur_samples) if self.exposure_s > 0 else 1
+        self.shutter_bands = min(int(shutter_bands), (mount or CameraMount()).camera.height) if self.readout_s > 0 else 1
         self.scene = scene
         self.mount = mount or CameraMount()
         self.effects = Effects(noise_sigma=2.0) if effects is None else effects
@@ -167,15 +203,45 @@ class OnboardCamera:
             self._next_time += self.period_s
         pose = self.mount.pose_of(state)
         try:
-            frame = render(self.scene, self.mount.camera, pose, self._clean_effects)
+            if self.blur_samples == 1 and self.shutter_bands == 1:
+                frame = render(self.scene, self.mount.camera, pose, self._clean_effects)
+                image, gap_mask = frame.image, frame.gap_mask
+            else:
+                image, gap_mask = self._render_exposure(state)
         except InvalidInputError:
             return None
-        image = frame.image
         if self._noise is not None:
             h, w = image.shape[:2]
             dy, dx = self._rng.integers(0, 64, 2)
             noisy = image.astype(np.int16) + self._noise[dy:dy + h, dx:dx + w]
             image = np.clip(noisy, 0, 255).astype(np.uint8)
-        out = CameraFrame(self._count, state.time_s, image, pose, frame.gap_mask)
+        out = CameraFrame(self._count, state.time_s, image, pose, gap_mask)
         self._count += 1
         return out
+
+    def _pose_before(self, state: VehicleState, seconds: float) -> Pose:
+        """Camera pose `seconds` before `state`, at constant velocity and body rates."""
+        position = state.position - state.velocity * seconds
+        rotation = state.rotation @ rotation_from_vector(-np.asarray(state.body_rates, dtype=float) * seconds)
+        return self.mount.pose(position, rotation)
+
+    def _render_exposure(self, state: VehicleState) -> tuple[np.ndarray, np.ndarray]:
+        """Image and gap mask with motion blur and/or a rolling shutter (see the class notes)."""
+        cam = self.mount.camera
+        h = cam.height
+        edges = np.linspace(0, h, self.shutter_bands + 1).round().astype(int)
+        image = np.zeros((h, cam.width, 3), np.float32)
+        votes = np.zeros((h, cam.width), np.float32)
+        for b in range(self.shutter_bands):
+            y0, y1 = edges[b], edges[b + 1]
+            if y1 <= y0:
+                continue
+            centre_row = 0.5 * (y0 + y1 - 1)
+            band_end = self.readout_s * (1.0 - centre_row / max(h - 1, 1))  # seconds before the frame time
+            for k in range(self.blur_samples):
+                before = band_end + self.exposure_s * (k + 0.5) / self.blur_samples
+                frame = render(self.scene, cam, self._pose_before(state, before), self._clean_effects)
+                image[y0:y1] += frame.image[y0:y1]
+                votes[y0:y1] += frame.gap_mask[y0:y1]
+        n = np.float32(self.blur_samples)
+        return np.clip(np.rint(image / n), 0, 255).astype(np.uint8), votes / n >= 0.5
