@@ -112,6 +112,8 @@ def bench_fly(
     workers: Annotated[int, typer.Option(help="Parallel worker processes.")] = 1,
     first_seed: Annotated[int, typer.Option(help="Seed of the first trial; trials use consecutive seeds.")] = 0,
     json_path: Annotated[Optional[Path], typer.Option("--json", help="Write the results as JSON.")] = None,
+    exposure_ms: Annotated[float, typer.Option(help="Camera exposure, ms: motion blur (0: off).")] = 0.0,
+    readout_ms: Annotated[float, typer.Option(help="Rolling-shutter readout, ms (0: global shutter).")] = 0.0,
 ) -> None:
     """Whole missions on seeded random scenes: success rate (95 % Wilson CI), failures by cause, real-time factor."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
@@ -123,7 +125,7 @@ def bench_fly(
     speeds = speed or [2.5]
     results = []
     for v in speeds:
-        config = FlightBenchConfig(mission=_mission_config(v))
+        config = FlightBenchConfig(mission=_mission_config(v, exposure_ms, readout_ms))
         t0 = time.perf_counter()
         with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
                       TimeElapsedColumn(), console=err_console) as progress:
