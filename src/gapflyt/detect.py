@@ -443,9 +443,10 @@ def detection_preset(name: str) -> dict:
     ``"accurate"``
         dis-medium flow throughout.
     ``"fast"``
-        dis-ultrafast flow, the paper's lateral-scan parallax without
-        photometric weights (so no forward drift during the scan), edge and
-        mid-level candidates only, layers refinement at the analysis size.
+        dis-quick flow (ultrafast settings) on frames reduced to the analysis
+        size, the paper's lateral-scan parallax without photometric weights
+        (so no forward drift during the scan), edge and mid-level candidates
+        only, layers refinement at the analysis size.
 
     Raises
     ------
@@ -457,10 +458,10 @@ def detection_preset(name: str) -> dict:
                         params=DetectionParams()),
         "accurate": dict(flow=DEFAULT_FALLBACK_FLOW, fallback_flow=None, refine=True, params=DetectionParams()),
         "fast": dict(
-            flow="dis-ultrafast", fallback_flow=None, refine="layers",
+            flow="dis-quick", fallback_flow=None, refine="layers",
             params=DetectionParams(
                 parallax_model="lateral", photometric_weighting=False, min_relative_frame_quality=0.0,
-                level_fractions=(0.5,), refine_at_analysis_size=True,
+                level_fractions=(0.5,), refine_at_analysis_size=True, flow_at_analysis_size=True,
             ),
         ),
     }

@@ -193,14 +193,16 @@ class _AffineFitter:
     def fit(self, flow_crop: np.ndarray) -> np.ndarray:
         """M (2, 3) with flow(x, y) ≈ M @ [x, y, 1] in full-image coordinates."""
         target = flow_crop[self.ys, self.xs].astype(np.float64)
-        keep = np.ones(len(target), bool)
-        for _ in range(2):
-            coef, *_ = np.linalg.lstsq(self.design[keep], target[keep], rcond=None)
-            resid = np.linalg.norm(self.design @ coef - target, axis=1)
-            # Flow smeared across the contour is the outlier here: drop the worst.
-            keep = resid <= max(2.5 * np.median(resid[keep]), 0.05)
-            if keep.sum() < 6:
-                break
+        design = self.design
+        # Least squares by the normal equations (a 3x3 solve): three unknowns
+        # over ~1000 samples, and lstsq's SVD was most of the refinement's time.
+        coef = np.linalg.solve(design.T @ design, design.T @ target)
+        resid = np.linalg.norm(design @ coef - target, axis=1)
+        # Flow smeared across the contour is the outlier here: drop the worst, refit once.
+        keep = resid <= max(2.5 * np.median(resid), 0.05)
+        if keep.sum() >= 6:
+            kept = design[keep]
+            coef = np.linalg.solve(kept.T @ kept, kept.T @ target[keep])
         return coef.T
 
 

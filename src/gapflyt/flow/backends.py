@@ -136,7 +136,7 @@ class DISBackend(_OpenCVDenseBackend):
 
     Parameters
     ----------
-    preset : {"ultrafast", "fast", "balanced", "medium"}
+    preset : {"ultrafast", "quick", "fast", "balanced", "medium"}
         OpenCV preset: trades accuracy for speed (ultrafast ≈ 4x faster than
         medium on 512x384 frames, with roughly twice the endpoint error).
         ``"balanced"`` is gapflyt's own: OpenCV's "fast" with patches every
@@ -145,14 +145,19 @@ class DISBackend(_OpenCVDenseBackend):
         ``BALANCED_FINEST_SIDE_PX`` (a quarter of 384×576, half of 192×288):
         the same flow detail whatever the resolution. On the TS²P benchmark
         it detects nearly as well as "medium" (DR 0.98 against 0.99) at half
-        its cost (see BENCHMARKS.md).
+        its cost (see BENCHMARKS.md). ``"quick"`` is OpenCV's "ultrafast"
+        with the finest level chosen the same way: identical to it at
+        384×576, but on frames reduced to 192×288 (the fast preset of
+        TS²P) it keeps computing a 96 px short side instead of 48.
     """
 
     #: Short side, pixels, of the finest pyramid level that "balanced" computes.
     BALANCED_FINEST_SIDE_PX = 96
 
     requires = "DISOpticalFlow_create"
-    _PRESETS = {"ultrafast": 0, "fast": 1, "balanced": 1, "medium": 2}  # DISOPTICAL_FLOW_PRESET_*
+    _PRESETS = {"ultrafast": 0, "quick": 0, "fast": 1, "balanced": 1, "medium": 2}  # DISOPTICAL_FLOW_PRESET_*
+    #: Presets whose finest level follows the image size (see above).
+    _SIZE_ADAPTIVE = ("quick", "balanced")
     #: Settings that differ from the OpenCV preset a name starts from.
     _OVERRIDES = {"balanced": {"setPatchStride": 3}}
 
@@ -172,7 +177,7 @@ class DISBackend(_OpenCVDenseBackend):
         return dis
 
     def calc(self, gray0: np.ndarray, gray1: np.ndarray) -> np.ndarray:
-        if self.preset == "balanced":
+        if self.preset in self._SIZE_ADAPTIVE:
             levels = int(np.floor(np.log2(max(1.0, min(gray0.shape) / self.BALANCED_FINEST_SIDE_PX))))
             self._algorithm.setFinestScale(levels)
         return super().calc(gray0, gray1)
@@ -335,6 +340,7 @@ class PCAFlowBackend(_OpenCVDenseBackend):
 # name -> (factory, backend class whose is_available() decides availability).
 _BUILTIN_FACTORIES: dict[str, tuple[Callable[[], Any], type[FlowBackend]]] = {
     "dis-ultrafast": (lambda: DISBackend("ultrafast"), DISBackend),
+    "dis-quick": (lambda: DISBackend("quick"), DISBackend),
     "dis-fast": (lambda: DISBackend("fast"), DISBackend),
     "dis-balanced": (lambda: DISBackend("balanced"), DISBackend),
     "dis-medium": (lambda: DISBackend("medium"), DISBackend),
