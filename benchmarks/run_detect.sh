@@ -11,6 +11,7 @@ run() { gapflyt bench detect "$@" > /dev/null; }
 if [[ $part == timing || $part == all ]]; then
   run --trials 150 --json "$out/detect_default_auto.json"
   run --trials 150 --no-refine --json "$out/detect_default_none.json"
+  run --trials 150 --preset fast --json "$out/detect_preset_fast.json"
   for flow in dis-medium dis-balanced dis-fast dis-ultrafast; do
     run --trials 150 --flow "$flow" --fallback-flow none --json "$out/detect_${flow}_auto.json"
     run --trials 150 --flow "$flow" --fallback-flow none --no-refine --json "$out/detect_${flow}_none.json"
@@ -22,6 +23,11 @@ if [[ $part == small || $part == all ]]; then
     run --trials 150 --width "$1" --height "$2" --json "$out/detect_default_auto_${2}x${1}.json"
     run --trials 150 --width "$1" --height "$2" --no-refine --json "$out/detect_default_none_${2}x${1}.json"
   done
+  # Where 48x72 loses: the exact flow, with and without refinement.
+  run --trials 150 --width 72 --height 48 --flow oracle --json "$out/detect_oracle_auto_48x72.json"
+  run --trials 150 --width 72 --height 48 --flow oracle --no-refine --json "$out/detect_oracle_none_48x72.json"
+  run --trials 150 --width 72 --height 48 --refine layers --json "$out/detect_default_layers_48x72.json"
+  run --trials 150 --width 72 --height 48 --refine grabcut --json "$out/detect_default_grabcut_48x72.json"
 fi
 if [[ $part == refine || $part == all ]]; then
   for refine in layers grabcut layers+grabcut; do
