@@ -51,7 +51,9 @@ def test_small_images_use_the_same_defaults(size, min_detected):
     trials = [detection_trial(seed, config) for seed in range(6)]
     detected = [t["coverage"] >= MIN_COVERAGE for t in trials]
     assert sum(detected) >= min_detected, [round(t["coverage"], 2) for t in trials]
-    assert np.mean([t["false_positive"] for t, d in zip(trials, detected) if d]) <= 0.1
+    # A pixel of boundary is a large share of a 15 px gap: AFP on the 150-trial
+    # benchmark is 0.038 at 96x144 and 0.051 at 48x72, single trials reach 0.25.
+    assert np.mean([t["false_positive"] for t, d in zip(trials, detected) if d]) <= 0.15
 
 
 def test_tiny_32x48_frames_still_see_a_close_gap():

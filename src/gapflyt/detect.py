@@ -100,6 +100,32 @@ class DetectionParams:
         Ξ is computed on the flow reduced to this size (the flow holds no
         finer depth detail, and the candidate search is 4× cheaper at half
         size). Results come back at the input size.
+    parallax_model : {"translation", "lateral"}
+        How relative inverse depth is read off the flow: "translation"
+        estimates the scan's translation (its FOE) and divides its field
+        out, so that forward drift does not read as depth; "lateral" is the
+        paper's plain flow magnitude (a purely sideways scan).
+    level_fractions : tuple of float
+        Besides Ξ's edges, candidates are the blobs of the depth proxy above
+        ``1 + f · span`` for each f (span: from the wall to the far side).
+    upsampled_level_fractions : tuple of float
+        Further levels for frames upsampled to `analysis_short_side_px`.
+        The flow smears the depth step into the farther layer (its patches
+        next to the edge follow the occluding wall), so the step's midpoint
+        lies inside the true opening. At full size that strip is a few
+        pixels, which refinement recovers; in upsampled frames the patches
+        span 2-4 input pixels, a quarter of a small gap's area, and the low
+        level recovers it (48×72: DR 0.73 → 0.89). At full size the low
+        level would take in wall around the gap instead.
+    refine_at_analysis_size : bool
+        Refine the boundary at the analysis size instead of the flow's size.
+    photometric_weighting : bool
+        Weight each frame's flow per pixel by how well it explains the
+        reference (brightness constancy), so that occlusions and flow
+        failures count less in the stack.
+    min_relative_frame_quality : float
+        Frames whose mean photometric weight is below this share of the best
+        frame's are left out of the stack.
     flow_at_analysis_size : bool
         Run the flow itself on frames reduced to `analysis_short_side_px`
         (the fast preset): at 384×576 a quarter of the pixels, at the price
@@ -121,6 +147,7 @@ class DetectionParams:
     analysis_short_side_px: int = 192
     parallax_model: str = "translation"
     level_fractions: tuple[float, ...] = (0.25, 0.5)
+    upsampled_level_fractions: tuple[float, ...] = (0.1,)
     refine_at_analysis_size: bool = False
     flow_at_analysis_size: bool = False
     photometric_weighting: bool = True
@@ -630,7 +657,8 @@ def _detect_once(reference, frames, flow, refine, params, max_workers) -> Detect
     t = time.perf_counter()
     span = _far_side_span(depth_proxy)
     sources = [_candidate_masks(depth_proxy, xi, span, params, diag)]
-    sources += [_level_candidates(depth_proxy, f, span, params, diag) for f in params.level_fractions]
+    levels = params.level_fractions + (params.upsampled_level_fractions if upsample > 1.0 else ())
+    sources += [_level_candidates(depth_proxy, f, span, params, diag) for f in levels]
     best, best_score, best_contrast = None, 0.0, 0.0
     reasons: dict[str, int] = {}
     for labels, n_labels, stats, grow in sources:

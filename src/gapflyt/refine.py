@@ -129,6 +129,10 @@ def _grabcut(opening, image, radius, iterations=3, max_pixels=GRABCUT_MAX_PIXELS
     if not (mask == cv2.GC_FGD).any() or not (mask == cv2.GC_BGD).any():
         return opening
     bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+    # GrabCut seeds its colour models' k-means from OpenCV's per-thread RNG,
+    # whose state depends on whatever ran before in the process: fix it, so
+    # that a trial gives the same result in any worker.
+    cv2.setRNGSeed(0)
     cv2.grabCut(bgr, mask, None, bgd, fgd, iterations, cv2.GC_INIT_WITH_MASK)
     inside = ((mask == cv2.GC_FGD) | (mask == cv2.GC_PR_FGD)).astype(np.float32)
     if shrink < 1.0:
