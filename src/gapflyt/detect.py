@@ -126,6 +126,9 @@ class DetectionParams:
     min_relative_frame_quality : float
         Frames whose mean photometric weight is below this share of the best
         frame's are left out of the stack.
+    refine_max_frames : int or None
+        Use at most this many scan frames (those with the largest motion) in
+        the motion-based refinement; None uses all.
     flow_at_analysis_size : bool
         Run the flow itself on frames reduced to `analysis_short_side_px`
         (the fast preset): at 384×576 a quarter of the pixels, at the price
@@ -150,6 +153,7 @@ class DetectionParams:
     upsampled_level_fractions: tuple[float, ...] = (0.1,)
     refine_at_analysis_size: bool = False
     flow_at_analysis_size: bool = False
+    refine_max_frames: int | None = None
     photometric_weighting: bool = True
     min_relative_frame_quality: float = 0.8
 
@@ -473,7 +477,8 @@ def detection_preset(name: str) -> dict:
         dis-quick flow (ultrafast settings) on frames reduced to the analysis
         size, the paper's lateral-scan parallax without photometric weights
         (so no forward drift during the scan), edge and mid-level candidates
-        only, layers refinement at the analysis size.
+        only, layers refinement at the analysis size on the two frames that
+        moved most.
 
     Raises
     ------
@@ -489,6 +494,7 @@ def detection_preset(name: str) -> dict:
             params=DetectionParams(
                 parallax_model="lateral", photometric_weighting=False, min_relative_frame_quality=0.0,
                 level_fractions=(0.5,), refine_at_analysis_size=True, flow_at_analysis_size=True,
+                refine_max_frames=2,
             ),
         ),
     }
@@ -569,6 +575,8 @@ def _detect_once(reference, frames, flow, refine, params, max_workers) -> Detect
     params = params or DetectionParams()
     if params.parallax_model not in ("translation", "lateral"):
         raise InvalidInputError(f"unknown parallax_model {params.parallax_model!r}; valid: translation, lateral")
+    if params.refine_max_frames is not None and int(params.refine_max_frames) < 1:
+        raise InvalidInputError(f"refine_max_frames must be >= 1 or None, got {params.refine_max_frames!r}")
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     if isinstance(frames, np.ndarray) and frames.ndim in (2, 3) and frames.dtype != object:
@@ -718,9 +726,14 @@ def _detect_once(reference, frames, flow, refine, params, max_workers) -> Detect
         if method == "auto":
             method = choose_refinement(opening, refine_image)
         record["refine_used"] = method
+        used = frames_used
+        if params.refine_max_frames is not None and len(used) > params.refine_max_frames:
+            # The frames that moved most separate the two layers best.
+            motion = {k: medians[k] for k in used}
+            used = sorted(sorted(used, key=lambda k: -motion[k])[: params.refine_max_frames])
         opening = refine_opening(
             opening, refine_image, method=method,
-            frames=[refine_frames[k] for k in frames_used], flows=[refine_flows[k] for k in frames_used],
+            frames=[refine_frames[k] for k in used], flows=[refine_flows[k] for k in used],
         )
         timings["refine"] = (time.perf_counter() - t) * 1e3
 
