@@ -7,7 +7,7 @@ import pytest
 
 from conftest import render_scan_frames, shared_path
 from gapflyt import sim
-from gapflyt.detect import Detection, detect_gap
+from gapflyt.detect import Detection, DetectionParams, detect_gap
 from gapflyt.errors import InvalidInputError, NoMotionError, NoTextureError
 from gapflyt.metrics import score_detection
 
@@ -139,6 +139,25 @@ def test_bad_inputs_are_named():
         detect_gap(np.full(ref.image.shape, np.nan), others)
     with pytest.raises(InvalidInputError, match="unknown"):
         detect_gap(ref.image, others, flow="flownet9")
+    with pytest.raises(InvalidInputError, match="refine_max_frames"):
+        detect_gap(ref.image, others, params=DetectionParams(refine_max_frames=0))
+
+
+def test_flow_at_analysis_size_reports_at_the_input_size():
+    # The flow runs on frames reduced to the 192 px analysis size; the result
+    # (mask, Ξ, flow magnitude in input pixels) comes back at 384x576.
+    scene = sim.make_scene(shape="ellipse", gap_size_m=(0.9, 0.75), seed=3)
+    ref, others = render_scan_frames(scene, seed=3)
+    full = detect_gap(ref.image, others, flow="dis-quick", fallback_flow=None, refine=False)
+    small = detect_gap(ref.image, others, flow="dis-quick", fallback_flow=None, refine=False,
+                       params=DetectionParams(flow_at_analysis_size=True))
+    assert small.params["flow_size"] == [192, 288] and full.params["flow_size"] == [384, 576]
+    assert small.opening.shape == small.xi.shape == small.mean_flow_magnitude.shape == (384, 576)
+    s = score_detection(ref.gap_mask, small.opening)
+    assert small.found and s.coverage >= 0.7 and s.false_positive <= MAX_FALSE_POSITIVE, s
+    inside = ref.gap_mask
+    ratio = np.median(small.mean_flow_magnitude[inside]) / np.median(full.mean_flow_magnitude[inside])
+    assert ratio == pytest.approx(1.0, abs=0.1)
 
 
 def test_real_bebop_frames_find_the_window():
