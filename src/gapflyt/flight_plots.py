@@ -77,7 +77,10 @@ def plot_trajectory(result: MissionResult, scene: Scene, path) -> Path:
         for phase, colour in PHASE_COLOURS.items():
             sel = phases == phase.value
             if sel.any():
-                ax.plot(pos[sel, i], pos[sel, j], ".", ms=1.5, color=colour, label=phase.value)
+                # The back-off retraces the approach's path backwards: draw it on top, larger.
+                on_top = phase is MissionPhase.BACK_OFF
+                ax.plot(pos[sel, i], pos[sel, j], ".", ms=4.0 if on_top else 1.5, color=colour,
+                        label=phase.value, zorder=3 if on_top else 2)
         if gap is not None:
             closed = np.vstack([gap, gap[:1]])
             if (i, j) == (0, 2):
