@@ -600,18 +600,17 @@ def _detect_once(reference, frames, flow, refine, params, max_workers) -> Detect
     # span the whole gap). Ξ and the candidate search run at exactly that
     # short side: the flow holds no finer depth detail (DIS's finest level is
     # half the input), and every pixel size there is a share of the diagonal.
+    # `upsample` is the flow's scale: > 1 for small inputs, < 1 when the flow
+    # runs at the analysis size (`flow_at_analysis_size`), else 1.
     upsample = max(1.0, params.analysis_short_side_px / min(h, w))
-    if upsample > 1.0:
+    if params.flow_at_analysis_size and min(h, w) > params.analysis_short_side_px:
+        upsample = params.analysis_short_side_px / min(h, w)
+    if upsample != 1.0:
         size = (int(round(w * upsample)), int(round(h * upsample)))
-        ref_gray = _resized(ref_gray, size, cv2.INTER_LINEAR)
-        grays = [_resized(g, size, cv2.INTER_LINEAR) for g in grays]
-        ref_image = _resized(ref_image, size, cv2.INTER_LINEAR)
-    elif params.flow_at_analysis_size and min(h, w) > params.analysis_short_side_px:
-        upsample = params.analysis_short_side_px / min(h, w)  # < 1: the flow's scale
-        size = (int(round(w * upsample)), int(round(h * upsample)))
-        ref_gray = _resized(ref_gray, size, cv2.INTER_AREA)
-        grays = [_resized(g, size, cv2.INTER_AREA) for g in grays]
-        ref_image = _resized(ref_image, size, cv2.INTER_AREA)
+        interpolation = cv2.INTER_LINEAR if upsample > 1.0 else cv2.INTER_AREA
+        ref_gray = _resized(ref_gray, size, interpolation)
+        grays = [_resized(g, size, interpolation) for g in grays]
+        ref_image = _resized(ref_image, size, interpolation)
     fh, fw = ref_gray.shape
     timings["validate"] = (time.perf_counter() - t0) * 1e3
 
@@ -729,8 +728,7 @@ def _detect_once(reference, frames, flow, refine, params, max_workers) -> Detect
         used = frames_used
         if params.refine_max_frames is not None and len(used) > params.refine_max_frames:
             # The frames that moved most separate the two layers best.
-            motion = {k: medians[k] for k in used}
-            used = sorted(sorted(used, key=lambda k: -motion[k])[: params.refine_max_frames])
+            used = sorted(sorted(used, key=lambda k: -medians[k])[: params.refine_max_frames])
         opening = refine_opening(
             opening, refine_image, method=method,
             frames=[refine_frames[k] for k in used], flows=[refine_flows[k] for k in used],

@@ -447,7 +447,8 @@ class _Mission:
         # the attitude settles) the IMU removes: every scan frame is warped to
         # the reference frame's attitude.
         ref_pose = self.mount.pose_of(ref_state)
-        scan_images = [self.derotated(f.image, self.mount.pose_of(s), ref_pose.rotation)[0] for f, s in others]
+        other_poses = [self.mount.pose_of(s) for _, s in others]
+        scan_images = [self.derotated(f.image, pose, ref_pose.rotation)[0] for (f, _), pose in zip(others, other_poses)]
         try:
             det = detect_gap(ref_frame.image, scan_images, flow=self.config.flow,
                              refine=self.config.refine, max_workers=1)
@@ -464,7 +465,7 @@ class _Mission:
             return
         self.detection_iou = float(score_detection(ref_frame.gap_mask, det.opening).iou)
         # Odometry poses of the camera (the true state stands in for the Bebop's estimate).
-        translations = scan_translations(ref_pose, [self.mount.pose_of(s) for _, s in others])
+        translations = scan_translations(ref_pose, other_poses)
         try:
             depth = wall_depth_from_scan(det.mean_flow_magnitude, det.opening, translations, self.camera_model)
             size = metric_gap_size(det.opening, depth, self.camera_model, self.vehicle.body, self.config.fit_margin_m)

@@ -499,10 +499,13 @@ class GapTracker:
         or drift), the foreground wall occludes B's outer part, and corners
         tracked there would slide along the occluding edge.
         """
-        fg, bg = self._fg, self._bg
-        if fg.motion is None or len(bg.corners) == 0 or fg.scale >= bg.scale:
-            return
-        bg.corners = bg.corners[bg.contains(bg.corners, carrier=fg)]
+        bg = self._bg
+        if len(bg.corners) and self._background_partly_occluded():
+            bg.corners = bg.corners[bg.contains(bg.corners, carrier=self._fg)]
+
+    def _background_partly_occluded(self) -> bool:
+        """True when the opening has shrunk relative to B (moving away): its rim hides part of B."""
+        return self._fg.motion is not None and self._fg.scale < self._bg.scale
 
     def _make_step(self, state, raw, filtered, stale, source, n_fg, n_bg, reset_fg, reset_bg,
                    fit_fg, fit_bg, fg_from, bg_from, t_ms, rejected=False) -> TrackStep:
@@ -655,7 +658,7 @@ class GapTracker:
         usable_bg = fit_bg.usable
         area_fg = self._visible_area(fg) if usable_fg else 0.0
         area_bg = self._visible_area(bg) if usable_bg else 0.0
-        if fg.motion is not None and fg.scale < bg.scale:
+        if self._background_partly_occluded():
             # Only the part of B inside the opening (which moves with F) is seen.
             area_bg *= (fg.scale / bg.scale) ** 2
         if usable_fg and (area_fg >= area_bg or not usable_bg):

@@ -31,11 +31,6 @@ R_BODY_FROM_CAMERA = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.
 DEFAULT_CAMERA_UPTILT_DEG = 8.0
 
 
-def rotation_from_vector(rotation_vector) -> np.ndarray:
-    """Rotation matrix of a rotation vector (axis times angle, radians)."""
-    return Rotation.from_rotvec(np.asarray(rotation_vector, dtype=float)).as_matrix()
-
-
 def camera_rotation(uptilt_deg: float = DEFAULT_CAMERA_UPTILT_DEG) -> np.ndarray:
     """Camera-to-body rotation of a forward camera tilted up by `uptilt_deg` degrees."""
     # Tilting up is a negative rotation about body y (left): x turns towards +z.
@@ -169,10 +164,10 @@ class OnboardCamera:
             raise InvalidInputError(f"blur_samples and shutter_bands must be >= 1, got {blur_samples} and {shutter_bands}")
         self.exposure_s = float(exposure_s)
         self.readout_s = float(readout_s)
-        self.blur_samples = int(blur_samples) if self.exposure_s > 0 else 1
-        self.shutter_bands = min(int(shutter_bands), (mount or CameraMount()).camera.height) if self.readout_s > 0 else 1
         self.scene = scene
         self.mount = mount or CameraMount()
+        self.blur_samples = int(blur_samples) if self.exposure_s > 0 else 1
+        self.shutter_bands = min(int(shutter_bands), self.mount.camera.height) if self.readout_s > 0 else 1
         self.effects = Effects(noise_sigma=2.0) if effects is None else effects
         self.seed = int(seed)
         self._rng = np.random.default_rng(self.seed)
@@ -222,7 +217,7 @@ class OnboardCamera:
     def _pose_before(self, state: VehicleState, seconds: float) -> Pose:
         """Camera pose `seconds` before `state`, at constant velocity and body rates."""
         position = state.position - state.velocity * seconds
-        rotation = state.rotation @ rotation_from_vector(-np.asarray(state.body_rates, dtype=float) * seconds)
+        rotation = state.rotation @ Rotation.from_rotvec(-np.asarray(state.body_rates, dtype=float) * seconds).as_matrix()
         return self.mount.pose(position, rotation)
 
     def _render_exposure(self, state: VehicleState) -> tuple[np.ndarray, np.ndarray]:

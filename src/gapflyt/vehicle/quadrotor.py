@@ -237,19 +237,17 @@ class Quadrotor:
         if not 0.0 < reached_fraction < 1.0:
             raise InvalidInputError(f"reached_fraction must lie in (0, 1), got {reached_fraction!r}")
         change = speed_mps - from_speed_mps
-        v, a, distance = from_speed_mps, 0.0, 0.0
+        v, a, distance = np.array([from_speed_mps]), np.zeros(1), 0.0
+        target = np.array([speed_mps])
         # A slew from rest at the acceleration limit takes |change| / a_max; ten
         # times that bounds the loop for any time constant and jerk limit.
         steps = int(10.0 * (abs(change) / self.max_acceleration_mps2 + self.setpoint_time_constant_s
                             + self.max_acceleration_mps2 / self.max_jerk_mps3) / self.dt) + 1
         for _ in range(steps):
-            if abs(v - from_speed_mps) >= reached_fraction * abs(change):
+            if abs(float(v[0]) - from_speed_mps) >= reached_fraction * abs(change):
                 break
-            wanted = float(np.clip((speed_mps - v) / self.setpoint_time_constant_s,
-                                   -self.max_acceleration_mps2, self.max_acceleration_mps2))
-            a += float(np.clip(wanted - a, -self.max_jerk_mps3 * self.dt, self.max_jerk_mps3 * self.dt))
-            v += a * self.dt
-            distance += v * self.dt
+            v, a = self._shaper_step(v, a, target)
+            distance += float(v[0]) * self.dt
         return distance
 
     # ------------------------------------------------------------------- step
@@ -293,10 +291,16 @@ class Quadrotor:
         new["rotor_speeds"] = np.clip(new["rotor_speeds"], model.rotor_speed_min, model.rotor_speed_max)
         return new
 
+    def _shaper_step(self, setpoint: np.ndarray, acceleration: np.ndarray,
+                     target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One physics step of the set-point shaper: (new set-point, new set-point acceleration)."""
+        wanted = _clip_norm((target - setpoint) / self.setpoint_time_constant_s, self.max_acceleration_mps2)
+        acceleration = acceleration + _clip_norm(wanted - acceleration, self.max_jerk_mps3 * self.dt)
+        return setpoint + acceleration * self.dt, acceleration
+
     def _shape_setpoint(self, target: np.ndarray) -> None:
-        wanted = _clip_norm((target - self._setpoint) / self.setpoint_time_constant_s, self.max_acceleration_mps2)
-        self._setpoint_acceleration += _clip_norm(wanted - self._setpoint_acceleration, self.max_jerk_mps3 * self.dt)
-        self._setpoint = self._setpoint + self._setpoint_acceleration * self.dt
+        self._setpoint, self._setpoint_acceleration = self._shaper_step(
+            self._setpoint, self._setpoint_acceleration, target)
 
     def _to_sim(self, command: dict) -> dict:
         if self.control_abstraction == "cmd_vel":
