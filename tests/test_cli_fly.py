@@ -35,3 +35,12 @@ def test_bench_fly_json_has_the_promised_keys(tmp_path):
 def test_fly_rejects_unknown_shape_and_speed():
     assert runner.invoke(app, ["fly", "--shape", "banana"]).exit_code == 2
     assert runner.invoke(app, ["fly", "--speed", "0"]).exit_code == 2
+
+
+def test_fly_rejects_negative_camera_effects():
+    for option in ("--exposure-ms", "--readout-ms"):
+        result = runner.invoke(app, ["fly", option, "-1"])
+        assert result.exit_code == 2, result.output
+        assert ("exposure_s" if option == "--exposure-ms" else "readout_s") in result.output
+    result = runner.invoke(app, ["bench", "fly", "--trials", "1", "--readout-ms", "-5"])
+    assert result.exit_code == 2 and "readout_s" in result.output

@@ -81,3 +81,14 @@ def test_fast_mission_backs_off_for_its_run_up():
     assert result.crossing_speed_mps == pytest.approx(4.0, abs=0.15)
     no_run_up = fly_mission(flight(scene), MissionConfig(forward_speed_mps=4.0, run_up=False), seed=1)
     assert no_run_up.crossing_speed_mps is None or no_run_up.crossing_speed_mps < 3.5
+
+
+@pytest.mark.parametrize("field, value", [
+    ("run_up_margin_m", -0.1), ("max_back_off_m", float("nan")), ("back_off_speed_mps", 0.0),
+    ("exposure_s", -0.001), ("readout_s", float("inf")),
+])
+def test_run_up_and_camera_settings_are_checked(field, value):
+    from gapflyt.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match=field):
+        MissionConfig(**{field: value})

@@ -165,3 +165,21 @@ def test_motion_blur_smears_along_the_motion():
     assert energy(blurred, 0) > 0.6 * energy(sharp, 0)
     with pytest.raises(InvalidInputError, match="exposure_s"):
         OnboardCamera(scene, exposure_s=-1.0)
+
+
+def test_run_up_and_camera_inputs_are_checked():
+    from gapflyt.sim import make_scene
+    from gapflyt.vehicle import OnboardCamera
+
+    vehicle = Quadrotor()
+    with pytest.raises(InvalidInputError, match="finite"):
+        vehicle.speed_up_distance_m(float("nan"))
+    with pytest.raises(InvalidInputError, match="velocity_integral_gain_per_s"):
+        Quadrotor(velocity_integral_gain_per_s=-1.0)
+    scene = make_scene(seed=0)
+    with pytest.raises(InvalidInputError, match="readout_s"):
+        OnboardCamera(scene, readout_s=float("nan"))
+    with pytest.raises(InvalidInputError, match="blur_samples"):
+        OnboardCamera(scene, exposure_s=0.004, blur_samples=0)
+    with pytest.raises(InvalidInputError, match="scene"):
+        OnboardCamera("not a scene")
