@@ -5,11 +5,11 @@ import json
 import cv2
 import numpy as np
 import pytest
+from conftest import render_scan_frames, shared_path
 from typer.testing import CliRunner
 
-from conftest import render_scan_frames, shared_path
 from gapflyt import sim
-from gapflyt.cli import EXIT_BAD_INPUT, EXIT_NO_GAP, app
+from gapflyt.cli.app import EXIT_BAD_INPUT, EXIT_NO_GAP, app
 
 runner = CliRunner()
 

@@ -6,7 +6,7 @@ import json
 
 from typer.testing import CliRunner
 
-from gapflyt.cli import app
+from gapflyt.cli.app import app
 
 runner = CliRunner()
 

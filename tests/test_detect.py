@@ -4,12 +4,12 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import render_scan_frames, shared_path
+
 from gapflyt import sim
-from gapflyt.detect import Detection, DetectionParams, detect_gap
 from gapflyt.errors import InvalidInputError, NoMotionError, NoTextureError
-from gapflyt.metrics import score_detection
+from gapflyt.perception.detect import Detection, DetectionParams, detect_gap
+from gapflyt.perception.metrics import score_detection
 
 # Tolerances of the issue: coverage |G∩O|/|G| >= 0.75 and false positives <= 5 % of |G|.
 MIN_COVERAGE = 0.75
@@ -102,7 +102,7 @@ def test_xi_peaks_on_the_contour():
     scene = sim.make_scene(seed=4)
     ref, others = render_scan_frames(scene, seed=4)
     det = detect_gap(ref.image, others, refine=False)
-    from gapflyt.morphology import signed_distance
+    from gapflyt.geometry.morphology import signed_distance
 
     near = np.abs(signed_distance(ref.gap_mask)) <= 8
     assert det.xi[near].mean() > 5 * det.xi[~near].mean()
@@ -113,7 +113,7 @@ def test_xi_peaks_on_the_contour():
 # third of the gap and the layers refinement brings it to about two thirds.
 @pytest.mark.parametrize("preset, min_coverage", [("fast", 0.6), ("accurate", 0.9)])
 def test_presets_detect_the_default_scene(preset, min_coverage):
-    from gapflyt.detect import detection_preset
+    from gapflyt.perception.detect import detection_preset
 
     ref, others = render_scan_frames(sim.make_scene(seed=6), seed=6)
     det = detect_gap(ref.image, others, **detection_preset(preset))
@@ -162,7 +162,7 @@ def test_flow_at_analysis_size_reports_at_the_input_size():
 
 def test_real_bebop_frames_find_the_window():
     """Frames 13..17 of the authors' scene B: the window lies at x 360..500, y 230..400."""
-    from gapflyt.imageio import read_image
+    from gapflyt._shared.imagefiles import read_image
 
     folder = shared_path("data", "gapflyt-real", "scene-b")
     files = sorted(folder.glob("*.png")) + sorted(folder.glob("*.jpg"))

@@ -13,23 +13,20 @@ import skimage.color
 import skimage.data
 
 from gapflyt.errors import InvalidInputError, NoTextureError, UnknownBackendError
-from gapflyt.flow import (
+from gapflyt.flow import backends as flow_backends
+from gapflyt.flow.accuracy import endpoint_error, flyingchairs_epe
+from gapflyt.flow.backends import (
     DEFAULT_FLOW_METHOD,
     FLOW_METHODS,
     FlowBackend,
     available_methods,
     compute_flow,
-    endpoint_error,
-    flow_to_color,
-    flyingchairs_epe,
     get_backend,
-    middlebury_color_wheel,
-    read_flo,
     register_backend,
     unregister_backend,
-    write_flo,
 )
-from gapflyt.flow import backends as flow_backends
+from gapflyt.flow.io import read_flo, write_flo
+from gapflyt.viz.flow import flow_to_color, middlebury_color_wheel
 
 FLYINGCHAIRS_DIR = (
     Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "flyingchairs-samples"

@@ -6,10 +6,14 @@ import numpy as np
 import pytest
 
 from gapflyt import sim
-from gapflyt.detect import detect_gap
 from gapflyt.errors import InvalidInputError
-from gapflyt.gapsize import metric_gap_size, scan_translations, wall_depth_from_scan
-from gapflyt.vehicle import BEBOP2_TX2_BODY
+from gapflyt.perception.detect import detect_gap
+from gapflyt.perception.gapsize import (
+    metric_gap_size,
+    scan_translations,
+    wall_depth_from_scan,
+)
+from gapflyt.vehicle.airframe import BEBOP2_TX2_BODY
 
 
 def measure(scene, step_m=0.03):

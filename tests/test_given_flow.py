@@ -2,10 +2,14 @@
 
 import numpy as np
 
-from gapflyt.bench.detect import DetectionBenchConfig, detection_trial, render_trial_scan
-from gapflyt.detect import detect_gap
-from gapflyt.flow import compute_flow
-from gapflyt.given_flow import detect_gap_from_flows
+from gapflyt.bench.detect import (
+    DetectionBenchConfig,
+    detection_trial,
+    render_trial_scan,
+)
+from gapflyt.flow.backends import compute_flow
+from gapflyt.perception.detect import detect_gap
+from gapflyt.perception.given_flow import detect_gap_from_flows
 
 
 def _scan(height, width):

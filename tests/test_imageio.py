@@ -2,9 +2,9 @@ import cv2
 import numpy as np
 import pytest
 
-from gapflyt._validation import as_gray_uint8, check_same_shape
+from gapflyt._shared.imagefiles import read_image, write_mask_png
+from gapflyt._shared.validation import as_gray_uint8, check_same_shape
 from gapflyt.errors import InvalidInputError
-from gapflyt.imageio import read_image, write_mask_png
 
 
 def test_read_image_rgb_and_gray(tmp_path):

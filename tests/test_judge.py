@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gapflyt.judge import Crossing, CrossingJudge
-from gapflyt.sim import Scene, Wall, make_scene
-from gapflyt.vehicle import BEBOP2_TX2_BODY, plane_section
-from gapflyt.vehicle.quadrotor import R_WORLD_FROM_SIM
+from gapflyt.sim.dynamics import R_WORLD_FROM_SIM
+from gapflyt.sim.judge import Crossing, CrossingJudge
+from gapflyt.sim.scene import Scene, Wall, make_scene
+from gapflyt.vehicle.airframe import BEBOP2_TX2_BODY
+from gapflyt.vehicle.body import plane_section
 
 LEVEL = R_WORLD_FROM_SIM  # body x along world +y
 

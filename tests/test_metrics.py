@@ -6,7 +6,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gapflyt.errors import InvalidInputError
-from gapflyt.metrics import DETECTION_COVERAGE_THRESHOLD, TrialScore, aggregate, score_detection
+from gapflyt.perception.metrics import (
+    DETECTION_COVERAGE_THRESHOLD,
+    TrialScore,
+    aggregate,
+    score_detection,
+)
 
 
 def _rect(shape, y0, y1, x0, x1):

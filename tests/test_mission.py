@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from gapflyt.bench.fly import wilson_interval
-from gapflyt.mission import ExitStatus, MissionConfig, fly_mission
-from gapflyt.sim import Scene, Wall, make_scene
+from gapflyt.mission.mission import ExitStatus, MissionConfig, fly_mission
 from gapflyt.sim.flight import FlightScene
+from gapflyt.sim.scene import Scene, Wall, make_scene
 
 
 def flight(scene, start=(0.0, 0.0, 0.0)):
@@ -55,7 +55,11 @@ def test_wilson_interval():
 
 
 def test_default_flight_scene_tolerance():
-    from gapflyt.sim.flight import default_flight_scene, fit_gap_to_tolerance, gap_tolerance
+    from gapflyt.sim.flight import (
+        default_flight_scene,
+        fit_gap_to_tolerance,
+        gap_tolerance,
+    )
 
     flight = default_flight_scene()
     assert flight.tolerance_m == pytest.approx(0.9 - 0.382, abs=2e-3)  # the sides are the tight ones

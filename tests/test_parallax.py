@@ -5,7 +5,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gapflyt.parallax import estimate_translation, inverse_depth_from_flows, photometric_weights
+from gapflyt.perception.parallax import (
+    estimate_translation,
+    inverse_depth_from_flows,
+    photometric_weights,
+)
 
 
 def _translation_flow(h, w, v, inv_depth, scale=None):

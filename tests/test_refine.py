@@ -2,14 +2,18 @@
 
 import numpy as np
 import pytest
-
 from conftest import render_scan_frames
+
 from gapflyt import sim
-from gapflyt._validation import as_gray_uint8
-from gapflyt.detect import detect_gap, scan_flows
+from gapflyt._shared.validation import as_gray_uint8
 from gapflyt.errors import InvalidInputError
-from gapflyt.metrics import score_detection
-from gapflyt.refine import REFINE_METHODS, appearance_separation, refine_opening
+from gapflyt.perception.detect import detect_gap, scan_flows
+from gapflyt.perception.metrics import score_detection
+from gapflyt.perception.refine import (
+    REFINE_METHODS,
+    appearance_separation,
+    refine_opening,
+)
 
 
 @pytest.fixture(scope="module")

@@ -10,10 +10,14 @@ import re
 import pytest
 from typer.testing import CliRunner
 
-from gapflyt.bench.detect import DetectionBenchConfig, detection_trial, run_detection_benchmark
+from gapflyt.bench.detect import (
+    DetectionBenchConfig,
+    detection_trial,
+    run_detection_benchmark,
+)
 from gapflyt.bench.executor import run_trials
-from gapflyt.cli import app
-from gapflyt.report import PRESETS
+from gapflyt.cli.app import app
+from gapflyt.report.config import PRESETS
 from gapflyt.report.experiments import _scenario_sweep, _sweeps
 
 runner = CliRunner()

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from gapflyt.errors import InvalidInputError
-from gapflyt.safepoint import (
+from gapflyt.track.safepoint import (
     BEBOP2_AXIS_RATIO,
     SafePointFilter,
     geometric_median,

@@ -9,7 +9,8 @@ from hypothesis import strategies as st
 from shapely.geometry import Polygon
 
 from gapflyt.errors import InvalidInputError
-from gapflyt.sim import GAP_SHAPES, TEXTURES, load_texture, make_gap_shape
+from gapflyt.sim.shapes import GAP_SHAPES, make_gap_shape
+from gapflyt.sim.textures import TEXTURES, load_texture
 
 sizes = st.floats(min_value=0.05, max_value=3.0, allow_nan=False)
 

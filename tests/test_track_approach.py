@@ -6,7 +6,7 @@ import pytest
 sim = pytest.importorskip("gapflyt.sim")
 from gapflyt.errors import InvalidInputError  # noqa: E402
 from gapflyt.sim.approach import approach_poses, render_approach  # noqa: E402
-from gapflyt.track import GapTracker, TrackState  # noqa: E402
+from gapflyt.track.tracker import GapTracker, TrackState  # noqa: E402
 
 
 def test_approach_poses_move_forward_with_sway():

@@ -4,7 +4,12 @@ import numpy as np
 import pytest
 
 from gapflyt.errors import InvalidInputError
-from gapflyt.track import FitStatus, fit_expansion, propagate_mask, propagate_points
+from gapflyt.track.expansion import (
+    FitStatus,
+    fit_expansion,
+    propagate_mask,
+    propagate_points,
+)
 
 
 def _expanding_points(n=150, alpha=0.025, foe=(310.0, 170.0), noise=0.15, outliers=0.2, seed=0):

@@ -5,7 +5,12 @@ import numpy as np
 import pytest
 
 from gapflyt.errors import InvalidInputError
-from gapflyt.track import default_pyramid_levels, default_window_px, detect_corners, track_corners
+from gapflyt.track.klt import (
+    default_pyramid_levels,
+    default_window_px,
+    detect_corners,
+    track_corners,
+)
 
 
 def _texture(h=240, w=320, seed=0, sigma=1.5):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from gapflyt.errors import InvalidInputError
-from gapflyt.track import equivalent_diameter_px, label_sets
+from gapflyt.track.labelsets import equivalent_diameter_px, label_sets
 
 
 def _disc(h=200, w=300, cx=150.0, cy=100.0, r=40.0):

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from gapflyt.errors import InvalidInputError, NoTextureError
-from gapflyt.track import GapTracker, TrackState
+from gapflyt.track.tracker import GapTracker, TrackState
 
 
 def _texture(h, w, seed, sigma):

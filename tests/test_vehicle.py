@@ -7,10 +7,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from gapflyt.errors import InvalidInputError
-from gapflyt.sim import Pose
-from gapflyt.vehicle import (
-    BEBOP2_TX2_BODY, BEBOP2_TX2_MASS_KG, R_WORLD_FROM_SIM, CameraMount, Quadrotor, camera_rotation,
-)
+from gapflyt.geometry.camera import Pose
+from gapflyt.sim.dynamics import R_WORLD_FROM_SIM, Quadrotor
+from gapflyt.vehicle.airframe import BEBOP2_TX2_BODY, BEBOP2_TX2_MASS_KG
+from gapflyt.vehicle.camera_mount import CameraMount, camera_rotation
 
 
 def fly(vehicle, command, seconds):
@@ -114,7 +114,7 @@ def test_autopilot_holds_the_commanded_speed_against_drag():
 
 
 def _sideways_state(speed_mps):
-    from gapflyt.vehicle import VehicleState
+    from gapflyt.vehicle.state import VehicleState
 
     # Level, facing the walls (+y), flying right (+x) at `speed_mps`.
     return VehicleState(0.5, np.zeros(3), np.array([speed_mps, 0.0, 0.0]), R_WORLD_FROM_SIM.copy(), np.zeros(3))
@@ -125,8 +125,9 @@ def _left_edge_px(mask, rows):
 
 
 def test_rolling_shutter_slants_vertical_edges():
-    from gapflyt.sim import Effects, make_scene
-    from gapflyt.vehicle import OnboardCamera
+    from gapflyt.sim.render import Effects
+    from gapflyt.sim.scene import make_scene
+    from gapflyt.sim.sensors import OnboardCamera
 
     scene = make_scene("rectangle", 2.0, 5.0, gap_size_m=(0.6, 0.4), seed=0)
     mount = CameraMount(rotation_body_camera=camera_rotation(0.0))
@@ -150,8 +151,9 @@ def test_rolling_shutter_slants_vertical_edges():
 
 
 def test_motion_blur_smears_along_the_motion():
-    from gapflyt.sim import Effects, make_scene
-    from gapflyt.vehicle import OnboardCamera
+    from gapflyt.sim.render import Effects
+    from gapflyt.sim.scene import make_scene
+    from gapflyt.sim.sensors import OnboardCamera
 
     scene = make_scene("rectangle", 2.0, 5.0, gap_size_m=(0.6, 0.4), seed=0)
     state = _sideways_state(3.0)
@@ -168,8 +170,8 @@ def test_motion_blur_smears_along_the_motion():
 
 
 def test_run_up_and_camera_inputs_are_checked():
-    from gapflyt.sim import make_scene
-    from gapflyt.vehicle import OnboardCamera
+    from gapflyt.sim.scene import make_scene
+    from gapflyt.sim.sensors import OnboardCamera
 
     vehicle = Quadrotor()
     with pytest.raises(InvalidInputError, match="finite"):

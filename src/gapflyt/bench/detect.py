@@ -18,12 +18,12 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ..detect import DEFAULT_FALLBACK_FLOW, DetectionParams, detect_gap
-from ..errors import InvalidInputError
-from ..flow import DEFAULT_FLOW_METHOD
-from ..metrics import TrialScore, aggregate, score_detection
-from .executor import run_trials, seed_list
-from .record import machine_record
+from gapflyt.bench.executor import run_trials, seed_list
+from gapflyt.bench.record import machine_record
+from gapflyt.errors import InvalidInputError
+from gapflyt.flow.backends import DEFAULT_FLOW_METHOD
+from gapflyt.perception.detect import DEFAULT_FALLBACK_FLOW, DetectionParams, detect_gap
+from gapflyt.perception.metrics import TrialScore, aggregate, score_detection
 
 #: Flow name of the ground-truth ("oracle") flow in :class:`DetectionBenchConfig`.
 ORACLE_FLOW = "oracle"
@@ -99,7 +99,7 @@ def render_trial_scan(seed: int, config: DetectionBenchConfig):
         N + 1 frames; the reference is ``frames[reference_index(N)]``.
     ref_index : int
     """
-    from .. import sim
+    from gapflyt import sim
 
     # Scenes are drawn for the full-size camera so that a trial's scene is the
     # same at every image size; only the rendering resolution changes.
@@ -134,7 +134,8 @@ def flow_for_trial(scene, frames, ref_index: int, config: DetectionBenchConfig):
     """
     if config.flow != ORACLE_FLOW:
         return config.flow
-    from ..given_flow import GivenFlows, ground_truth_flows
+    from gapflyt.perception.given_flow import GivenFlows
+    from gapflyt.sim.oracle import ground_truth_flows
 
     others = [f for i, f in enumerate(frames) if i != ref_index]
     return GivenFlows([f.image for f in others], ground_truth_flows(scene, frames[ref_index], others), name=ORACLE_FLOW)
@@ -176,7 +177,7 @@ def detection_trial(seed: int, config: DetectionBenchConfig) -> dict:
 
 def method_label(flow: str, refine: bool | str, fallback_flow: str | None = None) -> str:
     """Row label like ``TS2P (dis-balanced→dis-medium + auto)``."""
-    from ..refine import DEFAULT_REFINE_METHOD
+    from gapflyt.perception.refine import DEFAULT_REFINE_METHOD
 
     ref = refine if isinstance(refine, str) else (DEFAULT_REFINE_METHOD if refine else "")
     fallback = f"→{fallback_flow}" if fallback_flow and fallback_flow != flow else ""

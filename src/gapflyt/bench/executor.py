@@ -28,7 +28,7 @@ import os
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
-from ..errors import InvalidInputError
+from gapflyt.errors import InvalidInputError
 
 __all__ = ["EXECUTORS", "run_trials", "seed_list", "default_executor", "using_executor", "check_executor"]
 

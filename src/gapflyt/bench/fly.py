@@ -16,12 +16,13 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field
 
-from ..mission import MissionConfig, fly_mission
-from ..sim.flight import FlightScene, random_flight_scene
-from ..sim.shapes import GAP_SHAPES
-from ..vehicle import BEBOP2_TX2_BODY, CameraMount
-from .executor import run_trials, seed_list
-from .record import machine_record
+from gapflyt.bench.executor import run_trials, seed_list
+from gapflyt.bench.record import machine_record
+from gapflyt.mission.mission import MissionConfig, fly_mission
+from gapflyt.sim.flight import FlightScene, random_flight_scene
+from gapflyt.sim.shapes import GAP_SHAPES
+from gapflyt.vehicle.airframe import BEBOP2_TX2_BODY
+from gapflyt.vehicle.camera_mount import CameraMount
 
 __all__ = ["FlightBenchConfig", "flight_scene", "flight_trial", "wilson_interval", "run_flight_benchmark"]
 

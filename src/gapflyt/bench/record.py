@@ -23,7 +23,7 @@ def machine_record() -> dict:
     import cv2
     import numpy
 
-    from .. import __version__
+    from gapflyt import __version__
 
     return {
         "gapflyt": __version__,

@@ -6,7 +6,7 @@ import json
 from collections.abc import Iterable
 from pathlib import Path
 
-from ..errors import InvalidInputError
+from gapflyt.errors import InvalidInputError
 
 __all__ = ["load_results", "detection_table_markdown", "flow_table_markdown"]
 

@@ -31,10 +31,10 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ..errors import GapflytError, InvalidInputError, NoGapFoundError
-from .detect import DetectionBenchConfig, flow_for_trial, render_trial_scan
-from .executor import run_trials, seed_list
-from .record import machine_record
+from gapflyt.bench.detect import DetectionBenchConfig, flow_for_trial, render_trial_scan
+from gapflyt.bench.executor import run_trials, seed_list
+from gapflyt.bench.record import machine_record
+from gapflyt.errors import GapflytError, InvalidInputError, NoGapFoundError
 
 __all__ = [
     "TRACK_METHODS",
@@ -179,9 +179,9 @@ def render_track_sequence(seed: int, config: TrackBenchConfig | None = None) -> 
     InvalidInputError
         For bad settings.
     """
-    from .. import sim
-    from ..detect import detect_gap
-    from ..sim.approach import approach_poses, render_approach
+    from gapflyt import sim
+    from gapflyt.perception.detect import detect_gap
+    from gapflyt.sim.approach import approach_poses, render_approach
 
     config = config or TrackBenchConfig()
     scene, frames, ref_index = render_trial_scan(seed, config.scan)
@@ -229,7 +229,8 @@ def render_track_sequence(seed: int, config: TrackBenchConfig | None = None) -> 
 
 def make_tracker(method: str, reference_image, opening, fps: float = 30.0):
     """A tracker of `method` (one of :data:`TRACK_METHODS`) started on the detection."""
-    from ..track import FeatureMatchTracker, GapTracker
+    from gapflyt.track.matching import FeatureMatchTracker
+    from gapflyt.track.tracker import GapTracker
 
     if method == "klt":
         return GapTracker(reference_image, opening, fps=fps)
@@ -257,7 +258,7 @@ def run_tracker(tracker, sequence: TrackSequence, on_step=None) -> list[dict]:
         CPU time is the steadier of the two), and ``lost``, whether the
         tracker reported LOST.
     """
-    from ..track import TrackState
+    from gapflyt.track.tracker import TrackState
 
     def record(k: int, step, ms: float, cpu_ms: float) -> dict:
         x, y = step.safe_point_filtered
@@ -394,7 +395,7 @@ def run_track_benchmark(
     trial = functools.partial(track_trial, config=config, methods=methods)
     results = run_trials(trial, seeds, workers=workers, on_result=on_result)
     found = [r for r in results if r["found"]]
-    from ..sim import PinholeCamera
+    from gapflyt.geometry.camera import PinholeCamera
 
     focal = PinholeCamera.from_hfov(
         width=config.scan.image_width, height=config.scan.image_height, hfov_deg=config.scan.hfov_deg

@@ -5,9 +5,18 @@
 ``visual_servo``         PID visual servoing by velocity (Bebop 2) or by roll/thrust (the paper)
 """
 
-from .controller_template import GapServoControllerTemplate, Observation, ServoTarget, level_axes
-from .pid import PID
-from .visual_servo import VisualServoAttitudePID, VisualServoVelocityPID, velocity_hold_thrust_attitude
+from gapflyt.control.controller_template import (
+    GapServoControllerTemplate,
+    Observation,
+    ServoTarget,
+    level_axes,
+)
+from gapflyt.control.pid import PID
+from gapflyt.control.visual_servo import (
+    VisualServoAttitudePID,
+    VisualServoVelocityPID,
+    velocity_hold_thrust_attitude,
+)
 
 __all__ = ["GapServoControllerTemplate", "Observation", "PID", "ServoTarget", "VisualServoAttitudePID",
            "VisualServoVelocityPID", "level_axes", "velocity_hold_thrust_attitude"]

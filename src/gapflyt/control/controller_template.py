@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..vehicle.camera_mount import CameraFrame
-from ..vehicle.quadrotor import VehicleState
+from gapflyt.vehicle.camera_mount import CameraFrame
+from gapflyt.vehicle.state import VehicleState
 
 __all__ = ["ServoTarget", "Observation", "GapServoControllerTemplate", "level_axes"]
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from ..errors import InvalidInputError
+from gapflyt.errors import InvalidInputError
 
 __all__ = ["PID"]
 

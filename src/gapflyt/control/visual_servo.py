@@ -20,13 +20,17 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..errors import InvalidInputError
-from .controller_template import GapServoControllerTemplate, Observation, level_axes
-from .pid import PID
+from gapflyt.constants import GRAVITY_MPS2
+from gapflyt.control.controller_template import (
+    GapServoControllerTemplate,
+    Observation,
+    level_axes,
+)
+from gapflyt.control.pid import PID
+from gapflyt.errors import InvalidInputError
 
 __all__ = ["VisualServoVelocityPID", "VisualServoAttitudePID", "velocity_hold_thrust_attitude"]
 
-GRAVITY_MPS2 = 9.81
 
 
 class _ImageErrorPID(GapServoControllerTemplate):

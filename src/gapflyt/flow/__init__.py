@@ -10,14 +10,12 @@ FlowBackend, register_backend(name, factory)
     Template and registry for plugging in other flow estimators.
 read_flo(path), write_flo(path, flow)
     Middlebury ``.flo`` files.
-flow_to_color(flow, max_magnitude=None)
-    Middlebury colour coding for display.
 endpoint_error(flow, gt_flow, valid=None), flyingchairs_epe(data_dir, methods=None)
     Accuracy against ground truth.
 """
 
-from .accuracy import endpoint_error, flyingchairs_epe
-from .backends import (
+from gapflyt.flow.accuracy import endpoint_error, flyingchairs_epe
+from gapflyt.flow.backends import (
     DEFAULT_FLOW_METHOD,
     FLOW_METHODS,
     DeepFlowBackend,
@@ -33,8 +31,7 @@ from .backends import (
     register_backend,
     unregister_backend,
 )
-from .io import read_flo, write_flo
-from .visualize import flow_to_color, middlebury_color_wheel
+from gapflyt.flow.io import read_flo, write_flo
 
 __all__ = [
     "compute_flow",
@@ -53,8 +50,6 @@ __all__ = [
     "get_backend",
     "read_flo",
     "write_flo",
-    "flow_to_color",
-    "middlebury_color_wheel",
     "endpoint_error",
     "flyingchairs_epe",
 ]

@@ -17,11 +17,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .._validation import as_mask
-from ..errors import InvalidInputError
-from .backends import available_methods, compute_flow, get_backend
-from .io import read_flo
-from .visualize import UNKNOWN_FLOW_THRESHOLD
+from gapflyt._shared.validation import as_mask
+from gapflyt.errors import InvalidInputError
+from gapflyt.flow.backends import available_methods, compute_flow, get_backend
+from gapflyt.flow.io import UNKNOWN_FLOW_THRESHOLD, read_flo
 
 __all__ = ["endpoint_error", "flyingchairs_epe"]
 

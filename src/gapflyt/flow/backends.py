@@ -33,8 +33,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .._validation import as_gray_uint8, check_same_shape
-from ..errors import InvalidInputError, NoTextureError, UnknownBackendError
+from gapflyt._shared.validation import as_gray_uint8, check_same_shape
+from gapflyt.errors import InvalidInputError, NoTextureError, UnknownBackendError
 
 __all__ = [
     "compute_flow",

@@ -13,9 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InvalidInputError
+from gapflyt.errors import InvalidInputError
 
-__all__ = ["read_flo", "write_flo", "FLO_MAGIC", "MAX_FLO_SIDE_PX"]
+#: Flow components with a larger magnitude mark unknown flow (Middlebury convention).
+UNKNOWN_FLOW_THRESHOLD = 1e9
+
+__all__ = ["UNKNOWN_FLOW_THRESHOLD", "read_flo", "write_flo", "FLO_MAGIC", "MAX_FLO_SIDE_PX"]
 
 #: Magic number at the start of every ``.flo`` file (reads as "PIEH").
 FLO_MAGIC = np.float32(202021.25)

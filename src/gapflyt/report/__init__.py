@@ -12,7 +12,12 @@ ReportConfig, PRESETS, TEXTURE_SCENARIOS
     Trial counts and sweep values ("full", "quick", "tiny").
 """
 
-from .build import ReportOutput, build_report
-from .config import PRESETS, TEXTURE_SCENARIOS, ReportConfig, TextureScenario
+from gapflyt.report.build import ReportOutput, build_report
+from gapflyt.report.config import (
+    PRESETS,
+    TEXTURE_SCENARIOS,
+    ReportConfig,
+    TextureScenario,
+)
 
 __all__ = ["build_report", "ReportOutput", "ReportConfig", "PRESETS", "TEXTURE_SCENARIOS", "TextureScenario"]

@@ -9,13 +9,18 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..bench.executor import check_executor, using_executor
-from ..bench.record import machine_record
-from ..errors import InvalidInputError
-from .config import PRESETS, ReportConfig
-from .document import Document
-from .experiments import REAL_SCENE_DIR, ReportRun, run_experiments, trial_counts_text
-from .writers import write_document
+from gapflyt.bench.executor import check_executor, using_executor
+from gapflyt.bench.record import machine_record
+from gapflyt.errors import InvalidInputError
+from gapflyt.report.config import PRESETS, ReportConfig
+from gapflyt.report.document import Document
+from gapflyt.report.experiments import (
+    REAL_SCENE_DIR,
+    ReportRun,
+    run_experiments,
+    trial_counts_text,
+)
+from gapflyt.report.writers import write_document
 
 __all__ = ["ReportOutput", "build_report"]
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-from ..bench.detect import DetectionBenchConfig
+from gapflyt.bench.detect import DetectionBenchConfig
 
 __all__ = ["ReportConfig", "TEXTURE_SCENARIOS", "TextureScenario", "PRESETS"]
 

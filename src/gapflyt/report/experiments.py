@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..bench.detect import (
+from gapflyt.bench.detect import (
     ORACLE_FLOW,
     DetectionBenchConfig,
     flow_for_trial,
@@ -30,12 +30,17 @@ from ..bench.detect import (
     render_trial_scan,
     run_detection_benchmark,
 )
-from ..bench.executor import run_trials
-from ..bench.tables import PAPER_TABLE_II
-from ..errors import InvalidInputError
-from .config import TEXTURE_SCENARIOS, ReportConfig
-from .document import Figure, Note, Section, Table
-from .figures import detection_panels, image_grid, plot_success_rate, plot_sweep
+from gapflyt.bench.executor import run_trials
+from gapflyt.bench.tables import PAPER_TABLE_II
+from gapflyt.errors import InvalidInputError
+from gapflyt.report.config import TEXTURE_SCENARIOS, ReportConfig
+from gapflyt.report.document import Figure, Note, Section, Table
+from gapflyt.viz.figures import (
+    detection_panels,
+    image_grid,
+    plot_success_rate,
+    plot_sweep,
+)
 
 __all__ = [
     "Cell", "ReportRun", "REAL_SCENE_DIR", "describe_detection_config", "example_detection",
@@ -121,8 +126,8 @@ def example_detection(task: int, tasks: tuple) -> dict:
 
     Same scan, flow and detection as :func:`gapflyt.bench.detect.detection_trial`.
     """
-    from ..detect import detect_gap
-    from ..metrics import score_detection
+    from gapflyt.perception.detect import detect_gap
+    from gapflyt.perception.metrics import score_detection
 
     config, seed = tasks[task]
     scene, frames, ref_index = render_trial_scan(seed, config)
@@ -141,10 +146,10 @@ def example_detection(task: int, tasks: tuple) -> dict:
 
 def real_frames_detection(task: int, methods: tuple, scene_dir: str) -> dict:
     """TS²P on the real frames 13 → 15 with ``methods[task]`` ("flownet2-file": the authors' flow)."""
-    from ..detect import detect_gap
-    from ..flow import read_flo
-    from ..given_flow import detect_gap_from_flows
-    from ..imageio import read_image
+    from gapflyt._shared.imagefiles import read_image
+    from gapflyt.flow.io import read_flo
+    from gapflyt.perception.detect import detect_gap
+    from gapflyt.perception.given_flow import detect_gap_from_flows
 
     method = methods[task]
     folder = Path(scene_dir)
@@ -207,7 +212,7 @@ def _grid_figure(run: ReportRun, cells: list[Cell], name: str, caption: str) -> 
 
 
 def _table_ii_cells(config: ReportConfig) -> tuple[list[Cell], list[str]]:
-    from ..flow import available_methods
+    from gapflyt.flow.backends import available_methods
 
     backends = list(config.backends) if config.backends is not None else available_methods()
     cells, skipped = [], []
@@ -372,7 +377,7 @@ def _track_section(run: ReportRun) -> tuple[Section, dict | None]:
     cfg = run.config
 
     def compute():
-        from ..bench.track import TrackBenchConfig, run_track_benchmark
+        from gapflyt.bench.track import TrackBenchConfig, run_track_benchmark
 
         track_config = TrackBenchConfig(scan=cfg.base, n_frames=cfg.track_frames)
         run.progress(f"tracking: {cfg.track_sequences} sequences of {cfg.track_frames} frames")
@@ -406,8 +411,8 @@ def _flight_section(run: ReportRun) -> tuple[Section, list | None]:
     cfg = run.config
 
     def compute():
-        from ..bench.fly import FlightBenchConfig, run_flight_benchmark
-        from ..mission import MissionConfig
+        from gapflyt.bench.fly import FlightBenchConfig, run_flight_benchmark
+        from gapflyt.mission.mission import MissionConfig
 
         results = []
         for speed in cfg.flight_speeds_mps:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import html
 from pathlib import Path
 
-from .document import Document, Figure, Note, Table
+from gapflyt.report.document import Document, Figure, Note, Table
 
 __all__ = ["to_html", "to_markdown", "write_document"]
 

@@ -11,9 +11,17 @@ Frames: world W right-handed, z up, metres; camera frame OpenCV (x right,
 y down, z forward); images (H, W, 3) uint8 RGB.
 """
 
-from .camera import PinholeCamera, Pose, check_rotation, rotation_about_axis
-from .io import SceneFiles, load_scene_files, write_scene_files
-from .render import (
+# The camera model lives in gapflyt.geometry; re-exported here because every scene is seen through it.
+from gapflyt.geometry.camera import (
+    PinholeCamera,
+    Pose,
+    check_rotation,
+    rotation_about_axis,
+)
+from gapflyt.sim.dynamics import CONTROL_ABSTRACTIONS, R_WORLD_FROM_SIM, Quadrotor
+from gapflyt.sim.io import SceneFiles, load_scene_files, write_scene_files
+from gapflyt.sim.relief import Relief
+from gapflyt.sim.render import (
     Effects,
     RenderedFrame,
     apply_effects,
@@ -23,9 +31,8 @@ from .render import (
     true_flow,
     wall_homography,
 )
-from .relief import Relief
-from .scan import DIAGONAL_XZ, reference_index, render_scan, scan_poses
-from .scene import (
+from gapflyt.sim.scan import DIAGONAL_XZ, reference_index, render_scan, scan_poses
+from gapflyt.sim.scene import (
     RANDOM_SCENE_TEXTURES,
     Scene,
     Wall,
@@ -35,10 +42,18 @@ from .scene import (
     make_scene,
     random_scene,
 )
-from .shapes import GAP_SHAPES, make_gap_shape
-from .textures import PHOTO_TEXTURES, PROCEDURAL_TEXTURES, TEXTURES, Texture, load_texture
+from gapflyt.sim.sensors import OnboardCamera
+from gapflyt.sim.shapes import GAP_SHAPES, make_gap_shape
+from gapflyt.sim.textures import (
+    PHOTO_TEXTURES,
+    PROCEDURAL_TEXTURES,
+    TEXTURES,
+    Texture,
+    load_texture,
+)
 
 __all__ = [
+    "CONTROL_ABSTRACTIONS", "OnboardCamera", "Quadrotor", "R_WORLD_FROM_SIM",
     "DIAGONAL_XZ", "GAP_SHAPES", "PHOTO_TEXTURES", "PROCEDURAL_TEXTURES", "RANDOM_SCENE_TEXTURES",
     "Relief", "TEXTURES", "Effects", "PinholeCamera", "Pose", "RenderedFrame", "Scene", "SceneFiles", "Texture",
     "Wall", "apply_effects", "check_gap_in_view", "check_rotation", "gap_image_outline", "gap_in_view",

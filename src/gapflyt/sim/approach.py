@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InvalidInputError
-from .camera import PinholeCamera, Pose, rotation_about_axis
-from .render import Effects, render
-from .scene import Scene
+from gapflyt.errors import InvalidInputError
+from gapflyt.geometry.camera import PinholeCamera, Pose, rotation_about_axis
+from gapflyt.sim.render import Effects, render
+from gapflyt.sim.scene import Scene
 
 __all__ = ["approach_poses", "ApproachSequence", "render_approach"]
 

@@ -18,11 +18,17 @@ import shapely
 from shapely import affinity
 from shapely.geometry import Polygon
 
-from ..errors import InvalidInputError
-from .camera import PinholeCamera, Pose
-from .scan import DIAGONAL_XZ, scan_poses
-from .scene import RANDOM_SCENE_TEXTURES, Scene, _check_seed, gap_in_view, make_scene
-from .shapes import GAP_SHAPES, normalise_shape_name
+from gapflyt.errors import InvalidInputError
+from gapflyt.geometry.camera import PinholeCamera, Pose
+from gapflyt.sim.scan import DIAGONAL_XZ, scan_poses
+from gapflyt.sim.scene import (
+    RANDOM_SCENE_TEXTURES,
+    Scene,
+    _check_seed,
+    gap_in_view,
+    make_scene,
+)
+from gapflyt.sim.shapes import GAP_SHAPES, normalise_shape_name
 
 __all__ = ["FlightScene", "inscribed_scale", "fit_gap_to_tolerance", "gap_tolerance", "default_flight_scene",
            "random_flight_scene"]

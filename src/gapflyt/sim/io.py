@@ -18,10 +18,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..errors import InvalidInputError
-from .camera import PinholeCamera, Pose
-from .render import RenderedFrame, render
-from .scene import Scene, polygon_to_list
+from gapflyt.errors import InvalidInputError
+from gapflyt.geometry.camera import PinholeCamera, Pose
+from gapflyt.sim.render import RenderedFrame, render
+from gapflyt.sim.scene import Scene, polygon_to_list
 
 SCENE_JSON = "scene.json"
 GT_MASK_PNG = "gt_mask.png"

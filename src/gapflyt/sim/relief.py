@@ -23,9 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InvalidInputError
-from .camera import PinholeCamera, Pose
-from .scene import Scene
+from gapflyt.errors import InvalidInputError
+from gapflyt.geometry.camera import PinholeCamera, Pose
+from gapflyt.sim.scene import Scene
 
 __all__ = ["Relief"]
 
@@ -125,7 +125,14 @@ def render_relief_exact(scene: Scene, camera: PinholeCamera, pose: Pose, relief:
     """
     import cv2
 
-    from .render import _depth_from, _frame_geometry, _pixel_grid, inverse_depth_coefficients, render_wall, wall_homography
+    from gapflyt.sim.render import (
+        _depth_from,
+        _frame_geometry,
+        _pixel_grid,
+        inverse_depth_coefficients,
+        render_wall,
+        wall_homography,
+    )
 
     fg, bg = scene.foreground, scene.background
     u, v, fg_depth = _hit_points(fg, relief, camera, pose)

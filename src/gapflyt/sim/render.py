@@ -20,10 +20,10 @@ import numpy as np
 from shapely.geometry import MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
-from ..errors import InvalidInputError
-from .camera import PinholeCamera, Pose
-from .scene import Scene, Wall
-from .shapes import as_rng
+from gapflyt.errors import InvalidInputError
+from gapflyt.geometry.camera import PinholeCamera, Pose
+from gapflyt.sim.scene import Scene, Wall
+from gapflyt.sim.shapes import as_rng
 
 #: Sub-rows per pixel row when integrating the gap coverage.
 COVERAGE_SUBROWS = 8
@@ -387,7 +387,7 @@ def render(scene: Scene, camera: PinholeCamera, pose: Pose, effects: Effects | N
     if relief is not None:
         from functools import partial
 
-        from .relief import render_relief_exact
+        from gapflyt.sim.relief import render_relief_exact
 
         exact = partial(render_relief_exact, relief=relief)
     image, gap_mask, depth, coverage_full = _render_sensor(scene, camera, pose, exact)

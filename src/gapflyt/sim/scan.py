@@ -6,10 +6,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..errors import InvalidInputError
-from .camera import PinholeCamera, Pose, _finite_vector
-from .render import Effects, RenderedFrame, render
-from .scene import Scene, check_gap_in_view
+from gapflyt.errors import InvalidInputError
+from gapflyt.geometry.camera import PinholeCamera, Pose, _finite_vector
+from gapflyt.sim.render import Effects, RenderedFrame, render
+from gapflyt.sim.scene import Scene, check_gap_in_view
 
 #: The paper's scan direction: diagonal in the world X-Z plane (right and up).
 DIAGONAL_XZ = (1.0, 0.0, 1.0)

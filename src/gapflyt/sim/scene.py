@@ -17,10 +17,22 @@ import numpy as np
 from shapely import affinity
 from shapely.geometry import Polygon
 
-from ..errors import InvalidInputError
-from .camera import PinholeCamera, Pose, _finite_vector, check_rotation, rotation_about_axis
-from .shapes import GAP_SHAPES, as_rng, check_polygon, make_gap_shape, normalise_shape_name
-from .textures import TEXTURES, Texture, load_texture
+from gapflyt.errors import InvalidInputError
+from gapflyt.geometry.camera import (
+    PinholeCamera,
+    Pose,
+    _finite_vector,
+    check_rotation,
+    rotation_about_axis,
+)
+from gapflyt.sim.shapes import (
+    GAP_SHAPES,
+    as_rng,
+    check_polygon,
+    make_gap_shape,
+    normalise_shape_name,
+)
+from gapflyt.sim.textures import TEXTURES, Texture, load_texture
 
 #: Textures :func:`random_scene` draws from by default: all but "low-texture",
 #: on which no flow method can see parallax.
@@ -388,7 +400,7 @@ def random_scene(
     -------
     Scene
     """
-    from .scan import scan_poses  # scan imports scene
+    from gapflyt.sim.scan import scan_poses  # scan imports scene
 
     seed = _check_seed(seed)
     zf_lo, zf_hi = _pair(z_foreground_range_m, "z_foreground_range_m")

@@ -16,7 +16,7 @@ from shapely import affinity
 from shapely.geometry import Polygon
 from shapely.geometry.polygon import orient
 
-from ..errors import InvalidInputError
+from gapflyt.errors import InvalidInputError
 
 #: Names accepted by :func:`make_gap_shape`.
 GAP_SHAPES = (

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from ..errors import InvalidInputError
+from gapflyt.errors import InvalidInputError
 
 #: Photos from ``skimage.data`` that ship with scikit-image (no download needed).
 PHOTO_TEXTURES = (

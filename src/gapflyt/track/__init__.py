@@ -7,7 +7,7 @@
 ``matching``   :class:`FeatureMatchTracker`, the feature-matching baselines (FAST, ORB, SIFT, GMS)
 """
 
-from .expansion import (
+from gapflyt.track.expansion import (
     ExpansionFit,
     FitStatus,
     expansion_matrix,
@@ -15,10 +15,15 @@ from .expansion import (
     propagate_mask,
     propagate_points,
 )
-from .klt import default_pyramid_levels, default_window_px, detect_corners, track_corners
-from .labelsets import LabelSets, equivalent_diameter_px, label_sets
-from .tracker import GapTracker, TrackState, TrackStep
-from .matching import MATCHING_METHODS, FeatureMatcher, FeatureMatchTracker  # noqa: E402 (needs .tracker)
+from gapflyt.track.klt import (
+    default_pyramid_levels,
+    default_window_px,
+    detect_corners,
+    track_corners,
+)
+from gapflyt.track.labelsets import LabelSets, equivalent_diameter_px, label_sets
+from gapflyt.track.matching import MATCHING_METHODS, FeatureMatcher, FeatureMatchTracker
+from gapflyt.track.tracker import GapTracker, TrackState, TrackStep
 
 __all__ = [
     "LabelSets",

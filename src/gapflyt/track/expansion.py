@@ -48,8 +48,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from .._validation import as_mask
-from ..errors import InvalidInputError
+from gapflyt._shared.validation import as_mask
+from gapflyt.errors import InvalidInputError
 
 __all__ = [
     "FitStatus",

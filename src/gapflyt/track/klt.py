@@ -12,8 +12,8 @@ import math
 import cv2
 import numpy as np
 
-from .._validation import as_gray_uint8, as_mask, check_same_shape
-from ..errors import InvalidInputError
+from gapflyt._shared.validation import as_gray_uint8, as_mask, check_same_shape
+from gapflyt.errors import InvalidInputError
 
 __all__ = [
     "detect_corners",

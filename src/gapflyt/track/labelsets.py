@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .._validation import as_mask
-from ..errors import InvalidInputError
+from gapflyt._shared.validation import as_mask
+from gapflyt.errors import InvalidInputError
 
 __all__ = ["LabelSets", "label_sets", "equivalent_diameter_px"]
 

@@ -36,9 +36,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .._validation import as_gray_uint8
-from ..errors import InvalidInputError
-from .tracker import GapTracker
+from gapflyt._shared.validation import as_gray_uint8
+from gapflyt.errors import InvalidInputError
+from gapflyt.track.tracker import GapTracker
 
 __all__ = ["MATCHING_METHODS", "FeatureMatcher", "FeatureMatchTracker"]
 

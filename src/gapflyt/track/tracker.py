@@ -47,12 +47,12 @@ from functools import cached_property
 import cv2
 import numpy as np
 
-from .._validation import as_gray_uint8, as_mask, check_same_shape
-from ..errors import InvalidInputError, NoTextureError
-from ..safepoint import SafePointFilter
-from .expansion import ExpansionFit, FitStatus, fit_expansion, warp_mask
-from .klt import _detect, _track, default_pyramid_levels, default_window_px
-from .labelsets import label_sets
+from gapflyt._shared.validation import as_gray_uint8, as_mask, check_same_shape
+from gapflyt.errors import InvalidInputError, NoTextureError
+from gapflyt.track.expansion import ExpansionFit, FitStatus, fit_expansion, warp_mask
+from gapflyt.track.klt import _detect, _track, default_pyramid_levels, default_window_px
+from gapflyt.track.labelsets import label_sets
+from gapflyt.track.safepoint import SafePointFilter
 
 __all__ = ["TrackState", "TrackStep", "GapTracker"]
 

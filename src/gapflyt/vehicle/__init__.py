@@ -1,20 +1,32 @@
-"""The simulated vehicle: dynamics, body, onboard camera.
+"""What the flight code knows about the vehicle: airframe, body, state, camera mount.
 
-``bebop2``        parameters of a Parrot Bebop 2 carrying a Jetson TX2
+``airframe``      parameters of a Parrot Bebop 2 carrying a Jetson TX2 (the only home of its numbers)
 ``body``          clearance ellipsoid and its section with a wall plane
-``quadrotor``     rotorpy's Multirotor behind a velocity (or thrust/attitude) interface, world frame
-``camera_mount``  the rigidly mounted front camera and its 30 Hz sensor
+``state``         the state estimate the flight code works with
+``camera_mount``  intrinsics and extrinsics of the front camera, and its frames
+
+Nothing here knows the simulator: the rotorpy dynamics and the rendering
+camera live in :mod:`gapflyt.sim`.
 """
 
-from .bebop2 import BEBOP2_TX2_BODY, BEBOP2_TX2_DIMENSIONS_M, BEBOP2_TX2_MASS_KG, BEBOP2_TX2_PARAMS
-from .body import ClearanceEllipsoid, plane_section, section_polygon
-from .camera_mount import (
-    DEFAULT_CAMERA_UPTILT_DEG, R_BODY_FROM_CAMERA, CameraFrame, CameraMount, OnboardCamera, camera_rotation,
+from gapflyt.vehicle.airframe import (
+    BEBOP2_TX2_BODY,
+    BEBOP2_TX2_DIMENSIONS_M,
+    BEBOP2_TX2_MASS_KG,
+    BEBOP2_TX2_PARAMS,
 )
-from .quadrotor import CONTROL_ABSTRACTIONS, R_WORLD_FROM_SIM, Quadrotor, VehicleState
+from gapflyt.vehicle.body import ClearanceEllipsoid, plane_section, section_polygon
+from gapflyt.vehicle.camera_mount import (
+    DEFAULT_CAMERA_UPTILT_DEG,
+    R_BODY_FROM_CAMERA,
+    CameraFrame,
+    CameraMount,
+    camera_rotation,
+)
+from gapflyt.vehicle.state import VehicleState
 
 __all__ = [
     "BEBOP2_TX2_BODY", "BEBOP2_TX2_DIMENSIONS_M", "BEBOP2_TX2_MASS_KG", "BEBOP2_TX2_PARAMS",
-    "CONTROL_ABSTRACTIONS", "DEFAULT_CAMERA_UPTILT_DEG", "CameraFrame", "camera_rotation", "CameraMount", "ClearanceEllipsoid", "OnboardCamera",
-    "Quadrotor", "R_BODY_FROM_CAMERA", "R_WORLD_FROM_SIM", "VehicleState", "plane_section", "section_polygon",
+    "DEFAULT_CAMERA_UPTILT_DEG", "CameraFrame", "camera_rotation", "CameraMount", "ClearanceEllipsoid",
+    "R_BODY_FROM_CAMERA", "VehicleState", "plane_section", "section_polygon",
 ]

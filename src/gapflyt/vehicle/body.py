@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from shapely.geometry import Polygon
 
-from ..errors import InvalidInputError
+from gapflyt.errors import InvalidInputError
 
 __all__ = ["ClearanceEllipsoid", "plane_section", "section_polygon"]
 

@@ -29,8 +29,8 @@ import numpy as np
 from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 
-from ._validation import as_mask
-from .errors import InvalidInputError
+from gapflyt._shared.validation import as_mask
+from gapflyt.errors import InvalidInputError
 
 __all__ = [
     "median_point",

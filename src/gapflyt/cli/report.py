@@ -11,8 +11,8 @@ from typing import Annotated
 
 import typer
 
-from .cli import _fail, _write_json, app, console, err_console
-from .errors import InvalidInputError
+from gapflyt.cli.app import _fail, _write_json, app, console, err_console
+from gapflyt.errors import InvalidInputError
 
 
 @app.command()
@@ -26,8 +26,9 @@ def report(
         "../shared/data/gapflyt-real/scene-b"),
 ) -> None:
     """Run the experiment suite (Tables II–III, flight, sweeps, textures, real frames) and write the report."""
-    from .bench.executor import EXECUTORS
-    from .report import PRESETS, build_report
+    from gapflyt.bench.executor import EXECUTORS
+    from gapflyt.report.build import build_report
+    from gapflyt.report.config import PRESETS
 
     if workers < 1:
         _fail(f"--workers must be at least 1, got {workers}")

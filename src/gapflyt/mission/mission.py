@@ -33,20 +33,30 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .control import (
-    Observation, ServoTarget, VisualServoAttitudePID, VisualServoVelocityPID, velocity_hold_thrust_attitude,
+from gapflyt.control.controller_template import Observation, ServoTarget, level_axes
+from gapflyt.control.visual_servo import (
+    VisualServoAttitudePID,
+    VisualServoVelocityPID,
+    velocity_hold_thrust_attitude,
 )
-from .control.controller_template import level_axes
-from .detect import detect_gap
-from .errors import GapflytError, InvalidInputError
-from .detect import DEFAULT_FALLBACK_FLOW as ACCURATE_FLOW_METHOD
-from .gapsize import GapSize, metric_gap_size, scan_translations, wall_depth_from_scan
-from .judge import Crossing, CrossingJudge
-from .metrics import score_detection
-from .sim import PinholeCamera, Pose
-from .sim.flight import FlightScene
-from .track import GapTracker, TrackState
-from .vehicle import CameraFrame, CameraMount, OnboardCamera, Quadrotor, VehicleState
+from gapflyt.errors import GapflytError, InvalidInputError
+from gapflyt.geometry.camera import PinholeCamera, Pose
+from gapflyt.perception.detect import DEFAULT_FALLBACK_FLOW as ACCURATE_FLOW_METHOD
+from gapflyt.perception.detect import detect_gap
+from gapflyt.perception.gapsize import (
+    GapSize,
+    metric_gap_size,
+    scan_translations,
+    wall_depth_from_scan,
+)
+from gapflyt.perception.metrics import score_detection
+from gapflyt.sim.dynamics import Quadrotor
+from gapflyt.sim.flight import FlightScene
+from gapflyt.sim.judge import Crossing, CrossingJudge
+from gapflyt.sim.sensors import OnboardCamera
+from gapflyt.track.tracker import GapTracker, TrackState
+from gapflyt.vehicle.camera_mount import CameraFrame, CameraMount
+from gapflyt.vehicle.state import VehicleState
 
 __all__ = ["ExitStatus", "MissionPhase", "MissionConfig", "FrameRecord", "MissionResult", "fly_mission"]
 
@@ -336,7 +346,7 @@ class _Mission:
 
     def __init__(self, flight: FlightScene, config: MissionConfig, mount: CameraMount, seed: int,
                  record_frames: bool):
-        from .sim import Effects
+        from gapflyt.sim.render import Effects
 
         self.flight, self.config, self.mount = flight, config, mount
         self.camera_model: PinholeCamera = mount.camera

@@ -7,9 +7,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .errors import InvalidInputError
-from .mission import FrameRecord, MissionPhase, MissionResult
-from .sim import Scene
+from gapflyt.errors import InvalidInputError
+from gapflyt.mission.mission import FrameRecord, MissionPhase, MissionResult
+from gapflyt.sim.scene import Scene
 
 __all__ = ["draw_overlay", "write_onboard_video", "plot_trajectory"]
 

@@ -11,12 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import InvalidInputError
+from gapflyt.errors import InvalidInputError
+from gapflyt.flow.io import UNKNOWN_FLOW_THRESHOLD
 
-__all__ = ["flow_to_color", "middlebury_color_wheel", "UNKNOWN_FLOW_THRESHOLD"]
+__all__ = ["flow_to_color", "middlebury_color_wheel"]
 
-#: Flow components with a larger magnitude mark unknown flow (Middlebury convention).
-UNKNOWN_FLOW_THRESHOLD = 1e9
 
 # Number of hues in each segment of the wheel, in order RY, YG, GC, CB, BM, MR.
 _SEGMENT_LENGTHS = (15, 6, 4, 11, 13, 6)

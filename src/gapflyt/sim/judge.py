@@ -18,9 +18,9 @@ import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
 
-from .errors import InvalidInputError
-from .sim import Scene
-from .vehicle.body import ClearanceEllipsoid, plane_section, section_polygon
+from gapflyt.errors import InvalidInputError
+from gapflyt.sim.scene import Scene
+from gapflyt.vehicle.body import ClearanceEllipsoid, plane_section, section_polygon
 
 __all__ = ["Crossing", "CrossingJudge", "section_clearance", "support_half_width"]
 

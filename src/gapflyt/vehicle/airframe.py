@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .body import ClearanceEllipsoid
+from gapflyt.vehicle.body import ClearanceEllipsoid
 
 __all__ = ["BEBOP2_TX2_PARAMS", "BEBOP2_TX2_BODY", "BEBOP2_TX2_MASS_KG", "BEBOP2_TX2_DIMENSIONS_M"]
 

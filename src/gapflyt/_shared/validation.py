@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-from .errors import InvalidInputError
+from gapflyt.errors import InvalidInputError
 
 #: Smallest image side that any stage of the pipeline accepts, in pixels.
 MIN_IMAGE_SIDE_PX = 16

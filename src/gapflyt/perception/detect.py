@@ -36,12 +36,17 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from ._validation import as_gray_uint8, check_same_shape
-from ._imgutil import image_median, image_percentile
-from .errors import InvalidInputError, NoMotionError, NoTextureError
-from .flow import DEFAULT_FLOW_METHOD, compute_flow
-from .parallax import inverse_depth_from_flows, photometric_weights
-from .morphology import disk, fill_holes, radius_from_fraction, signed_distance
+from gapflyt._shared.imaging import image_median, image_percentile
+from gapflyt._shared.validation import as_gray_uint8, check_same_shape
+from gapflyt.errors import InvalidInputError, NoMotionError, NoTextureError
+from gapflyt.flow.backends import DEFAULT_FLOW_METHOD, compute_flow
+from gapflyt.geometry.morphology import (
+    disk,
+    fill_holes,
+    radius_from_fraction,
+    signed_distance,
+)
+from gapflyt.perception.parallax import inverse_depth_from_flows, photometric_weights
 
 #: Backend of detect_gap's second attempt when the first finds no opening.
 DEFAULT_FALLBACK_FLOW = "dis-medium"
@@ -570,7 +575,11 @@ def detect_gap(
 
 def _detect_once(reference, frames, flow, refine, params, max_workers) -> Detection:
     """One TS²P analysis of the scan with one flow backend (see :func:`detect_gap`)."""
-    from .refine import DEFAULT_REFINE_METHOD, choose_refinement, refine_opening
+    from gapflyt.perception.refine import (
+        DEFAULT_REFINE_METHOD,
+        choose_refinement,
+        refine_opening,
+    )
 
     params = params or DetectionParams()
     if params.parallax_model not in ("translation", "lateral"):

@@ -7,7 +7,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .errors import InvalidInputError
+from gapflyt.errors import InvalidInputError
 
 __all__ = ["read_image", "write_mask_png"]
 

@@ -32,7 +32,7 @@ def detection_panels(example: dict) -> list[np.ndarray]:
     ``opening``, ``contour`` and ``gap_mask`` (None for real frames, whose
     overlay then shows O alone).
     """
-    from ..visualize import overlay_detection, overlay_opening, xi_to_color
+    from gapflyt.viz.detection import overlay_detection, overlay_opening, xi_to_color
 
     image = example["image"]
     if example.get("xi") is None:

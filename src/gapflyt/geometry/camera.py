@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InvalidInputError
+from gapflyt.errors import InvalidInputError
 
 #: Tolerance on ``R.T @ R - I`` (max abs entry) for a rotation to be accepted.
 ORTHONORMAL_TOL = 1e-6

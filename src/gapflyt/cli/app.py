@@ -17,9 +17,9 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from .errors import GapflytError, InvalidInputError
-from .detect import DEFAULT_FALLBACK_FLOW
-from .flow.backends import DEFAULT_FLOW_METHOD
+from gapflyt.errors import GapflytError, InvalidInputError
+from gapflyt.flow.backends import DEFAULT_FLOW_METHOD
+from gapflyt.perception.detect import DEFAULT_FALLBACK_FLOW
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -60,8 +60,8 @@ def _write_json(path: Path, obj) -> None:
 
 
 def _check_flow_name(flow: str, allow_oracle: bool = False) -> None:
-    from .bench.detect import ORACLE_FLOW
-    from .flow import available_methods
+    from gapflyt.bench.detect import ORACLE_FLOW
+    from gapflyt.flow.backends import available_methods
 
     valid = available_methods() + ([ORACLE_FLOW] if allow_oracle else [])
     if flow not in valid:
@@ -69,7 +69,7 @@ def _check_flow_name(flow: str, allow_oracle: bool = False) -> None:
 
 
 def _preset_options(name: str) -> dict:
-    from .detect import detection_preset
+    from gapflyt.perception.detect import detection_preset
 
     try:
         return detection_preset(name)
@@ -85,7 +85,7 @@ def _fallback_name(name: str) -> str | None:
 
 
 def _check_refine_name(refine: str) -> str | bool:
-    from .refine import REFINE_METHODS
+    from gapflyt.perception.refine import REFINE_METHODS
 
     if refine == "none":
         return False
@@ -108,9 +108,9 @@ def detect(
     out_overlay: Annotated[Optional[Path], typer.Option(help="Write the opening drawn on the reference frame.")] = None,
 ) -> None:
     """Detect the gap in REFERENCE from the parallax to FRAME [FRAME ...] (TS²P)."""
-    from .detect import detect_gap
-    from .imageio import read_image, write_mask_png
-    from .visualize import overlay_opening, save_png, xi_to_color
+    from gapflyt._shared.imagefiles import read_image, write_mask_png
+    from gapflyt.perception.detect import detect_gap
+    from gapflyt.viz.detection import overlay_opening, save_png, xi_to_color
 
     _check_flow_name(flow)
     options = dict(flow=flow, fallback_flow=_fallback_name(fallback_flow), refine=_check_refine_name(refine))
@@ -161,8 +161,8 @@ def scene(
     height: Annotated[int, typer.Option(help="Image height, px.")] = 384,
 ) -> None:
     """Render a seeded random scene's scan: frames (PNG), G (PNG mask) and scene.json."""
-    from . import sim
-    from .bench.detect import DetectionBenchConfig, render_trial_scan
+    from gapflyt import sim
+    from gapflyt.bench.detect import DetectionBenchConfig, render_trial_scan
 
     if n_frames < 1:
         _fail(f"--n-frames must be at least 1, got {n_frames}")
@@ -194,10 +194,10 @@ def demo(
     no_flight: Annotated[bool, typer.Option("--no-flight", help="Stop after the detection.")] = False,
 ) -> None:
     """The GapFlyt mission on the embedded default scene: scan, detect (Ξ, overlay, DR/AFN/AFP), fly through."""
-    from . import sim
-    from .detect import detect_gap
-    from .metrics import aggregate, score_detection
-    from .visualize import overlay_detection, save_png, xi_to_color
+    from gapflyt import sim
+    from gapflyt.perception.detect import detect_gap
+    from gapflyt.perception.metrics import aggregate, score_detection
+    from gapflyt.viz.detection import overlay_detection, save_png, xi_to_color
 
     scene_obj = sim.make_scene()
     camera = sim.PinholeCamera.from_hfov()
@@ -225,9 +225,9 @@ def demo(
     )
     if no_flight:
         return
-    from .cli_fly import fly_and_report
-    from .mission import MissionConfig
-    from .sim.flight import default_flight_scene
+    from gapflyt.cli.fly import fly_and_report
+    from gapflyt.mission.mission import MissionConfig
+    from gapflyt.sim.flight import default_flight_scene
 
     console.print("2. the mission on the same gap: hover, scan, detect, servo, traverse")
     fly_and_report(default_flight_scene(), MissionConfig(), seed, out)
@@ -251,7 +251,7 @@ def bench_detect(
     """TS²P on seeded random scenes: run time, DR, AFN, AFP (the paper's Table II)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
-    from .bench.detect import DetectionBenchConfig, run_detection_benchmark
+    from gapflyt.bench.detect import DetectionBenchConfig, run_detection_benchmark
 
     _check_flow_name(flow, allow_oracle=True)
     fallback = _fallback_name(fallback_flow)
@@ -286,7 +286,11 @@ def bench_table(
     no_paper: Annotated[bool, typer.Option("--no-paper", help="Leave out the paper's Table II rows.")] = False,
 ) -> None:
     """Print detection (or flow) benchmark results as a Markdown table."""
-    from .bench.tables import detection_table_markdown, flow_table_markdown, load_results
+    from gapflyt.bench.tables import (
+        detection_table_markdown,
+        flow_table_markdown,
+        load_results,
+    )
 
     try:
         loaded = load_results(results)
@@ -307,7 +311,7 @@ def bench_flow(
     json_path: Annotated[Optional[Path], typer.Option("--json", help="Write the results as JSON.")] = None,
 ) -> None:
     """End-point error of every flow backend on FlyingChairs samples."""
-    from .flow.accuracy import flyingchairs_epe
+    from gapflyt.flow.accuracy import flyingchairs_epe
 
     for m in methods or []:
         _check_flow_name(m)
@@ -322,7 +326,7 @@ def bench_flow(
         table.add_row(r["method"], str(r["pair"]), f"{r['epe_px']:.3f}", f"{r['ms']:.1f}")
     console.print(table)
     if json_path:
-        from .bench.record import machine_record
+        from gapflyt.bench.record import machine_record
 
         _write_json(json_path, {"rows": rows, "machine": machine_record()})
 
@@ -330,9 +334,9 @@ def bench_flow(
 # Commands of the later pipeline stages live in their own modules and register
 # themselves on `app` / `bench_app` when imported here.
 # (add one import line per module below)
-from . import cli_track  # noqa: E402,F401  (registers track commands)
-from . import cli_report  # noqa: E402,F401  (registers the report command)
-from . import cli_fly  # noqa: E402,F401  (registers flight commands)
+from gapflyt.cli import fly as cli_fly  # noqa: E402,F401
+from gapflyt.cli import report as cli_report  # noqa: E402,F401
+from gapflyt.cli import track as cli_track  # noqa: E402,F401
 
 
 def main() -> None:  # pragma: no cover - entry point

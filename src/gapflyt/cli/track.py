@@ -15,12 +15,20 @@ from typing import Annotated, Optional
 import typer
 from rich.table import Table
 
-from .cli import EXIT_NO_GAP, _fail, _write_json, app, bench_app, console, err_console
-from .errors import GapflytError, InvalidInputError, NoGapFoundError
+from gapflyt.cli.app import (
+    EXIT_NO_GAP,
+    _fail,
+    _write_json,
+    app,
+    bench_app,
+    console,
+    err_console,
+)
+from gapflyt.errors import GapflytError, InvalidInputError, NoGapFoundError
 
 
 def _check_methods(methods: list[str]) -> list[str]:
-    from .bench.track import TRACK_METHODS
+    from gapflyt.bench.track import TRACK_METHODS
 
     for m in methods:
         if m not in TRACK_METHODS:
@@ -29,8 +37,8 @@ def _check_methods(methods: list[str]) -> list[str]:
 
 
 def _config(frames: int, width: int, height: int):
-    from .bench.detect import DetectionBenchConfig
-    from .bench.track import TrackBenchConfig
+    from gapflyt.bench.detect import DetectionBenchConfig
+    from gapflyt.bench.track import TrackBenchConfig
 
     if frames < 2:
         _fail(f"--frames must be at least 2 (the reference and one more), got {frames}")
@@ -55,8 +63,14 @@ def track(
     green, O yellow, corners, x_s as a square, the true x_s as a white cross)
     and prints the error summary. Exits 3 when detection finds no gap.
     """
-    from .bench.track import FRAME_COLUMNS, make_tracker, render_track_sequence, run_tracker, summarize_track
-    from .visualize import overlay_tracking, save_mp4
+    from gapflyt.bench.track import (
+        FRAME_COLUMNS,
+        make_tracker,
+        render_track_sequence,
+        run_tracker,
+        summarize_track,
+    )
+    from gapflyt.viz.detection import overlay_tracking, save_mp4
 
     if seed < 0:
         _fail(f"--seed must be >= 0, got {seed}")
@@ -127,7 +141,7 @@ def bench_track(
     """KLT with FOE propagation against FAST, ORB, SIFT and GMS matching (the paper's Table III)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
-    from .bench.track import TRACK_METHODS, VMAX_FORMULA, run_track_benchmark
+    from gapflyt.bench.track import TRACK_METHODS, VMAX_FORMULA, run_track_benchmark
 
     if sequences < 1:
         _fail(f"--sequences must be at least 1, got {sequences}")

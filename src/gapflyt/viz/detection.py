@@ -13,8 +13,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ._validation import as_gray_uint8, as_mask
-from .errors import InvalidInputError
+from gapflyt._shared.validation import as_gray_uint8, as_mask
+from gapflyt.errors import InvalidInputError
 
 __all__ = ["xi_to_color", "overlay_detection", "overlay_opening", "overlay_tracking", "save_png", "save_mp4"]
 

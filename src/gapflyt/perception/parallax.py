@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ._imgutil import STATS_STRIDE, image_median, pixel_grid
+from gapflyt._shared.imaging import STATS_STRIDE, image_median, pixel_grid
 
 #: Share of its typical strength below which the translation field is too weak
 #: (near a FOE) for the flow to measure depth.

@@ -12,14 +12,14 @@ from typing import Annotated, Optional
 import typer
 from rich.table import Table
 
-from .cli import _fail, _write_json, app, bench_app, console, err_console
-from .errors import InvalidInputError
+from gapflyt.cli.app import _fail, _write_json, app, bench_app, console, err_console
+from gapflyt.errors import InvalidInputError
 
 EXIT_MISSION_FAILED = 1
 
 
 def _mission_config(speed: float, exposure_ms: float = 0.0, readout_ms: float = 0.0):
-    from .mission import MissionConfig
+    from gapflyt.mission.mission import MissionConfig
 
     try:
         return MissionConfig(forward_speed_mps=speed, exposure_s=exposure_ms / 1e3, readout_s=readout_ms / 1e3)
@@ -41,8 +41,8 @@ def fly(
     Exit status 0 when the vehicle passed through the gap, 1 for any other
     outcome (the reason is printed), 2 on bad input.
     """
-    from .bench.fly import FlightBenchConfig, flight_scene
-    from .sim.shapes import normalise_shape_name
+    from gapflyt.bench.fly import FlightBenchConfig, flight_scene
+    from gapflyt.sim.shapes import normalise_shape_name
 
     config = _mission_config(speed, exposure_ms, readout_ms)
     try:
@@ -61,8 +61,8 @@ def fly_and_report(flight, config, seed: int, out: Path):
     Returns the :class:`gapflyt.mission.MissionResult`. ``gapflyt demo`` can call this with
     ``gapflyt.sim.flight.default_flight_scene()`` and ``MissionConfig()``.
     """
-    from .flight_plots import plot_trajectory, write_onboard_video
-    from .mission import fly_mission
+    from gapflyt.mission.mission import fly_mission
+    from gapflyt.viz.flight import plot_trajectory, write_onboard_video
 
     result = fly_mission(flight, config, seed=seed, record_frames=True)
     out.mkdir(parents=True, exist_ok=True)
@@ -118,7 +118,7 @@ def bench_fly(
     """Whole missions on seeded random scenes: success rate (95 % Wilson CI), failures by cause, real-time factor."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
-    from .bench.fly import FlightBenchConfig, run_flight_benchmark
+    from gapflyt.bench.fly import FlightBenchConfig, run_flight_benchmark
 
     if trials < 1 or workers < 1:
         _fail("--trials and --workers must be at least 1")

@@ -36,9 +36,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from ._validation import as_mask
-from .errors import InvalidInputError
-from .morphology import bounding_slices, fill_holes, signed_distance
+from gapflyt._shared.validation import as_mask
+from gapflyt.errors import InvalidInputError
+from gapflyt.geometry.morphology import bounding_slices, fill_holes, signed_distance
 
 __all__ = [
     "REFINE_METHODS", "DEFAULT_REFINE_METHOD", "refine_opening", "choose_refinement",

@@ -17,10 +17,10 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-from ._validation import as_gray_uint8
-from .errors import InvalidInputError
+from gapflyt._shared.validation import as_gray_uint8
+from gapflyt.errors import InvalidInputError
 
-__all__ = ["GivenFlows", "detect_gap_from_flows", "ground_truth_flows"]
+__all__ = ["GivenFlows", "detect_gap_from_flows"]
 
 
 class GivenFlows:
@@ -96,7 +96,7 @@ def detect_gap_from_flows(reference, frames: Sequence, flows: Sequence[np.ndarra
     -------
     gapflyt.detect.Detection
     """
-    from .detect import detect_gap
+    from gapflyt.perception.detect import detect_gap
 
     frames = list(frames)
     # The flows given are the point of the exercise: no fallback to a backend.
@@ -104,22 +104,3 @@ def detect_gap_from_flows(reference, frames: Sequence, flows: Sequence[np.ndarra
     det = detect_gap(reference, frames, flow=GivenFlows(frames, flows, name), **detect_kwargs)
     det.params["flow"] = name
     return det
-
-
-def ground_truth_flows(scene, reference, others) -> list[np.ndarray]:
-    """Exact flows from the `reference` rendered frame to each of `others`.
-
-    Parameters
-    ----------
-    scene : gapflyt.sim.Scene
-    reference : gapflyt.sim.RenderedFrame
-    others : sequence of gapflyt.sim.RenderedFrame
-
-    Returns
-    -------
-    list of ndarray of float32, shape (H, W, 2)
-        NaN where a point is behind the other camera.
-    """
-    from .sim import true_flow
-
-    return [true_flow(scene, reference.camera, reference.pose, f.pose) for f in others]

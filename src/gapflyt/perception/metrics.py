@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validation import as_mask
-from .errors import InvalidInputError
+from gapflyt._shared.validation import as_mask
+from gapflyt.errors import InvalidInputError
 
 __all__ = ["DETECTION_COVERAGE_THRESHOLD", "TrialScore", "score_detection", "DetectionStats", "aggregate"]
 

@@ -20,12 +20,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validation import as_mask
-from .errors import InvalidInputError
-from .morphology import dilate
-from .safepoint import largest_inscribed_ellipse
-from .sim import PinholeCamera, Pose
-from .vehicle.body import ClearanceEllipsoid
+from gapflyt._shared.validation import as_mask
+from gapflyt.errors import InvalidInputError
+from gapflyt.geometry.camera import PinholeCamera, Pose
+from gapflyt.geometry.morphology import dilate
+from gapflyt.track.safepoint import largest_inscribed_ellipse
+from gapflyt.vehicle.body import ClearanceEllipsoid
 
 __all__ = ["GapSize", "scan_translations", "wall_depth_from_scan", "metric_gap_size"]
 

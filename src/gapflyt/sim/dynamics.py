@@ -21,16 +21,17 @@ its acceleration limited to ``g tan(max_tilt)`` and its jerk to ``max_jerk``
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..errors import InvalidInputError
-from .bebop2 import BEBOP2_TX2_BODY, BEBOP2_TX2_PARAMS
-from .body import ClearanceEllipsoid
+from gapflyt.constants import GRAVITY_MPS2
+from gapflyt.errors import InvalidInputError
+from gapflyt.vehicle.airframe import BEBOP2_TX2_BODY, BEBOP2_TX2_PARAMS
+from gapflyt.vehicle.body import ClearanceEllipsoid
+from gapflyt.vehicle.state import VehicleState
 
-__all__ = ["R_WORLD_FROM_SIM", "VehicleState", "Quadrotor", "CONTROL_ABSTRACTIONS"]
+__all__ = ["R_WORLD_FROM_SIM", "Quadrotor", "CONTROL_ABSTRACTIONS"]
 
 #: Rotation from rotorpy's simulation frame S to the world frame W (yaw +90°).
 R_WORLD_FROM_SIM = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
@@ -38,46 +39,6 @@ R_WORLD_FROM_SIM = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
 #: Control abstractions a :class:`Quadrotor` accepts (rotorpy's names).
 CONTROL_ABSTRACTIONS = ("cmd_vel", "cmd_ctatt")
 
-GRAVITY_MPS2 = 9.81
-
-
-@dataclass(frozen=True, eq=False)
-class VehicleState:
-    """State of the vehicle in the world frame.
-
-    Attributes
-    ----------
-    time_s : float
-        Simulation time, seconds.
-    position : ndarray, shape (3,)
-        Centre of mass, metres.
-    velocity : ndarray, shape (3,)
-        m/s.
-    rotation : ndarray, shape (3, 3)
-        Body-to-world rotation (columns: body x forward, y left, z up).
-    body_rates : ndarray, shape (3,)
-        Angular velocity in the body frame, rad/s.
-    """
-
-    time_s: float
-    position: np.ndarray
-    velocity: np.ndarray
-    rotation: np.ndarray
-    body_rates: np.ndarray
-
-    @property
-    def forward_axis(self) -> np.ndarray:
-        """Body x in the world, shape (3,)."""
-        return self.rotation[:, 0]
-
-    @property
-    def tilt_deg(self) -> float:
-        """Angle between body z and world z, degrees."""
-        return math.degrees(math.acos(float(np.clip(self.rotation[2, 2], -1.0, 1.0))))
-
-    def is_finite(self) -> bool:
-        return bool(np.all(np.isfinite(self.position)) and np.all(np.isfinite(self.velocity))
-                    and np.all(np.isfinite(self.rotation)))
 
 
 def _clip_norm(v: np.ndarray, limit: float) -> np.ndarray:

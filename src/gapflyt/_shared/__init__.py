@@ -1,0 +1,1 @@
+"""Helpers every layer uses: input validation, image statistics, image files, JSON, progress."""

@@ -1,0 +1,5 @@
+"""The ``gapflyt`` command line tool."""
+
+from gapflyt.cli.app import app
+
+__all__ = ["app"]
