@@ -6,6 +6,7 @@ import json
 from collections.abc import Iterable
 from pathlib import Path
 
+from gapflyt._shared.formatting import format_number
 from gapflyt.errors import InvalidInputError
 
 __all__ = ["load_results", "detection_table_markdown", "flow_table_markdown"]
@@ -36,10 +37,6 @@ def load_results(paths: Iterable) -> list[dict]:
     return out
 
 
-def _fmt(x, digits=3):
-    return "–" if x is None or x != x else f"{x:.{digits}f}"
-
-
 def detection_table_markdown(results: list[dict], with_paper: bool = True) -> str:
     """Table II analogue: method, image size, trials, median ms, DR, AFN, AFP, mean IoU."""
     lines = [
@@ -52,11 +49,12 @@ def detection_table_markdown(results: list[dict], with_paper: bool = True) -> st
         h, w = r.get("image_size", ["?", "?"])
         lines.append(
             f"| {r['method']} | {h}×{w} | {r['trials']} | {r['median_ms']:.1f} | {r['dr']:.3f} | "
-            f"{_fmt(r['afn'])} | {_fmt(r['afp'])} | {_fmt(r.get('mean_iou'))} |"
+            f"{format_number(r['afn'])} | {format_number(r['afp'])} | {format_number(r.get('mean_iou'))} |"
         )
     if with_paper:
         for name, ms, dr, afn, afp in PAPER_TABLE_II:
-            lines.append(f"| {name} | 384×576 | 150 | {ms} | {dr:.2f} | {_fmt(afn, 2)} | {_fmt(afp, 2)} | – |")
+            lines.append(f"| {name} | 384×576 | 150 | {ms} | {dr:.2f} | {format_number(afn, 2)} | "
+                         f"{format_number(afp, 2)} | – |")
     return "\n".join(lines)
 
 

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from gapflyt._shared.jsonio import write_json
 from gapflyt.bench.executor import check_executor, using_executor
 from gapflyt.bench.record import machine_record
 from gapflyt.errors import InvalidInputError
@@ -35,16 +35,6 @@ class ReportOutput:
     wall_s: float
     document: Document
     errors: list
-
-
-def _json_default(obj):
-    import numpy as np
-
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, (np.ndarray, Path)):
-        return obj.tolist() if isinstance(obj, np.ndarray) else str(obj)
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
 def build_report(
@@ -110,5 +100,5 @@ def build_report(
     results_path = out_dir / "results.json"
     payload = {"config": config.describe(), "workers": workers, "executor": executor, "wall_s": wall,
                "machine": machine, "cpu_count": os.cpu_count(), **raw}
-    results_path.write_text(json.dumps(payload, indent=1, default=_json_default))
+    write_json(results_path, payload, indent=1)
     return ReportOutput(html_path, md_path, results_path, wall, doc, run.errors)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 import time
 import traceback
 from collections.abc import Callable
@@ -22,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gapflyt._shared.formatting import format_number
 from gapflyt.bench.detect import (
     ORACLE_FLOW,
     DetectionBenchConfig,
@@ -114,10 +114,6 @@ def describe_detection_config(config: DetectionBenchConfig) -> str:
     return ", ".join(parts)
 
 
-def _fmt(x, digits: int = 3) -> str:
-    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{digits}f}"
-
-
 # --------------------------------------------------------------------------- trial functions
 
 
@@ -192,8 +188,8 @@ def _run_examples(run: ReportRun, cells: list[Cell]) -> None:
 
 def _result_row(cell: Cell) -> list[str]:
     r = cell.result
-    return [cell.label, str(r["trials"]), f"{r['median_ms']:.0f}", _fmt(r["dr"], 2), _fmt(r["afn"]), _fmt(r["afp"]),
-            _fmt(r["mean_iou"])]
+    return [cell.label, str(r["trials"]), f"{r['median_ms']:.0f}", format_number(r["dr"], 2),
+            format_number(r["afn"]), format_number(r["afp"]), format_number(r["mean_iou"])]
 
 
 _RESULT_COLUMNS = ["Setting", "Trials", "Median run time (ms)", "DR", "AFN", "AFP", "mean IoU"]
@@ -245,10 +241,10 @@ def _table_ii_section(run: ReportRun, cells: list[Cell], skipped: list[str]) -> 
     rows = []
     for cell in cells:
         paper = _paper_row_for(cell.config.flow)
-        beside = ["–"] * 4 if paper is None else [paper[1], _fmt(paper[2], 2), _fmt(paper[3], 2), _fmt(paper[4], 2)]
+        beside = ["–"] * 4 if paper is None else [paper[1], *(format_number(v, 2) for v in paper[2:5])]
         rows.append(_result_row(cell) + beside)
     for name, ms, dr, afn, afp in PAPER_TABLE_II:
-        rows.append([name, "150", "–", "–", "–", "–", "–", ms, _fmt(dr, 2), _fmt(afn, 2), _fmt(afp, 2)])
+        rows.append([name, "150", "–", "–", "–", "–", "–", ms, *(format_number(v, 2) for v in (dr, afn, afp))])
     trials = sorted({c.trials for c in cells})
     base = dataclasses.replace(run.config.base, flow="<row>", refine="<row>")
     section.add(Table(
@@ -391,8 +387,9 @@ def _track_section(run: ReportRun) -> tuple[Section, dict | None]:
     rows = []
     for r in result["rows"]:
         paper = PAPER_TABLE_III.get(r["method"])
-        rows.append([r["label"], str(r["sequences"]), _fmt(r["median_ms"], 2), _fmt(r["vmax_mps"], 2),
-                     _fmt(r["err_median_px"], 1), _fmt(r["err_p95_px"], 1), str(r["track_losses"]),
+        rows.append([r["label"], str(r["sequences"]), format_number(r["median_ms"], 2),
+                     format_number(r["vmax_mps"], 2), format_number(r["err_median_px"], 1),
+                     format_number(r["err_p95_px"], 1), str(r["track_losses"]),
                      "–" if paper is None else f"{paper[0]:g}", "–" if paper is None else f"{paper[1]:.2f}"])
     prov = run.provenance(
         f"seeds {cfg.first_seed}–{cfg.first_seed + cfg.track_sequences - 1} (detection failures: "
@@ -459,8 +456,8 @@ def _real_section(run: ReportRun, backends: list[str]) -> tuple[Section, list | 
     section.add(Note("TS²P on frame 13 with frame 15 as the one scan frame (N = 1), for each backend and for the "
                      "authors' own FlowNet2 flow file (flownet2_0013_to_0015.flo, read with gapflyt.flow.read_flo, "
                      "fed to the same pipeline). There is no ground truth for these frames: the overlay shows O."))
-    rows = [[r["method"], "yes" if r["found"] else "no", str(r.get("area_px", "–")), _fmt(r.get("confidence"), 2),
-             _fmt(r["ms"], 0), r["reason"] or ""] for r in results]
+    rows = [[r["method"], "yes" if r["found"] else "no", str(r.get("area_px", "–")),
+             format_number(r.get("confidence"), 2), format_number(r["ms"], 0), r["reason"] or ""] for r in results]
     prov = run.provenance(f"frames {folder}/frame_0013.png → frame_0015.png (no seed)",
                           "TS²P parameters default, refinement default")
     section.add(Table("Detection on the real frames", ["Flow", "Found", "Area (px)", "Confidence", "Run time (ms)",
