@@ -5,11 +5,11 @@ import json
 import cv2
 import numpy as np
 import pytest
-from conftest import render_scan_frames, shared_path
 from typer.testing import CliRunner
 
+from conftest import render_scan_frames, shared_path
 from gapflyt import sim
-from gapflyt.cli.app import EXIT_BAD_INPUT, EXIT_NO_GAP, app
+from gapflyt.cli import EXIT_BAD_INPUT, EXIT_NO_GAP, app
 
 runner = CliRunner()
 
@@ -155,3 +155,17 @@ def test_bench_flow_on_flyingchairs(tmp_path):
     assert {r["method"] for r in rows} == {"dis-fast"} and all(r["epe_px"] < 3.0 for r in rows)
     missing = _invoke("bench", "flow", "--data-dir", tmp_path)
     assert missing.exit_code == EXIT_BAD_INPUT
+
+
+def test_user_text_prints_as_typed_not_as_markup(tmp_path):
+    missing = tmp_path / "cam[left]" / "f.png"
+    result = _invoke("detect", missing, missing)
+    assert result.exit_code == EXIT_BAD_INPUT and str(missing) in result.output
+    unknown = _invoke("bench", "detect", "--flow", "[bold]x")
+    assert unknown.exit_code == EXIT_BAD_INPUT and "'[bold]x'" in unknown.output
+
+
+def test_exit_statuses_are_importable_from_the_package():
+    from gapflyt import cli
+
+    assert (cli.EXIT_OK, cli.EXIT_MISSION_FAILED, cli.EXIT_BAD_INPUT, cli.EXIT_NO_GAP) == (0, 1, 2, 3)

@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 
 from gapflyt import sim
 from gapflyt.bench import track as bench_track
-from gapflyt.cli.app import EXIT_BAD_INPUT, EXIT_NO_GAP, app
+from gapflyt.cli import EXIT_BAD_INPUT, EXIT_NO_GAP, app
 from gapflyt.errors import InvalidInputError, NoGapFoundError
 from gapflyt.sim.approach import approach_poses, render_approach
 from gapflyt.track.matching import MATCHING_METHODS, FeatureMatchTracker

@@ -1,5 +1,5 @@
 """``python -m gapflyt`` runs the command line tool."""
 
-from gapflyt.cli.app import app
+from gapflyt.cli.app import main
 
-app()
+main()

@@ -1,7 +1,4 @@
-"""Flight commands of the ``gapflyt`` tool: ``gapflyt fly`` and ``gapflyt bench fly``.
-
-Imported by :mod:`gapflyt.cli`, which owns the apps; this module only registers commands.
-"""
+"""Flight commands of the ``gapflyt`` tool: ``gapflyt fly`` and ``gapflyt bench fly``."""
 
 from __future__ import annotations
 
@@ -10,24 +7,31 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
-from gapflyt.cli.app import _fail, _write_json, app, bench_app, console, err_console
-from gapflyt.errors import InvalidInputError
+from gapflyt._shared.formatting import MISSING, format_number
+from gapflyt._shared.jsonio import write_json
+from gapflyt.cli._common import (
+    EXIT_MISSION_FAILED,
+    JsonOutOption,
+    console,
+    exit_status_on_error,
+    fail,
+    output_folder,
+    progress_bar,
+)
 
-EXIT_MISSION_FAILED = 1
+__all__ = ["fly", "bench_fly", "fly_and_report"]
 
 
 def _mission_config(speed: float, exposure_ms: float = 0.0, readout_ms: float = 0.0):
-    from gapflyt.mission.mission import MissionConfig
+    from gapflyt.mission.config import MissionConfig
 
-    try:
+    with exit_status_on_error():
         return MissionConfig(forward_speed_mps=speed, exposure_s=exposure_ms / 1e3, readout_s=readout_ms / 1e3)
-    except InvalidInputError as exc:
-        _fail(str(exc))
 
 
-@app.command()
 def fly(
     seed: Annotated[int, typer.Option(help="Seed of the random flight scene and the camera noise.")] = 0,
     speed: Annotated[float, typer.Option(help="Forward speed of the approach, m/s.")] = 2.5,
@@ -45,11 +49,9 @@ def fly(
     from gapflyt.sim.shapes import normalise_shape_name
 
     config = _mission_config(speed, exposure_ms, readout_ms)
-    try:
+    with exit_status_on_error():
         shapes = (normalise_shape_name(shape),) if shape else FlightBenchConfig().shapes
         flight = flight_scene(seed, FlightBenchConfig(mission=config, shapes=shapes))
-    except InvalidInputError as exc:
-        _fail(str(exc))
     result = fly_and_report(flight, config, seed, out)
     if not result.success:
         raise typer.Exit(EXIT_MISSION_FAILED)
@@ -58,88 +60,76 @@ def fly(
 def fly_and_report(flight, config, seed: int, out: Path):
     """Fly `flight`, print the outcome, write onboard.mp4, trajectory.png and flight.json to `out`.
 
-    Returns the :class:`gapflyt.mission.MissionResult`. ``gapflyt demo`` can call this with
+    Returns the :class:`gapflyt.sim.harness.MissionResult`. ``gapflyt demo`` can call this with
     ``gapflyt.sim.flight.default_flight_scene()`` and ``MissionConfig()``.
     """
-    from gapflyt.mission.mission import fly_mission
+    from gapflyt.sim.harness import fly_mission
     from gapflyt.viz.flight import plot_trajectory, write_onboard_video
 
     result = fly_mission(flight, config, seed=seed, record_frames=True)
-    out.mkdir(parents=True, exist_ok=True)
+    output_folder(out)
     video = write_onboard_video(result, out / "onboard.mp4")
     figure = plot_trajectory(result, flight.scene, out / "trajectory.png")
     summary = {"seed": seed, "shape": flight.scene.shape, "tolerance_m": flight.tolerance_m, **result.summary()}
-    _write_json(out / "flight.json", {**summary, "flight": flight.to_dict()})
+    write_json(out / "flight.json", {**summary, "flight": flight.to_dict()})
     _print_flight(summary)
-    console.print(f"wrote {video}, {figure} and {out / 'flight.json'}", highlight=False)
+    console.print(escape(f"wrote {video}, {figure} and {out / 'flight.json'}"), highlight=False)
     return result
 
 
-def _fmt(value, unit: str = "", digits: int = 3) -> str:
-    if value is None:
-        return "–"
-    if isinstance(value, (list, tuple)):
-        return " × ".join(f"{v:.{digits}f}" for v in value) + unit
-    return f"{value:.{digits}f}{unit}"
-
-
 def _print_flight(s: dict) -> None:
-    table = Table(title=f"seed {s['seed']}: {s['shape']} gap, tolerance {s['tolerance_m'] * 100:.1f} cm")
+    table = Table(title=escape(f"seed {s['seed']}: {s['shape']} gap, tolerance {s['tolerance_m'] * 100:.1f} cm"))
     table.add_column("")
     table.add_column("")
     rows = [
         ("outcome", f"{s['status']}: {s['reason']}"),
-        ("flight time", _fmt(s["time_s"], " s", 2)),
-        ("path length", _fmt(s["path_length_m"], " m", 2)),
-        ("min clearance", _fmt(None if s["min_clearance_m"] is None else s["min_clearance_m"] * 100, " cm", 1)),
-        ("gap size est. (w × h)", _fmt(s["estimated_gap_size_m"], " m")),
-        ("gap size true (w × h)", _fmt(s["true_gap_size_m"], " m")),
-        ("wall depth est. / true", f"{_fmt(s['estimated_depth_m'], ' m')} / {_fmt(s['true_depth_m'], ' m')}"),
-        ("detection IoU", _fmt(s["detection_iou"])),
+        ("flight time", format_number(s["time_s"], 2, " s")),
+        ("path length", format_number(s["path_length_m"], 2, " m")),
+        ("min clearance", format_number(None if s["min_clearance_m"] is None else s["min_clearance_m"] * 100,
+                                        1, " cm")),
+        ("gap size est. (w × h)", format_number(s["estimated_gap_size_m"], 3, " m")),
+        ("gap size true (w × h)", format_number(s["true_gap_size_m"], 3, " m")),
+        ("wall depth est. / true",
+         f"{format_number(s['estimated_depth_m'], 3, ' m')} / {format_number(s['true_depth_m'], 3, ' m')}"),
+        ("detection IoU", format_number(s["detection_iou"])),
         ("scans / re-detections", f"{s['scans']} / {s['redetections']}"),
-        ("speed at the wall", _fmt(s["crossing_speed_mps"], " m/s", 2)),
-        ("real-time factor", _fmt(s["realtime_factor"], "×", 2)),
+        ("speed at the wall", format_number(s["crossing_speed_mps"], 2, " m/s")),
+        ("real-time factor", format_number(s["realtime_factor"], 2, "×")),
     ]
     for k, v in rows:
-        table.add_row(k, v)
+        table.add_row(k, escape(v))
     console.print(table)
 
 
-@bench_app.command("fly")
 def bench_fly(
     trials: Annotated[int, typer.Option(help="Number of seeded trials per speed.")] = 150,
     speed: Annotated[Optional[list[float]], typer.Option("--speed", help="Forward speed, m/s; repeat for a sweep.")] = None,
     workers: Annotated[int, typer.Option(help="Parallel worker processes.")] = 1,
     first_seed: Annotated[int, typer.Option(help="Seed of the first trial; trials use consecutive seeds.")] = 0,
-    json_path: Annotated[Optional[Path], typer.Option("--json", help="Write the results as JSON.")] = None,
+    json_path: JsonOutOption = None,
     exposure_ms: Annotated[float, typer.Option(help="Camera exposure, ms: motion blur (0: off).")] = 0.0,
     readout_ms: Annotated[float, typer.Option(help="Rolling-shutter readout, ms (0: global shutter).")] = 0.0,
 ) -> None:
     """Whole missions on seeded random scenes: success rate (95 % Wilson CI), failures by cause, real-time factor."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
-
     from gapflyt.bench.fly import FlightBenchConfig, run_flight_benchmark
 
     if trials < 1 or workers < 1:
-        _fail("--trials and --workers must be at least 1")
+        fail("--trials and --workers must be at least 1")
     speeds = speed or [2.5]
     results = []
     for v in speeds:
         config = FlightBenchConfig(mission=_mission_config(v, exposure_ms, readout_ms))
         t0 = time.perf_counter()
-        with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
-                      TimeElapsedColumn(), console=err_console) as progress:
-            task = progress.add_task(f"fly {v:g} m/s", total=trials)
-            result = run_flight_benchmark(trials, first_seed, config, workers,
-                                          on_result=lambda _r: progress.advance(task))
+        with progress_bar(f"fly {v:g} m/s", trials) as advance:
+            result = run_flight_benchmark(trials, first_seed, config, workers, on_result=advance)
         result["wall_s"] = time.perf_counter() - t0
         results.append(result)
     _print_bench(results)
     m = results[0]["machine"]
-    console.print(f"seeds {first_seed}..{first_seed + trials - 1}; {m['machine']}; {workers} worker(s); "
-                  f"gapflyt {m['gapflyt']}; {m['date']}", highlight=False)
+    console.print(escape(f"seeds {first_seed}..{first_seed + trials - 1}; {m['machine']}; {workers} worker(s); "
+                         f"gapflyt {m['gapflyt']}; {m['date']}"), highlight=False)
     if json_path:
-        _write_json(json_path, results[0] if len(results) == 1 else {"sweep": results, "machine": m})
+        write_json(json_path, results[0] if len(results) == 1 else {"sweep": results, "machine": m})
 
 
 def _print_bench(results: list[dict]) -> None:
@@ -148,9 +138,9 @@ def _print_bench(results: list[dict]) -> None:
         table.add_column(col, justify="left" if col == "failures" else "right")
     for r in results:
         lo, hi = r["ci95"]
-        fails = ", ".join(f"{k} {n}" for k, n in sorted(r["failures"].items(), key=lambda kv: -kv[1])) or "–"
+        fails = ", ".join(f"{k} {n}" for k, n in sorted(r["failures"].items(), key=lambda kv: -kv[1])) or MISSING
         table.add_row(f"{r['speed_mps']:g}", str(r["trials"]), f"{r['success_rate'] * 100:.1f} %",
                       f"{lo * 100:.1f}–{hi * 100:.1f} %", f"{r['tight']['successes']}/{r['tight']['trials']}",
-                      fails, f"{r['seconds_per_trial']:.2f}", f"{r['realtime_factor']:.2f}",
+                      escape(fails), f"{r['seconds_per_trial']:.2f}", f"{r['realtime_factor']:.2f}",
                       f"{r['realtime_factor_cpu']:.2f}")
     console.print(table)

@@ -1,8 +1,4 @@
-"""``gapflyt report``: the paper's experiments as one HTML and Markdown page.
-
-Imported by :mod:`gapflyt.cli`, which it extends: the command registers
-itself on its ``app``.
-"""
+"""``gapflyt report``: the paper's experiments as one HTML and Markdown page."""
 
 from __future__ import annotations
 
@@ -10,12 +6,14 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich.markup import escape
 
-from gapflyt.cli.app import _fail, _write_json, app, console, err_console
-from gapflyt.errors import InvalidInputError
+from gapflyt._shared.jsonio import write_json
+from gapflyt.cli._common import console, err_console, exit_status_on_error, fail
+
+__all__ = ["report"]
 
 
-@app.command()
 def report(
     out: Annotated[Path, typer.Option(help="Output folder: report.html, report.md, results.json, figures/.")] = Path("gapflyt-report"),
     quick: Annotated[bool, typer.Option("--quick", help="Small trial counts (within 5 minutes on 2 cores).")] = False,
@@ -31,19 +29,18 @@ def report(
     from gapflyt.report.config import PRESETS
 
     if workers < 1:
-        _fail(f"--workers must be at least 1, got {workers}")
+        fail(f"--workers must be at least 1, got {workers}")
     if executor not in EXECUTORS:
-        _fail(f"unknown executor {executor!r}; valid: {', '.join(EXECUTORS)}")
+        fail(f"unknown executor {executor!r}; valid: {', '.join(EXECUTORS)}")
     name = preset or ("quick" if quick else "full")
     if name not in PRESETS:
-        _fail(f"unknown preset {name!r}; valid: {', '.join(PRESETS)}")
-    try:
+        fail(f"unknown preset {name!r}; valid: {', '.join(PRESETS)}")
+    with exit_status_on_error():
         result = build_report(out, PRESETS[name], workers=workers, executor=executor, real_dir=real_dir,
-                              progress=lambda msg: err_console.print(f"[dim]{msg}[/]", highlight=False))
-    except InvalidInputError as exc:
-        _fail(str(exc))
+                              progress=lambda msg: err_console.print(f"[dim]{escape(msg)}[/]", highlight=False))
     for error in result.errors:
-        err_console.print(f"[yellow]warning:[/] {error['error']}", highlight=False)
-    _write_json(out / "summary.json", {"html": result.html, "markdown": result.markdown, "results": result.results,
-                                       "wall_s": result.wall_s, "errors": [e["error"] for e in result.errors]})
-    console.print(f"wrote {result.html}, {result.markdown} and {result.results} in {result.wall_s:.0f} s", highlight=False)
+        err_console.print(f"[yellow]warning:[/] {escape(error['error'])}", highlight=False)
+    write_json(out / "summary.json", {"html": result.html, "markdown": result.markdown, "results": result.results,
+                                      "wall_s": result.wall_s, "errors": [e["error"] for e in result.errors]})
+    console.print(escape(f"wrote {result.html}, {result.markdown} and {result.results} in {result.wall_s:.0f} s"),
+                  highlight=False)

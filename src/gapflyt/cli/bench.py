@@ -1,0 +1,133 @@
+"""``gapflyt bench detect``, ``bench table`` and ``bench flow``: the detection and flow benchmarks."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.markup import escape
+from rich.table import Table
+
+from gapflyt._shared.jsonio import write_json
+from gapflyt.cli._common import (
+    ImageHeightOption,
+    ImageWidthOption,
+    JsonOutOption,
+    console,
+    exit_status_on_error,
+    fail,
+    progress_bar,
+)
+from gapflyt.cli._detection_options import (
+    FallbackFlowOption,
+    PresetOption,
+    ScanFramesOption,
+    check_flow_name,
+    check_refine_name,
+    detection_params,
+    fallback_name,
+)
+from gapflyt.constants import IMAGE_HEIGHT_PX, IMAGE_WIDTH_PX
+from gapflyt.flow.backends import DEFAULT_FLOW_METHOD
+from gapflyt.perception.detect import DEFAULT_FALLBACK_FLOW
+
+__all__ = ["bench_detect", "bench_table", "bench_flow"]
+
+
+def _print_detection_rows(rows: list[dict], title: str) -> None:
+    table = Table(title=escape(title))
+    for col in ("Method", "Run time (ms)", "DR", "AFN", "AFP", "mean IoU", "Trials"):
+        table.add_column(col, justify="right" if col != "Method" else "left")
+    for r in rows:
+        table.add_row(
+            escape(r["method"]), f"{r['median_ms']:.1f}", f"{r['dr']:.2f}", f"{r['afn']:.3f}", f"{r['afp']:.3f}",
+            f"{r['mean_iou']:.3f}", str(r["trials"]),
+        )
+    console.print(table)
+
+
+def bench_detect(
+    trials: Annotated[int, typer.Option(help="Number of seeded trials.")] = 150,
+    first_seed: Annotated[int, typer.Option(help="Seed of the first trial; trials use consecutive seeds.")] = 0,
+    preset: PresetOption = None,
+    flow: Annotated[str, typer.Option(help="Optical flow backend, or 'oracle' for the renderer's exact flow.")] = DEFAULT_FLOW_METHOD,
+    fallback_flow: FallbackFlowOption = DEFAULT_FALLBACK_FLOW,
+    no_refine: Annotated[bool, typer.Option("--no-refine", help="Skip boundary refinement.")] = False,
+    refine: Annotated[str, typer.Option(help="Refinement method when refining.")] = "auto",
+    width: ImageWidthOption = IMAGE_WIDTH_PX,
+    height: ImageHeightOption = IMAGE_HEIGHT_PX,
+    n_frames: ScanFramesOption = 4,
+    workers: Annotated[int, typer.Option(help="Parallel worker processes (timings are cleanest with 1).")] = 1,
+    json_path: JsonOutOption = None,
+) -> None:
+    """TS²P on seeded random scenes: run time, DR, AFN, AFP (the paper's Table II)."""
+    from gapflyt.bench.detect import ORACLE_FLOW, DetectionBenchConfig, run_detection_benchmark
+
+    check_flow_name(flow, allow_oracle=True)
+    fallback = fallback_name(fallback_flow)
+    refine_method = False if no_refine else check_refine_name(refine)
+    if trials < 1 or workers < 1 or n_frames < 1:
+        fail("--trials, --workers and --n-frames must be at least 1")
+    oracle = preset is None and flow == ORACLE_FLOW
+    explicit = dict(fallback_flow=fallback, refine=refine_method, **({} if oracle else {"flow": flow}))
+    config = DetectionBenchConfig(detection=detection_params(preset, **explicit), oracle_flow=oracle,
+                                  image_width=width, image_height=height, n_frames=n_frames)
+    t0 = time.perf_counter()
+    with progress_bar(f"{config.flow} {width}x{height}", trials) as advance:
+        result = run_detection_benchmark(
+            trials=trials, first_seed=first_seed, config=config, workers=workers, on_result=advance,
+        )
+    result["wall_s"] = time.perf_counter() - t0
+    if preset is not None:
+        result["method"] = f"{result['method']} [preset {preset}]"
+        result["preset"] = preset
+    _print_detection_rows([result], f"TS²P detection, {trials} trials, {height}x{width}, N={n_frames}")
+    m = result["machine"]
+    console.print(escape(f"seeds {first_seed}..{first_seed + trials - 1}; {m['machine']}; gapflyt {m['gapflyt']}, "
+                         f"OpenCV {m['opencv']}; {m['date']}"), highlight=False)
+    if json_path:
+        write_json(json_path, result)
+
+
+def bench_table(
+    results: Annotated[list[Path], typer.Argument(help="Benchmark JSON files written with --json.", show_default=False)],
+    no_paper: Annotated[bool, typer.Option("--no-paper", help="Leave out the paper's Table II rows.")] = False,
+) -> None:
+    """Print detection (or flow) benchmark results as a Markdown table."""
+    from gapflyt.bench.tables import detection_table_markdown, flow_table_markdown, load_results
+
+    # Plain print: the Markdown goes to standard output as is, without rich's markup or wrapping.
+    with exit_status_on_error():
+        loaded = load_results(results)
+        flow_results = [r for r in loaded if "rows" in r]
+        detect_results = [r for r in loaded if "rows" not in r]
+        if detect_results:
+            print(detection_table_markdown(detect_results, with_paper=not no_paper))
+        for r in flow_results:
+            print(flow_table_markdown(r))
+
+
+def bench_flow(
+    data_dir: Annotated[Path, typer.Option(help="Folder with FlyingChairs pairN_img0/1.ppm and pairN_flow.flo.")] = Path("../shared/data/flyingchairs-samples"),
+    methods: Annotated[Optional[list[str]], typer.Option("--method", help="Backend to measure (repeat); all available by default.")] = None,
+    json_path: JsonOutOption = None,
+) -> None:
+    """End-point error of every flow backend on FlyingChairs samples."""
+    from gapflyt.flow.accuracy import flyingchairs_epe
+
+    for m in methods or []:
+        check_flow_name(m)
+    with exit_status_on_error():
+        rows = flyingchairs_epe(data_dir, methods=methods or None)
+    table = Table(title=escape(f"Flow accuracy on {data_dir}"))
+    for col in ("Method", "Pair", "EPE (px)", "Time (ms)"):
+        table.add_column(col)
+    for r in rows:
+        table.add_row(escape(r["method"]), str(r["pair"]), f"{r['epe_px']:.3f}", f"{r['ms']:.1f}")
+    console.print(table)
+    if json_path:
+        from gapflyt.bench.record import machine_record
+
+        write_json(json_path, {"rows": rows, "machine": machine_record()})
