@@ -1,5 +1,6 @@
 """TS²P detection against the renderer's exact ground truth."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -30,7 +31,7 @@ def test_every_shape_is_detected(shape):
 def test_refinement_recovers_the_erosion():
     scene = sim.make_scene(shape="triangle", z_foreground_m=2.2, seed=1)
     ref, others = render_scan_frames(scene, seed=1)
-    raw = detect_gap(ref.image, others, refine=False)
+    raw = detect_gap(ref.image, others, DetectionParams(refine=False))
     refined = detect_gap(ref.image, others)
     s_raw = score_detection(ref.gap_mask, raw.opening)
     s_ref = score_detection(ref.gap_mask, refined.opening)
@@ -83,7 +84,7 @@ def test_detection_result_is_complete():
     scene = sim.make_scene(seed=2)
     ref, others = render_scan_frames(scene, seed=2)
     # The most accurate backend: the centroid check below is tight.
-    det = detect_gap(ref.image, others, flow="dis-medium")
+    det = detect_gap(ref.image, others, DetectionParams(flow="dis-medium"))
     assert isinstance(det, Detection)
     h, w = ref.gap_mask.shape
     assert det.xi.shape == (h, w) and det.depth_proxy.shape == (h, w)
@@ -101,7 +102,7 @@ def test_detection_result_is_complete():
 def test_xi_peaks_on_the_contour():
     scene = sim.make_scene(seed=4)
     ref, others = render_scan_frames(scene, seed=4)
-    det = detect_gap(ref.image, others, refine=False)
+    det = detect_gap(ref.image, others, DetectionParams(refine=False))
     from gapflyt.geometry.morphology import signed_distance
 
     near = np.abs(signed_distance(ref.gap_mask)) <= 8
@@ -116,7 +117,7 @@ def test_presets_detect_the_default_scene(preset, min_coverage):
     from gapflyt.perception.detect import detection_preset
 
     ref, others = render_scan_frames(sim.make_scene(seed=6), seed=6)
-    det = detect_gap(ref.image, others, **detection_preset(preset))
+    det = detect_gap(ref.image, others, detection_preset(preset))
     s = score_detection(ref.gap_mask, det.opening)
     assert det.found and s.coverage >= min_coverage and s.false_positive <= 0.05, s
     with pytest.raises(InvalidInputError, match="valid: default, accurate, fast"):
@@ -138,9 +139,11 @@ def test_bad_inputs_are_named():
     with pytest.raises(InvalidInputError, match="NaN"):
         detect_gap(np.full(ref.image.shape, np.nan), others)
     with pytest.raises(InvalidInputError, match="unknown"):
-        detect_gap(ref.image, others, flow="flownet9")
+        detect_gap(ref.image, others, DetectionParams(flow="flownet9"))
     with pytest.raises(InvalidInputError, match="refine_max_frames"):
         detect_gap(ref.image, others, params=DetectionParams(refine_max_frames=0))
+    with pytest.raises(InvalidInputError, match="params must be a DetectionParams"):
+        detect_gap(ref.image, others, {"flow": "dis-medium"})
 
 
 def test_flow_at_analysis_size_reports_at_the_input_size():
@@ -148,9 +151,9 @@ def test_flow_at_analysis_size_reports_at_the_input_size():
     # (mask, Ξ, flow magnitude in input pixels) comes back at 384x576.
     scene = sim.make_scene(shape="ellipse", gap_size_m=(0.9, 0.75), seed=3)
     ref, others = render_scan_frames(scene, seed=3)
-    full = detect_gap(ref.image, others, flow="dis-quick", fallback_flow=None, refine=False)
-    small = detect_gap(ref.image, others, flow="dis-quick", fallback_flow=None, refine=False,
-                       params=DetectionParams(flow_at_analysis_size=True))
+    quick = DetectionParams(flow="dis-quick", fallback_flow=None, refine=False)
+    full = detect_gap(ref.image, others, quick)
+    small = detect_gap(ref.image, others, dataclasses.replace(quick, flow_at_analysis_size=True))
     assert small.params["flow_size"] == [192, 288] and full.params["flow_size"] == [384, 576]
     assert small.opening.shape == small.xi.shape == small.mean_flow_magnitude.shape == (384, 576)
     s = score_detection(ref.gap_mask, small.opening)

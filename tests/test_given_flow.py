@@ -8,7 +8,7 @@ from gapflyt.bench.detect import (
     render_trial_scan,
 )
 from gapflyt.flow.backends import compute_flow
-from gapflyt.perception.detect import detect_gap
+from gapflyt.perception.detect import DetectionParams, detect_gap
 from gapflyt.perception.given_flow import detect_gap_from_flows
 
 
@@ -20,12 +20,12 @@ def _scan(height, width):
 def test_given_flows_reproduce_the_backend():
     reference, others = _scan(192, 288)
     flows = [compute_flow(reference, f, method="dis-ultrafast") for f in others]
-    direct = detect_gap(reference, others, flow="dis-ultrafast", refine=False)
-    given = detect_gap_from_flows(reference, others, flows, name="dis", refine=False)
+    direct = detect_gap(reference, others, DetectionParams(flow="dis-ultrafast", refine=False))
+    given = detect_gap_from_flows(reference, others, flows, DetectionParams(refine=False), name="dis")
     assert np.array_equal(direct.opening, given.opening)
     assert given.params["flow"] == "dis"
 
 
 def test_oracle_trial_finds_the_gap_at_small_sizes():
-    result = detection_trial(0, DetectionBenchConfig(flow="oracle", image_height=48, image_width=72))
+    result = detection_trial(0, DetectionBenchConfig(oracle_flow=True, image_height=48, image_width=72))
     assert result["found"] and result["coverage"] > 0.75

@@ -7,7 +7,7 @@ from conftest import render_scan_frames
 from gapflyt import sim
 from gapflyt._shared.validation import as_gray_uint8
 from gapflyt.errors import InvalidInputError
-from gapflyt.perception.detect import detect_gap, scan_flows
+from gapflyt.perception.detect import DetectionParams, detect_gap, scan_flows
 from gapflyt.perception.metrics import score_detection
 from gapflyt.perception.refine import (
     REFINE_METHODS,
@@ -20,7 +20,7 @@ from gapflyt.perception.refine import (
 def scan():
     scene = sim.make_scene(shape="hexagon", foreground_texture="camera", background_texture="coffee", seed=2)
     ref, others = render_scan_frames(scene, seed=2)
-    raw = detect_gap(ref.image, others, refine=False)
+    raw = detect_gap(ref.image, others, DetectionParams(refine=False))
     grays = [as_gray_uint8(o) for o in others]
     flows = scan_flows(as_gray_uint8(ref.image), grays)
     return ref, grays, flows, raw

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import json
 import re
@@ -16,7 +15,7 @@ from gapflyt.bench.detect import (
     run_detection_benchmark,
 )
 from gapflyt.bench.executor import run_trials
-from gapflyt.cli.app import app
+from gapflyt.cli import app
 from gapflyt.report.config import PRESETS
 from gapflyt.report.experiments import _scenario_sweep, _sweeps
 
@@ -51,7 +50,7 @@ def test_report_writes_every_section_and_its_images(tiny_report):
 def test_report_numbers_equal_the_bench_command(tiny_report):
     results = json.loads((tiny_report / "results.json").read_text())
     cell = results["table_ii"][0]
-    config = dataclasses.replace(PRESETS["tiny"].base, flow="dis-ultrafast", refine=True)
+    config = PRESETS["tiny"].base.with_method("dis-ultrafast", True)
     bench = run_detection_benchmark(trials=cell["trials"], first_seed=0, config=config)
     assert (bench["dr"], bench["afn"], bench["afp"]) == (cell["dr"], cell["afn"], cell["afp"])
 

@@ -14,21 +14,29 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
 from gapflyt.bench.executor import run_trials, seed_list
 from gapflyt.bench.record import machine_record
+from gapflyt.constants import (
+    BACKGROUND_DEPTH_RANGE_M,
+    CAMERA_HFOV_DEG,
+    FOREGROUND_DEPTH_RANGE_M,
+    IMAGE_HEIGHT_PX,
+    IMAGE_WIDTH_PX,
+    SCAN_STEP_M,
+)
 from gapflyt.errors import InvalidInputError
-from gapflyt.flow.backends import DEFAULT_FLOW_METHOD
-from gapflyt.perception.detect import DEFAULT_FALLBACK_FLOW, DetectionParams, detect_gap
+from gapflyt.perception.detect import DetectionParams, detect_gap
 from gapflyt.perception.metrics import TrialScore, aggregate, score_detection
 
 #: Flow name of the ground-truth ("oracle") flow in :class:`DetectionBenchConfig`.
 ORACLE_FLOW = "oracle"
 
-__all__ = ["ORACLE_FLOW", "DetectionBenchConfig", "render_trial_scan", "flow_for_trial", "detection_trial", "run_detection_benchmark"]
+__all__ = ["ORACLE_FLOW", "DetectionBenchConfig", "render_trial_scan", "flow_for_trial", "trial_detection_params",
+           "detection_trial", "run_detection_benchmark"]
 
 
 @dataclass(frozen=True)
@@ -37,12 +45,11 @@ class DetectionBenchConfig:
 
     Attributes
     ----------
-    flow : str
-        Flow backend name, or :data:`ORACLE_FLOW` for the exact flow.
-    fallback_flow : str or None
-        Second attempt's backend when the first finds nothing (None: one attempt).
-    refine : bool or str
-        Boundary refinement (True: default method).
+    detection : DetectionParams
+        Flow backends, refinement and tuning of TS²P.
+    oracle_flow : bool
+        Run TS²P on the renderer's exact flow instead of ``detection.flow``,
+        with no fallback (the oracle is the upper bound).
     image_height, image_width : int
         Rendered frame size, pixels (the scene is rendered at this size).
     n_frames : int
@@ -62,31 +69,43 @@ class DetectionBenchConfig:
         seeded by the trial); amplitude 0 is a flat wall.
     """
 
-    flow: str = DEFAULT_FLOW_METHOD
-    fallback_flow: str | None = DEFAULT_FALLBACK_FLOW
-    refine: bool | str = True
-    image_height: int = 384
-    image_width: int = 576
+    detection: DetectionParams = field(default_factory=DetectionParams)
+    oracle_flow: bool = False
+    image_height: int = IMAGE_HEIGHT_PX
+    image_width: int = IMAGE_WIDTH_PX
     n_frames: int = 4
-    step_m: float = 0.03
-    hfov_deg: float = 70.0
+    step_m: float = SCAN_STEP_M
+    hfov_deg: float = CAMERA_HFOV_DEG
     noise_sigma: float = 2.0
-    z_foreground_range_m: tuple[float, float] = (1.5, 3.0)
-    z_background_range_m: tuple[float, float] = (4.0, 6.0)
+    z_foreground_range_m: tuple[float, float] = FOREGROUND_DEPTH_RANGE_M
+    z_background_range_m: tuple[float, float] = BACKGROUND_DEPTH_RANGE_M
     textures: tuple[str, str] | None = None
     relief_amplitude_m: float = 0.0
     relief_wavelength_m: float = 0.3
-    params: DetectionParams = field(default_factory=DetectionParams)
+
+    @property
+    def flow(self) -> str:
+        """Name of the flow of the first attempt: :data:`ORACLE_FLOW` or ``detection.flow``."""
+        return ORACLE_FLOW if self.oracle_flow else self.detection.flow
+
+    @property
+    def refine(self) -> bool | str:
+        """``detection.refine``."""
+        return self.detection.refine
 
     @property
     def effective_fallback_flow(self) -> str | None:
         """The fallback actually used: none behind the oracle (it is the upper bound)."""
-        return None if self.flow == ORACLE_FLOW else self.fallback_flow
+        return None if self.oracle_flow else self.detection.fallback_flow
+
+    def with_method(self, flow: str, refine: bool | str) -> DetectionBenchConfig:
+        """This configuration with the flow `flow` (or :data:`ORACLE_FLOW`) and refinement `refine`."""
+        if flow == ORACLE_FLOW:
+            return replace(self, oracle_flow=True, detection=replace(self.detection, refine=refine))
+        return replace(self, oracle_flow=False, detection=replace(self.detection, flow=flow, refine=refine))
 
     def describe(self) -> dict:
-        d = asdict(self)
-        d["params"] = asdict(self.params)
-        return d
+        return asdict(self)
 
 
 def render_trial_scan(seed: int, config: DetectionBenchConfig):
@@ -103,15 +122,12 @@ def render_trial_scan(seed: int, config: DetectionBenchConfig):
 
     # Scenes are drawn for the full-size camera so that a trial's scene is the
     # same at every image size; only the rendering resolution changes.
-    full_camera = sim.PinholeCamera.from_hfov(width=576, height=384, hfov_deg=config.hfov_deg)
-    camera = full_camera.scaled(config.image_width, config.image_height)
-    center = sim.Pose.looking_forward(np.zeros(3))
-    poses = sim.scan_poses(center, n_frames=config.n_frames, step_m=config.step_m)
+    poses = sim.scan_poses(sim.Pose.looking_forward(), n_frames=config.n_frames, step_m=config.step_m)
     scene = sim.random_scene(
         seed,
         z_foreground_range_m=config.z_foreground_range_m,
         z_background_range_m=config.z_background_range_m,
-        camera=full_camera,
+        camera=sim.scan_camera(hfov_deg=config.hfov_deg),
         poses=poses,
         **({"textures": config.textures} if config.textures else {}),
     )
@@ -121,19 +137,21 @@ def render_trial_scan(seed: int, config: DetectionBenchConfig):
     relief = None
     if config.relief_amplitude_m > 0:
         relief = sim.Relief(config.relief_amplitude_m, config.relief_wavelength_m, seed=seed)
-    effects = sim.Effects(noise_sigma=config.noise_sigma)
-    frames = sim.render_scan(scene, camera, poses, effects=effects, seed=seed, relief=relief)
-    return scene, frames, sim.reference_index(config.n_frames)
+    frames, ref_index = sim.simulate_scan(
+        scene, n_frames=config.n_frames, step_m=config.step_m, width=config.image_width,
+        height=config.image_height, hfov_deg=config.hfov_deg, noise_sigma=config.noise_sigma, seed=seed, relief=relief,
+    )
+    return scene, frames, ref_index
 
 
 def flow_for_trial(scene, frames, ref_index: int, config: DetectionBenchConfig):
-    """The ``flow`` argument of :func:`gapflyt.detect.detect_gap` for a trial's scan.
+    """The flow backend of a trial's scan.
 
-    The configured backend name, or for :data:`ORACLE_FLOW` a backend that
+    The configured backend name, or with `config.oracle_flow` a backend that
     returns the exact flows of the scan.
     """
-    if config.flow != ORACLE_FLOW:
-        return config.flow
+    if not config.oracle_flow:
+        return config.detection.flow
     from gapflyt.perception.given_flow import GivenFlows
     from gapflyt.sim.oracle import ground_truth_flows
 
@@ -141,16 +159,27 @@ def flow_for_trial(scene, frames, ref_index: int, config: DetectionBenchConfig):
     return GivenFlows([f.image for f in others], ground_truth_flows(scene, frames[ref_index], others), name=ORACLE_FLOW)
 
 
+def trial_detection_params(scene, frames, ref_index: int, config: DetectionBenchConfig) -> DetectionParams:
+    """The :class:`DetectionParams` that TS²P runs with on a trial's scan.
+
+    ``config.detection``, or with `config.oracle_flow` the same parameters on
+    the exact flow of the scan and without fallback.
+    """
+    if not config.oracle_flow:
+        return config.detection
+    flow = flow_for_trial(scene, frames, ref_index, config)
+    return replace(config.detection, flow=flow, fallback_flow=None)
+
+
 def detection_trial(seed: int, config: DetectionBenchConfig) -> dict:
     """Run one seeded trial; JSON-ready dict with the scores and timings."""
     scene, frames, ref_index = render_trial_scan(seed, config)
     reference = frames[ref_index]
     others = [f.image for i, f in enumerate(frames) if i != ref_index]
-    flow = flow_for_trial(scene, frames, ref_index, config)
+    params = trial_detection_params(scene, frames, ref_index, config)
     t0 = time.perf_counter()
     try:
-        det = detect_gap(reference.image, others, flow=flow, fallback_flow=config.effective_fallback_flow,
-                         refine=config.refine, params=config.params)
+        det = detect_gap(reference.image, others, params)
     except InvalidInputError as exc:
         # The scene is valid by construction, so a refusal here is the
         # method's failure (e.g. a flow that sees no motion): a missed trial.

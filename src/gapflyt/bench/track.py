@@ -31,9 +31,10 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from gapflyt.bench.detect import DetectionBenchConfig, flow_for_trial, render_trial_scan
+from gapflyt.bench.detect import DetectionBenchConfig, render_trial_scan, trial_detection_params
 from gapflyt.bench.executor import run_trials, seed_list
 from gapflyt.bench.record import machine_record
+from gapflyt.constants import CAMERA_FRAME_RATE_HZ
 from gapflyt.errors import GapflytError, InvalidInputError, NoGapFoundError
 
 __all__ = [
@@ -101,7 +102,7 @@ class TrackBenchConfig:
 
     scan: DetectionBenchConfig = field(default_factory=DetectionBenchConfig)
     n_frames: int = 60
-    fps: float = 30.0
+    fps: float = CAMERA_FRAME_RATE_HZ
     approach_fraction: float = 0.5
     lateral_amplitude_m: float = 0.05
     vertical_amplitude_m: float = 0.03
@@ -187,10 +188,8 @@ def render_track_sequence(seed: int, config: TrackBenchConfig | None = None) -> 
     scene, frames, ref_index = render_trial_scan(seed, config.scan)
     reference = frames[ref_index]
     others = [f.image for i, f in enumerate(frames) if i != ref_index]
-    flow = flow_for_trial(scene, frames, ref_index, config.scan)
     try:
-        det = detect_gap(reference.image, others, flow=flow, refine=config.scan.refine,
-                         params=config.scan.params)
+        det = detect_gap(reference.image, others, trial_detection_params(scene, frames, ref_index, config.scan))
     except InvalidInputError as exc:
         # The scene is valid by construction: a refusal is the detector's failure.
         raise NoGapFoundError(f"no gap found in the scan of seed {seed}: refused: {exc}") from exc
@@ -227,7 +226,7 @@ def render_track_sequence(seed: int, config: TrackBenchConfig | None = None) -> 
     )
 
 
-def make_tracker(method: str, reference_image, opening, fps: float = 30.0):
+def make_tracker(method: str, reference_image, opening, fps: float = CAMERA_FRAME_RATE_HZ):
     """A tracker of `method` (one of :data:`TRACK_METHODS`) started on the detection."""
     from gapflyt.track.matching import FeatureMatchTracker
     from gapflyt.track.tracker import GapTracker

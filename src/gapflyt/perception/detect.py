@@ -28,10 +28,11 @@ work from 384×576 down to 32×48.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from functools import lru_cache
+from types import MappingProxyType
 
 import cv2
 import numpy as np
@@ -47,11 +48,13 @@ from gapflyt.geometry.morphology import (
     signed_distance,
 )
 from gapflyt.perception.parallax import inverse_depth_from_flows, photometric_weights
+from gapflyt.perception.refine import DEFAULT_REFINE_METHOD
 
 #: Backend of detect_gap's second attempt when the first finds no opening.
 DEFAULT_FALLBACK_FLOW = "dis-medium"
 
 __all__ = [
+    "DEFAULT_FALLBACK_FLOW",
     "DETECTION_PRESETS",
     "detection_preset",
     "DetectionParams",
@@ -70,6 +73,19 @@ class DetectionParams:
 
     Attributes
     ----------
+    flow : str or object
+        Flow backend: a name of :func:`gapflyt.flow.available_methods`, or an
+        object with a ``calc(gray0, gray1) -> flow`` method (e.g.
+        :class:`gapflyt.perception.given_flow.GivenFlows`).
+    fallback_flow : str or None
+        Backend of a second attempt when the first finds no opening (a
+        slower, more accurate one); None, or the same name as `flow`, for one
+        attempt.
+    refine : bool or str
+        Refine the boundary of O with the reference image: True for the
+        default method (:data:`gapflyt.perception.refine.DEFAULT_REFINE_METHOD`),
+        False for none, or a method name of
+        :func:`gapflyt.perception.refine.refine_opening`.
     smoothing_fraction : float
         Standard deviation of the Gaussian applied to the depth proxy before
         differentiation, as a fraction of the image diagonal.
@@ -140,6 +156,9 @@ class DetectionParams:
         of the full-size flow's detail at the boundary for the refinement.
     """
 
+    flow: str | object = DEFAULT_FLOW_METHOD
+    fallback_flow: str | None = DEFAULT_FALLBACK_FLOW
+    refine: bool | str = True
     smoothing_fraction: float = 0.002
     canny_low: float = 0.15
     canny_high: float = 0.35
@@ -161,6 +180,32 @@ class DetectionParams:
     refine_max_frames: int | None = None
     photometric_weighting: bool = True
     min_relative_frame_quality: float = 0.8
+
+    def __post_init__(self):
+        if not isinstance(self.flow, str) and not callable(getattr(self.flow, "calc", None)):
+            raise InvalidInputError(
+                f"flow must be a flow method name or an object with a calc(gray0, gray1) method, "
+                f"got {type(self.flow).__name__}"
+            )
+        if self.parallax_model not in ("translation", "lateral"):
+            raise InvalidInputError(f"unknown parallax_model {self.parallax_model!r}; valid: translation, lateral")
+        if self.refine_max_frames is not None and int(self.refine_max_frames) < 1:
+            raise InvalidInputError(f"refine_max_frames must be >= 1 or None, got {self.refine_max_frames!r}")
+
+    @property
+    def refine_method(self) -> str | None:
+        """Name of the refinement method `refine` selects, None for no refinement."""
+        if isinstance(self.refine, str):
+            return self.refine
+        return DEFAULT_REFINE_METHOD if self.refine else None
+
+    def record(self) -> dict:
+        """JSON-ready values of every field (a backend object by its name)."""
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        if not isinstance(self.flow, str):
+            values["flow"] = str(getattr(self.flow, "name", self.flow))
+        values["refine"] = self.refine_method or "none"
+        return values
 
 
 @dataclass
@@ -470,63 +515,58 @@ def contour_of(mask: np.ndarray) -> np.ndarray:
     return biggest[:, 0, :].astype(np.float64)
 
 
-def detection_preset(name: str) -> dict:
-    """Keyword arguments of :func:`detect_gap` for a named speed/accuracy trade-off.
+#: Named speed/accuracy trade-offs of TS²P.
+#:
+#: ``"default"``
+#:     dis-balanced flow (dis-medium when it finds nothing), translation-aware
+#:     parallax with photometric weights, ``"auto"`` refinement.
+#: ``"accurate"``
+#:     dis-medium flow throughout.
+#: ``"fast"``
+#:     dis-quick flow (ultrafast settings) on frames reduced to the analysis
+#:     size, the paper's lateral-scan parallax without photometric weights
+#:     (so no forward drift during the scan), edge and mid-level candidates
+#:     only, layers refinement at the analysis size on the two frames that
+#:     moved most.
+DETECTION_PRESETS: Mapping[str, DetectionParams] = MappingProxyType({
+    "default": DetectionParams(),
+    "accurate": DetectionParams(flow=DEFAULT_FALLBACK_FLOW, fallback_flow=None),
+    "fast": DetectionParams(
+        flow="dis-quick", fallback_flow=None, refine="layers",
+        parallax_model="lateral", photometric_weighting=False, min_relative_frame_quality=0.0,
+        level_fractions=(0.5,), refine_at_analysis_size=True, flow_at_analysis_size=True,
+        refine_max_frames=2,
+    ),
+})
 
-    ``"default"``
-        dis-balanced flow (dis-medium when it finds nothing), translation-aware
-        parallax with photometric weights, ``"auto"`` refinement.
-    ``"accurate"``
-        dis-medium flow throughout.
-    ``"fast"``
-        dis-quick flow (ultrafast settings) on frames reduced to the analysis
-        size, the paper's lateral-scan parallax without photometric weights
-        (so no forward drift during the scan), edge and mid-level candidates
-        only, layers refinement at the analysis size on the two frames that
-        moved most.
+
+def detection_preset(name: str) -> DetectionParams:
+    """The parameters of :data:`DETECTION_PRESETS` called `name`.
 
     Raises
     ------
     InvalidInputError
         For an unknown preset name, listing the valid ones.
     """
-    presets = {
-        "default": dict(flow=DEFAULT_FLOW_METHOD, fallback_flow=DEFAULT_FALLBACK_FLOW, refine=True,
-                        params=DetectionParams()),
-        "accurate": dict(flow=DEFAULT_FALLBACK_FLOW, fallback_flow=None, refine=True, params=DetectionParams()),
-        "fast": dict(
-            flow="dis-quick", fallback_flow=None, refine="layers",
-            params=DetectionParams(
-                parallax_model="lateral", photometric_weighting=False, min_relative_frame_quality=0.0,
-                level_fractions=(0.5,), refine_at_analysis_size=True, flow_at_analysis_size=True,
-                refine_max_frames=2,
-            ),
-        ),
-    }
-    if name not in presets:
-        raise InvalidInputError(f"unknown detection preset {name!r}; valid: {', '.join(presets)}")
-    return presets[name]
-
-
-DETECTION_PRESETS = ("default", "accurate", "fast")
+    if name not in DETECTION_PRESETS:
+        raise InvalidInputError(f"unknown detection preset {name!r}; valid: {', '.join(DETECTION_PRESETS)}")
+    return DETECTION_PRESETS[name]
 
 
 def detect_gap(
     reference,
     frames: Sequence,
-    *,
-    flow: str = DEFAULT_FLOW_METHOD,
-    fallback_flow: str | None = DEFAULT_FALLBACK_FLOW,
-    refine: bool | str = True,
     params: DetectionParams | None = None,
+    *,
     max_workers: int = 2,
 ) -> Detection:
     """Detect the gap seen in `reference` from the parallax in a scan (TS²P).
 
-    When no opening is found with `flow`, the scan is analysed once more with
-    `fallback_flow` (a slower, more accurate backend): most scans are settled
-    by the fast flow, the hard ones (large untextured areas, repetitive
-    texture) get the accurate one. The timings then cover both attempts.
+    When no opening is found with ``params.flow``, the scan is analysed once
+    more with ``params.fallback_flow`` (a slower, more accurate backend): most
+    scans are settled by the fast flow, the hard ones (large untextured
+    areas, repetitive texture) get the accurate one. The timings then cover
+    both attempts.
 
     Parameters
     ----------
@@ -534,17 +574,9 @@ def detect_gap(
         Reference frame in which the whole gap is visible, gray or RGB.
     frames : sequence of array_like, shape (H, W) or (H, W, 3)
         The N ≥ 1 other scan frames; flow is computed from `reference` to each.
-    flow : str
-        Flow backend (default :data:`gapflyt.flow.DEFAULT_FLOW_METHOD`).
-    fallback_flow : str or None
-        Backend of the second attempt when the first finds nothing (default
-        ``"dis-medium"``); None, or the same name as `flow`, for one attempt.
-    refine : bool or str
-        Refine the boundary of O with the reference image: True for the
-        default method, False for none, or a method name of
-        :func:`gapflyt.refine.refine_opening`.
     params : DetectionParams, optional
-        Tuning parameters; the defaults are scale-free.
+        Flow backends, refinement and tuning (:data:`DETECTION_PRESETS` names
+        a few); the defaults are scale-free.
     max_workers : int
         Threads for the N flow computations.
 
@@ -556,36 +588,33 @@ def detect_gap(
     Raises
     ------
     InvalidInputError
-        Fewer than one scan frame, frames of different sizes, unreadable
-        arrays, a textureless reference (:class:`NoTextureError`) or no motion
-        between the frames (:class:`NoMotionError`).
+        `params` that is not a :class:`DetectionParams`, fewer than one scan
+        frame, frames of different sizes, unreadable arrays, a textureless
+        reference (:class:`NoTextureError`) or no motion between the frames
+        (:class:`NoMotionError`).
     """
-    first = _detect_once(reference, frames, flow, refine, params, max_workers)
-    if first.found or not fallback_flow or fallback_flow == flow:
+    if params is None:
+        params = DetectionParams()
+    elif not isinstance(params, DetectionParams):
+        raise InvalidInputError(f"params must be a DetectionParams, got {type(params).__name__}")
+    first = _detect_once(reference, frames, params.flow, params, max_workers)
+    fallback = params.fallback_flow
+    if first.found or not fallback or fallback == params.flow:
         return first
-    second = _detect_once(reference, frames, fallback_flow, refine, params, max_workers)
+    second = _detect_once(reference, frames, fallback, params, max_workers)
     second.timings_ms = {
         **second.timings_ms,
         "first_attempt": first.timings_ms["total"],
         "total": first.timings_ms["total"] + second.timings_ms["total"],
     }
-    second.params["first_attempt"] = {"flow": flow, "reason": first.reason}
+    second.params["first_attempt"] = {"flow": first.params["flow"], "reason": first.reason}
     return second
 
 
-def _detect_once(reference, frames, flow, refine, params, max_workers) -> Detection:
-    """One TS²P analysis of the scan with one flow backend (see :func:`detect_gap`)."""
-    from gapflyt.perception.refine import (
-        DEFAULT_REFINE_METHOD,
-        choose_refinement,
-        refine_opening,
-    )
+def _detect_once(reference, frames, flow, params: DetectionParams, max_workers) -> Detection:
+    """One TS²P analysis of the scan with the backend `flow` (see :func:`detect_gap`)."""
+    from gapflyt.perception.refine import choose_refinement, refine_opening
 
-    params = params or DetectionParams()
-    if params.parallax_model not in ("translation", "lateral"):
-        raise InvalidInputError(f"unknown parallax_model {params.parallax_model!r}; valid: translation, lateral")
-    if params.refine_max_frames is not None and int(params.refine_max_frames) < 1:
-        raise InvalidInputError(f"refine_max_frames must be >= 1 or None, got {params.refine_max_frames!r}")
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     if isinstance(frames, np.ndarray) and frames.ndim in (2, 3) and frames.dtype != object:
@@ -689,14 +718,13 @@ def _detect_once(reference, frames, flow, refine, params, max_workers) -> Detect
     timings["morphology"] = (time.perf_counter() - t) * 1e3
 
     record = {
-        "flow": flow,
-        "refine": refine if isinstance(refine, str) else (DEFAULT_REFINE_METHOD if refine else "none"),
+        **params.record(),
+        "flow": flow if isinstance(flow, str) else params.record()["flow"],
         "n_frames": len(frames),
         "frames_used": [k + 1 for k in frames_used],
         "image_size": [h, w],
         "flow_size": [fh, fw],
         "analysis_size": [ah, aw],
-        **asdict(params),
     }
     # Ξ is a gradient per analysis pixel: rescale it to per input pixel.
     analysis_per_input = aw / w
@@ -728,9 +756,9 @@ def _detect_once(reference, frames, flow, refine, params, max_workers) -> Detect
         refine_image, refine_frames, refine_flows = ref_image, grays, flows
     unrefined = opening
 
-    if refine:
+    if params.refine:
         t = time.perf_counter()
-        method = refine if isinstance(refine, str) else DEFAULT_REFINE_METHOD
+        method = params.refine_method
         if method == "auto":
             method = choose_refinement(opening, refine_image)
         record["refine_used"] = method

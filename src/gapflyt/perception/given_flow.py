@@ -13,6 +13,7 @@ bound any flow estimator can reach with this pipeline.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -76,8 +77,8 @@ class GivenFlows:
         raise InvalidInputError(f"{self.name}: no flow was given for one of the frames")
 
 
-def detect_gap_from_flows(reference, frames: Sequence, flows: Sequence[np.ndarray], *, name: str = "given",
-                          **detect_kwargs):
+def detect_gap_from_flows(reference, frames: Sequence, flows: Sequence[np.ndarray], params=None, *,
+                          name: str = "given", max_workers: int = 2):
     """TS²P with given flows instead of a flow backend.
 
     Parameters
@@ -87,20 +88,32 @@ def detect_gap_from_flows(reference, frames: Sequence, flows: Sequence[np.ndarra
         The N scan frames (used by the photometric weights and refinement).
     flows : sequence of ndarray, shape (H, W, 2)
         Flow from `reference` to each of `frames`, pixels; NaN counts as 0.
+    params : DetectionParams, optional
+        Refinement and tuning of :func:`gapflyt.perception.detect.detect_gap`;
+        its `flow` and `fallback_flow` are replaced by the given flows.
     name : str
         Flow label stored in ``Detection.params["flow"]``.
-    **detect_kwargs
-        ``refine``, ``params``, ``max_workers`` of :func:`gapflyt.detect.detect_gap`.
+    max_workers : int
+        Threads of :func:`gapflyt.perception.detect.detect_gap`.
 
     Returns
     -------
-    gapflyt.detect.Detection
-    """
-    from gapflyt.perception.detect import detect_gap
+    gapflyt.perception.detect.Detection
 
+    Raises
+    ------
+    InvalidInputError
+        If `params` is not a DetectionParams, or the flows do not match the frames.
+    """
+    from gapflyt.perception.detect import DetectionParams, detect_gap
+
+    if params is None:
+        params = DetectionParams()
+    elif not isinstance(params, DetectionParams):
+        raise InvalidInputError(f"params must be a DetectionParams, got {type(params).__name__}")
     frames = list(frames)
     # The flows given are the point of the exercise: no fallback to a backend.
-    detect_kwargs.setdefault("fallback_flow", None)
-    det = detect_gap(reference, frames, flow=GivenFlows(frames, flows, name), **detect_kwargs)
+    params = replace(params, flow=GivenFlows(frames, flows, name), fallback_flow=None)
+    det = detect_gap(reference, frames, params, max_workers=max_workers)
     det.params["flow"] = name
     return det

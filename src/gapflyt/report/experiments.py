@@ -25,10 +25,10 @@ from gapflyt._shared.formatting import format_number
 from gapflyt.bench.detect import (
     ORACLE_FLOW,
     DetectionBenchConfig,
-    flow_for_trial,
     method_label,
     render_trial_scan,
     run_detection_benchmark,
+    trial_detection_params,
 )
 from gapflyt.bench.executor import run_trials
 from gapflyt.bench.tables import PAPER_TABLE_II
@@ -94,13 +94,17 @@ class ReportRun:
         return self.out_dir / rel, rel
 
 
-def describe_detection_config(config: DetectionBenchConfig) -> str:
-    """Compact parameter line of a detection configuration (defaults of TS²P named as such)."""
+def describe_detection_config(config: DetectionBenchConfig, per_row_method: bool = False) -> str:
+    """Compact parameter line of a detection configuration (defaults of TS²P named as such).
+
+    With `per_row_method` the flow and refinement read "<row>" (a table whose rows set them).
+    """
     refine = config.refine if isinstance(config.refine, str) else ("default" if config.refine else "none")
     zf, zb = config.z_foreground_range_m, config.z_background_range_m
     span = lambda r: f"{r[0]:g} m" if r[0] == r[1] else f"{r[0]:g}–{r[1]:g} m"  # noqa: E731
     parts = [
-        f"flow {config.flow}", f"refine {refine}", f"{config.image_height}×{config.image_width}",
+        f"flow {'<row>' if per_row_method else config.flow}", f"refine {'<row>' if per_row_method else refine}",
+        f"{config.image_height}×{config.image_width}",
         f"N={config.n_frames}", f"step {config.step_m:g} m", f"hfov {config.hfov_deg:g}°",
         f"noise σ {config.noise_sigma:g}", f"Z_F {span(zf)}", f"Z_B {span(zb)}",
     ]
@@ -108,8 +112,9 @@ def describe_detection_config(config: DetectionBenchConfig) -> str:
         parts.append(f"textures {config.textures[0]}/{config.textures[1]}")
     if config.relief_amplitude_m > 0:
         parts.append(f"relief {config.relief_amplitude_m:g} m / {config.relief_wavelength_m:g} m")
-    defaults = dataclasses.asdict(type(config.params)())
-    changed = {k: v for k, v in dataclasses.asdict(config.params).items() if defaults[k] != v}
+    defaults = dataclasses.asdict(type(config.detection)())
+    changed = {k: v for k, v in dataclasses.asdict(config.detection).items()
+               if defaults[k] != v and k not in ("flow", "refine")}
     parts.append("TS²P parameters " + (", ".join(f"{k}={v}" for k, v in changed.items()) if changed else "default"))
     return ", ".join(parts)
 
@@ -131,8 +136,7 @@ def example_detection(task: int, tasks: tuple) -> dict:
     others = [f.image for i, f in enumerate(frames) if i != ref_index]
     out = {"seed": seed, "image": reference.image, "gap_mask": reference.gap_mask, "xi": None}
     try:
-        det = detect_gap(reference.image, others, flow=flow_for_trial(scene, frames, ref_index, config),
-                         fallback_flow=config.effective_fallback_flow, refine=config.refine, params=config.params)
+        det = detect_gap(reference.image, others, trial_detection_params(scene, frames, ref_index, config))
     except InvalidInputError as exc:
         return {**out, "found": False, "reason": f"refused: {exc}", "coverage": 0.0}
     score = score_detection(reference.gap_mask, det.opening)
@@ -144,7 +148,7 @@ def real_frames_detection(task: int, methods: tuple, scene_dir: str) -> dict:
     """TS²P on the real frames 13 → 15 with ``methods[task]`` ("flownet2-file": the authors' flow)."""
     from gapflyt._shared.imagefiles import read_image
     from gapflyt.flow.io import read_flo
-    from gapflyt.perception.detect import detect_gap
+    from gapflyt.perception.detect import DetectionParams, detect_gap
     from gapflyt.perception.given_flow import detect_gap_from_flows
 
     method = methods[task]
@@ -156,7 +160,7 @@ def real_frames_detection(task: int, methods: tuple, scene_dir: str) -> dict:
             flow = read_flo(folder / "flownet2_0013_to_0015.flo")
             det = detect_gap_from_flows(reference, [target], [flow], name="flownet2 (authors' .flo)")
         else:
-            det = detect_gap(reference, [target], flow=method, fallback_flow=None)
+            det = detect_gap(reference, [target], DetectionParams(flow=method, fallback_flow=None))
     except InvalidInputError as exc:
         return {**out, "found": False, "reason": f"refused: {exc}", "ms": float("nan")}
     return {**out, "xi": det.xi, "opening": det.opening, "contour": det.contour, "found": det.found,
@@ -218,7 +222,7 @@ def _table_ii_cells(config: ReportConfig) -> tuple[list[Cell], list[str]]:
             skipped.append(flow)
             continue
         for refine in (True, False):
-            cfg = dataclasses.replace(config.base, flow=flow, refine=refine)
+            cfg = config.base.with_method(flow, refine)
             cells.append(Cell(method_label(flow, refine), cfg, trials, config.first_seed))
     return cells, skipped
 
@@ -246,7 +250,6 @@ def _table_ii_section(run: ReportRun, cells: list[Cell], skipped: list[str]) -> 
     for name, ms, dr, afn, afp in PAPER_TABLE_II:
         rows.append([name, "150", "–", "–", "–", "–", "–", ms, *(format_number(v, 2) for v in (dr, afn, afp))])
     trials = sorted({c.trials for c in cells})
-    base = dataclasses.replace(run.config.base, flow="<row>", refine="<row>")
     section.add(Table(
         "Table II analogue: run time, DR, AFN, AFP (ours) beside the paper's",
         ["Method", "Trials", "Median run time (ms)", "DR", "AFN", "AFP", "mean IoU",
@@ -254,7 +257,7 @@ def _table_ii_section(run: ReportRun, cells: list[Cell], skipped: list[str]) -> 
         rows,
         run.provenance(f"seeds {run.config.first_seed}–{run.config.first_seed + max(trials) - 1} "
                        f"(each row its first {', '.join(map(str, trials))} as its Trials column says)",
-                       describe_detection_config(base)),
+                       describe_detection_config(run.config.base, per_row_method=True)),
     ))
     if skipped:
         section.add(Note(f"Left out of this run (0 trials configured, seconds per flow): {', '.join(skipped)}."))
@@ -409,7 +412,7 @@ def _flight_section(run: ReportRun) -> tuple[Section, list | None]:
 
     def compute():
         from gapflyt.bench.fly import FlightBenchConfig, run_flight_benchmark
-        from gapflyt.mission.mission import MissionConfig
+        from gapflyt.mission.config import MissionConfig
 
         results = []
         for speed in cfg.flight_speeds_mps:
