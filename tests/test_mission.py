@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from gapflyt.bench.fly import wilson_interval
-from gapflyt.mission.mission import ExitStatus, MissionConfig, fly_mission
+from gapflyt.mission import ExitStatus, MissionConfig
 from gapflyt.sim.flight import FlightScene
+from gapflyt.sim.harness import fly_mission
 from gapflyt.sim.scene import Scene, Wall, make_scene
 
 

@@ -132,8 +132,8 @@ def test_rolling_shutter_slants_vertical_edges():
     scene = make_scene("rectangle", 2.0, 5.0, gap_size_m=(0.6, 0.4), seed=0)
     mount = CameraMount(rotation_body_camera=camera_rotation(0.0))
     state = _sideways_state(3.0)
-    global_shutter = OnboardCamera(scene, mount, Effects(), seed=0).capture(state)
-    rolling = OnboardCamera(scene, mount, Effects(), seed=0, readout_s=0.030).capture(state)
+    _, global_shutter = OnboardCamera(scene, mount, Effects(), seed=0).capture(state)
+    _, rolling = OnboardCamera(scene, mount, Effects(), seed=0, readout_s=0.030).capture(state)
     rows = np.flatnonzero(global_shutter.gap_mask.any(axis=1))
     top, bottom = rows[2:6], rows[-6:-2]
     assert abs(_left_edge_px(global_shutter.gap_mask, top) - _left_edge_px(global_shutter.gap_mask, bottom)) < 0.6
@@ -157,8 +157,8 @@ def test_motion_blur_smears_along_the_motion():
 
     scene = make_scene("rectangle", 2.0, 5.0, gap_size_m=(0.6, 0.4), seed=0)
     state = _sideways_state(3.0)
-    sharp = OnboardCamera(scene, effects=Effects(), seed=0).capture(state).image.astype(float).mean(axis=2)
-    blurred = OnboardCamera(scene, effects=Effects(), seed=0, exposure_s=0.010).capture(state).image
+    sharp = OnboardCamera(scene, effects=Effects(), seed=0).capture(state)[0].image.astype(float).mean(axis=2)
+    blurred = OnboardCamera(scene, effects=Effects(), seed=0, exposure_s=0.010).capture(state)[0].image
     blurred = blurred.astype(float).mean(axis=2)
     # 3 m/s x 10 ms = 3 cm, about 6 px at 2 m: horizontal detail goes, vertical stays.
     def energy(img, axis):
@@ -185,3 +185,39 @@ def test_run_up_and_camera_inputs_are_checked():
         OnboardCamera(scene, exposure_s=0.004, blur_samples=0)
     with pytest.raises(InvalidInputError, match="scene"):
         OnboardCamera("not a scene")
+
+
+def test_camera_keeps_the_ground_truth_apart_from_the_frame():
+    from dataclasses import fields
+
+    from gapflyt.sim.render import Effects
+    from gapflyt.sim.scene import make_scene
+    from gapflyt.sim.sensors import OnboardCamera
+    from gapflyt.vehicle.camera_mount import CameraFrame
+
+    assert [f.name for f in fields(CameraFrame)] == ["index", "time_s", "image"]
+    scene = make_scene("rectangle", 2.0, 5.0, gap_size_m=(0.6, 0.4), seed=0)
+    camera = OnboardCamera(scene, effects=Effects(), seed=0)
+    state = _sideways_state(0.0)
+    frame, truth = camera.capture(state)
+    assert frame.index == truth.index == 0 and frame.time_s == state.time_s
+    assert truth.gap_mask.dtype == bool and truth.gap_mask.shape == frame.image.shape[:2] and truth.gap_mask.any()
+    np.testing.assert_allclose(truth.pose.position, CameraMount().pose_of(state).position)
+    assert camera.capture(state)[0].index == 1
+
+
+def test_quadrotor_interface_passes_on_what_the_flight_code_may_know():
+    from gapflyt.sim.dynamics import QuadrotorInterface
+    from gapflyt.vehicle.interface import VehicleInterface
+
+    vehicle = Quadrotor(control_abstraction="cmd_ctatt")
+    interface = QuadrotorInterface(vehicle)
+    assert isinstance(interface, VehicleInterface)
+    assert interface.control_abstraction == "cmd_ctatt" and interface.mass_kg == pytest.approx(BEBOP2_TX2_MASS_KG)
+    assert interface.body is BEBOP2_TX2_BODY
+    assert interface.speed_up_distance_m(2.0) == vehicle.speed_up_distance_m(2.0)
+    assert not hasattr(interface, "state")
+    with pytest.raises(NotImplementedError):
+        VehicleInterface().speed_up_distance_m(1.0)
+    with pytest.raises(InvalidInputError, match="quadrotor"):
+        QuadrotorInterface("bebop")

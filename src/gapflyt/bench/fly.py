@@ -3,7 +3,7 @@
 Each trial draws a scene (:func:`gapflyt.sim.flight.random_flight_scene`:
 shape, textures, Z_F in 1.5–3 m, Z_B in 4–6 m, start offset ±0.5 m, a gap
 larger than the Bebop 2 by a drawn tolerance, a quarter of them only 5 cm),
-flies :func:`gapflyt.mission.fly_mission` and records the outcome. The paper
+flies :func:`gapflyt.sim.harness.fly_mission` and records the outcome. The paper
 reports 85 % success over 150 real flights at up to 2.5 m/s.
 """
 
@@ -18,8 +18,9 @@ from dataclasses import dataclass, field
 
 from gapflyt.bench.executor import run_trials, seed_list
 from gapflyt.bench.record import machine_record
-from gapflyt.mission.mission import MissionConfig, fly_mission
-from gapflyt.sim.flight import FlightScene, random_flight_scene
+from gapflyt.mission.config import MissionConfig
+from gapflyt.sim.flight import FlightScene, FlightSceneParams, random_flight_scene
+from gapflyt.sim.harness import fly_mission
 from gapflyt.sim.shapes import GAP_SHAPES
 from gapflyt.vehicle.airframe import BEBOP2_TX2_BODY
 from gapflyt.vehicle.camera_mount import CameraMount
@@ -55,12 +56,11 @@ def flight_scene(seed: int, config: FlightBenchConfig | None = None, mount: Came
     """The scene, start and wind of trial `seed` for the Bebop 2 and its camera mount."""
     config = config or FlightBenchConfig()
     mount = mount or CameraMount()
-    body = BEBOP2_TX2_BODY
-    return random_flight_scene(
-        seed, (body.semi_axes_m[1], body.semi_axes_m[2]), camera=mount.camera,
+    params = FlightSceneParams(
         camera_offset_m=float(mount.position_body_m[0]), camera_pitch_deg=mount.uptilt_deg,
         shapes=config.shapes, tolerance_range_m=config.tolerance_range_m, tight_fraction=config.tight_fraction,
     )
+    return random_flight_scene(seed, BEBOP2_TX2_BODY.frontal_semi_axes_m, camera=mount.camera, params=params)
 
 
 def flight_trial(seed: int, config: FlightBenchConfig) -> dict:

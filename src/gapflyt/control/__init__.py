@@ -15,8 +15,10 @@ from gapflyt.control.pid import PID
 from gapflyt.control.visual_servo import (
     VisualServoAttitudePID,
     VisualServoVelocityPID,
+    make_visual_servo,
     velocity_hold_thrust_attitude,
 )
 
 __all__ = ["GapServoControllerTemplate", "Observation", "PID", "ServoTarget", "VisualServoAttitudePID",
-           "VisualServoVelocityPID", "level_axes", "velocity_hold_thrust_attitude"]
+           "VisualServoVelocityPID", "level_axes", "make_visual_servo",
+           "velocity_hold_thrust_attitude"]

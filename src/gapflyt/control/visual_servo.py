@@ -20,7 +20,7 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from gapflyt.constants import GRAVITY_MPS2
+from gapflyt.constants import CAMERA_FRAME_RATE_HZ, GRAVITY_MPS2
 from gapflyt.control.controller_template import (
     GapServoControllerTemplate,
     Observation,
@@ -28,9 +28,12 @@ from gapflyt.control.controller_template import (
 )
 from gapflyt.control.pid import PID
 from gapflyt.errors import InvalidInputError
+from gapflyt.vehicle.interface import CONTROL_ABSTRACTIONS
 
-__all__ = ["VisualServoVelocityPID", "VisualServoAttitudePID", "velocity_hold_thrust_attitude"]
+__all__ = ["VisualServoVelocityPID", "VisualServoAttitudePID", "velocity_hold_thrust_attitude", "make_visual_servo"]
 
+#: Time step assumed for the first update after a reset, seconds (one frame of the camera's stream).
+FIRST_STEP_S = 1.0 / CAMERA_FRAME_RATE_HZ
 
 
 class _ImageErrorPID(GapServoControllerTemplate):
@@ -48,7 +51,7 @@ class _ImageErrorPID(GapServoControllerTemplate):
 
     def _corrections(self, t: float, observation: Observation) -> tuple[float, float]:
         """(right, up) outputs of the PIDs; (0, 0) and reset memory when there is no target."""
-        dt = 1.0 / 30.0 if self._last_t is None or t <= self._last_t else t - self._last_t
+        dt = FIRST_STEP_S if self._last_t is None or t <= self._last_t else t - self._last_t
         self._last_t = t
         if observation.target is None:
             self.lateral.reset()
@@ -161,3 +164,27 @@ class VisualServoAttitudePID(_ImageErrorPID):
         q = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_quat()
         thrust = self.mass_kg * (GRAVITY_MPS2 + lift) / (math.cos(roll) * math.cos(pitch))
         return {"cmd_thrust": thrust, "cmd_q": q}
+
+
+def make_visual_servo(control_abstraction: str, mass_kg: float, max_tilt_deg: float) -> GapServoControllerTemplate:
+    """The default visual servo for a vehicle's control abstraction.
+
+    Parameters
+    ----------
+    control_abstraction : {"cmd_vel", "cmd_ctatt"}
+        ``cmd_vel``: :class:`VisualServoVelocityPID`; ``cmd_ctatt``: :class:`VisualServoAttitudePID`.
+    mass_kg : float
+        Vehicle mass (thrust and attitude control only), kg.
+    max_tilt_deg : float
+        Tilt limit of the thrust-and-attitude servo, degrees.
+
+    Returns
+    -------
+    GapServoControllerTemplate
+    """
+    if control_abstraction not in CONTROL_ABSTRACTIONS:
+        raise InvalidInputError(
+            f"control_abstraction must be one of {', '.join(CONTROL_ABSTRACTIONS)}, got {control_abstraction!r}")
+    if control_abstraction == "cmd_vel":
+        return VisualServoVelocityPID()
+    return VisualServoAttitudePID(mass_kg, max_tilt_deg=max_tilt_deg)

@@ -29,16 +29,13 @@ from gapflyt.constants import GRAVITY_MPS2
 from gapflyt.errors import InvalidInputError
 from gapflyt.vehicle.airframe import BEBOP2_TX2_BODY, BEBOP2_TX2_PARAMS
 from gapflyt.vehicle.body import ClearanceEllipsoid
+from gapflyt.vehicle.interface import CONTROL_ABSTRACTIONS, VehicleInterface
 from gapflyt.vehicle.state import VehicleState
 
-__all__ = ["R_WORLD_FROM_SIM", "Quadrotor", "CONTROL_ABSTRACTIONS"]
+__all__ = ["R_WORLD_FROM_SIM", "Quadrotor", "QuadrotorInterface", "CONTROL_ABSTRACTIONS"]
 
 #: Rotation from rotorpy's simulation frame S to the world frame W (yaw +90°).
 R_WORLD_FROM_SIM = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-
-#: Control abstractions a :class:`Quadrotor` accepts (rotorpy's names).
-CONTROL_ABSTRACTIONS = ("cmd_vel", "cmd_ctatt")
-
 
 
 def _clip_norm(v: np.ndarray, limit: float) -> np.ndarray:
@@ -74,12 +71,11 @@ class Quadrotor:
     wind_mps : array_like, shape (3,)
         Constant wind in the world frame, m/s (it drags the vehicle off its
         course, so the controller has drift to correct).
-
     integrator : {"rk4", "solve_ivp"}
         ``rk4``: rotorpy's state derivative (``Multirotor._s_dot_fn``) with one
-        classical Runge–Kutta step per physics step (4 evaluations, no
-        ``solve_ivp`` overhead: about three times faster). ``solve_ivp``:
-        rotorpy's own ``Multirotor.step`` (adaptive RK23).
+        classical Runge–Kutta step per physics step (4 evaluations, without
+        ``solve_ivp``'s overhead). ``solve_ivp``: rotorpy's own
+        ``Multirotor.step`` (adaptive RK23).
 
     Notes
     -----
@@ -291,3 +287,36 @@ class Quadrotor:
             raise InvalidInputError("a cmd_ctatt command needs 'cmd_thrust' (N) and 'cmd_q' ([x, y, z, w])") from exc
         q_sim = Rotation.from_matrix(R_WORLD_FROM_SIM.T @ r_world_body).as_quat()
         return {"cmd_thrust": thrust, "cmd_q": q_sim}
+
+
+class QuadrotorInterface(VehicleInterface):
+    """The simulated vehicle as the flight code sees it: a :class:`VehicleInterface` over a :class:`Quadrotor`.
+
+    It passes on the vehicle's control abstraction, mass, clearance body and
+    the autopilot's speed-up distance, and nothing of its true state (the
+    harness hands the mission the state as its estimate).
+
+    Parameters
+    ----------
+    quadrotor : Quadrotor
+    """
+
+    def __init__(self, quadrotor: Quadrotor):
+        if not isinstance(quadrotor, Quadrotor):
+            raise InvalidInputError(f"quadrotor must be a Quadrotor, got {type(quadrotor).__name__}")
+        self._quadrotor = quadrotor
+
+    @property
+    def control_abstraction(self) -> str:
+        return self._quadrotor.control_abstraction
+
+    @property
+    def mass_kg(self) -> float:
+        return self._quadrotor.mass_kg
+
+    @property
+    def body(self) -> ClearanceEllipsoid:
+        return self._quadrotor.body
+
+    def speed_up_distance_m(self, speed_mps: float, from_speed_mps: float = 0.0) -> float:
+        return self._quadrotor.speed_up_distance_m(speed_mps, from_speed_mps)

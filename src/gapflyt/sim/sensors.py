@@ -1,8 +1,15 @@
-"""The simulated onboard camera: renders frames from the vehicle's true pose."""
+"""The simulated onboard camera: renders frames from the vehicle's true pose.
+
+Each capture gives two records: the :class:`~gapflyt.vehicle.camera_mount.CameraFrame`
+the vehicle's computer receives (index, time, image) and, apart from it, the
+:class:`FrameTruth` only the renderer knows (the true camera pose and gap
+mask), which goes to the harness alone (judge, benchmarks, plots).
+"""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -14,7 +21,26 @@ from gapflyt.sim.scene import Scene
 from gapflyt.vehicle.camera_mount import CameraFrame, CameraMount
 from gapflyt.vehicle.state import VehicleState
 
-__all__ = ["OnboardCamera"]
+__all__ = ["FrameTruth", "OnboardCamera"]
+
+
+@dataclass(frozen=True, eq=False)
+class FrameTruth:
+    """Ground truth of one rendered frame, for the harness only (never onboard).
+
+    Attributes
+    ----------
+    index : int
+        Index of the :class:`~gapflyt.vehicle.camera_mount.CameraFrame` it belongs to.
+    pose : Pose
+        True camera pose at the frame's time.
+    gap_mask : ndarray of bool, shape (H, W)
+        Pixels that see through the gap.
+    """
+
+    index: int
+    pose: Pose
+    gap_mask: np.ndarray
 
 
 class OnboardCamera:
@@ -93,11 +119,20 @@ class OnboardCamera:
         """True when a frame is due at `time_s` (within half a microsecond of the schedule)."""
         return time_s + 5e-7 >= self._next_time
 
-    def capture(self, state: VehicleState) -> CameraFrame | None:
+    def capture(self, state: VehicleState) -> tuple[CameraFrame, FrameTruth] | None:
         """Render the frame of `state` and advance the schedule.
 
-        Returns None when the scene cannot be rendered from there (the camera
-        has reached or passed the foreground wall).
+        Parameters
+        ----------
+        state : VehicleState
+            The vehicle's true state at the frame's time.
+
+        Returns
+        -------
+        (CameraFrame, FrameTruth) or None
+            The onboard frame and its ground truth; None when the scene
+            cannot be rendered from there (the camera has reached or passed
+            the foreground wall).
         """
         self._next_time += self.period_s
         while self._next_time <= state.time_s:
@@ -116,7 +151,7 @@ class OnboardCamera:
             dy, dx = self._rng.integers(0, 64, 2)
             noisy = image.astype(np.int16) + self._noise[dy:dy + h, dx:dx + w]
             image = np.clip(noisy, 0, 255).astype(np.uint8)
-        out = CameraFrame(self._count, state.time_s, image, pose, gap_mask)
+        out = CameraFrame(self._count, state.time_s, image), FrameTruth(self._count, pose, gap_mask)
         self._count += 1
         return out
 

@@ -15,7 +15,8 @@ import numpy as np
 
 from gapflyt.vehicle.body import ClearanceEllipsoid
 
-__all__ = ["BEBOP2_TX2_PARAMS", "BEBOP2_TX2_BODY", "BEBOP2_TX2_MASS_KG", "BEBOP2_TX2_DIMENSIONS_M"]
+__all__ = ["BEBOP2_TX2_PARAMS", "BEBOP2_TX2_BODY", "BEBOP2_TX2_MASS_KG", "BEBOP2_TX2_DIMENSIONS_M",
+           "BEBOP2_TX2_AXIS_RATIO"]
 
 #: Flying weight with the TX2, kg (paper Sec. IV-A).
 BEBOP2_TX2_MASS_KG = 0.680
@@ -23,6 +24,9 @@ BEBOP2_TX2_MASS_KG = 0.680
 BEBOP2_TX2_DIMENSIONS_M = (0.328, 0.382, 0.120)
 #: Clearance ellipsoid with the half dimensions as semi-axes.
 BEBOP2_TX2_BODY = ClearanceEllipsoid.from_dimensions(*BEBOP2_TX2_DIMENSIONS_M)
+#: Height over width: the minor/major axis ratio of the vehicle seen from behind
+#: (12 cm / 38.2 cm), the shape of the safe ellipse in an opening (Sec. III-A).
+BEBOP2_TX2_AXIS_RATIO = BEBOP2_TX2_DIMENSIONS_M[2] / BEBOP2_TX2_DIMENSIONS_M[1]
 
 _ROTOR_RADIUS_M = 0.075
 # Hubs one rotor radius inside the footprint, so the props reach its edges.

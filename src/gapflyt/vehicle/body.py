@@ -55,6 +55,11 @@ class ClearanceEllipsoid:
         return 2.0 * self.semi_axes_m[2]
 
     @property
+    def frontal_semi_axes_m(self) -> tuple[float, float]:
+        """(half width, half height): semi-axes of a level body's section with a wall it faces, metres."""
+        return (self.semi_axes_m[1], self.semi_axes_m[2])
+
+    @property
     def reach_m(self) -> float:
         """Largest semi-axis: no point of the ellipsoid is farther from its centre, metres."""
         return max(self.semi_axes_m)

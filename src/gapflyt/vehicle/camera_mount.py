@@ -1,10 +1,9 @@
-"""The front camera, rigidly mounted on the body, and the sensor that renders its frames.
+"""The front camera, rigidly mounted on the body, and the frames it delivers.
 
 The camera frame is OpenCV's (x right, y down, z forward) and the body frame
 rotorpy's (x forward, y left, z up), so a camera looking straight ahead has
-``R_body_camera`` with columns ``(-y_B, -z_B, x_B)``. Frames are rendered
-from the vehicle's true pose, so its attitude, drift and forward motion all
-show in the images.
+``R_body_camera`` with columns ``(-y_B, -z_B, x_B)``. A frame carries only
+what a real camera delivers: its index, time and image.
 """
 
 from __future__ import annotations
@@ -14,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gapflyt.constants import CAMERA_FRAME_RATE_HZ
 from gapflyt.errors import InvalidInputError
 from gapflyt.geometry.camera import PinholeCamera, Pose, rotation_about_axis
 from gapflyt.vehicle.state import VehicleState
@@ -56,7 +56,7 @@ class CameraMount:
     camera: PinholeCamera = field(default_factory=PinholeCamera.from_hfov)
     position_body_m: np.ndarray = field(default_factory=lambda: np.array([0.10, 0.0, 0.0]))
     rotation_body_camera: np.ndarray = field(default_factory=camera_rotation)
-    frame_rate_hz: float = 30.0
+    frame_rate_hz: float = CAMERA_FRAME_RATE_HZ
 
     def __post_init__(self):
         if not isinstance(self.camera, PinholeCamera):
@@ -88,7 +88,11 @@ class CameraMount:
 
 @dataclass(frozen=True, eq=False)
 class CameraFrame:
-    """One onboard frame.
+    """One onboard frame: what the vehicle's computer receives from its camera.
+
+    It holds no ground truth: a simulator keeps the true pose and gap mask
+    of the frame apart (:class:`gapflyt.sim.sensors.FrameTruth`), for the
+    harness alone.
 
     Attributes
     ----------
@@ -97,16 +101,9 @@ class CameraFrame:
     time_s : float
         Capture time, seconds.
     image : ndarray of uint8, shape (H, W, 3)
-    pose : Pose
-        True camera pose (for ground truth and plots; the mission uses odometry).
-    gap_mask : ndarray of bool, shape (H, W)
-        Ground-truth gap pixels (evaluation only).
+        RGB image.
     """
 
     index: int
     time_s: float
     image: np.ndarray
-    pose: Pose
-    gap_mask: np.ndarray
-
-

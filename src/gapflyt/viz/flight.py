@@ -7,8 +7,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from gapflyt.constants import CAMERA_FRAME_RATE_HZ
 from gapflyt.errors import InvalidInputError
-from gapflyt.mission.mission import FrameRecord, MissionPhase, MissionResult
+from gapflyt.mission.outcome import FrameRecord
+from gapflyt.mission.status import MissionPhase
+from gapflyt.sim.harness import MissionResult
 from gapflyt.sim.scene import Scene
 
 __all__ = ["draw_overlay", "write_onboard_video", "plot_trajectory"]
@@ -42,7 +45,7 @@ def draw_overlay(record: FrameRecord) -> np.ndarray:
     return img
 
 
-def write_onboard_video(result: MissionResult, path, fps: float = 30.0) -> Path:
+def write_onboard_video(result: MissionResult, path, fps: float = CAMERA_FRAME_RATE_HZ) -> Path:
     """Write the recorded onboard frames with overlays as an H.264 MP4 (or any format imageio knows)."""
     import imageio.v3 as iio
 

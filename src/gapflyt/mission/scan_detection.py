@@ -1,0 +1,123 @@
+"""From the frames of an active scan to a detected, measured and tracked gap (GapFlyt Sec. III-A, III-B)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from gapflyt.control.controller_template import level_axes
+from gapflyt.errors import InvalidInputError
+from gapflyt.geometry.derotation import derotate
+from gapflyt.mission.config import MissionConfig
+from gapflyt.mission.gap_track import GapTrack
+from gapflyt.mission.outcome import AcceptedDetection
+from gapflyt.mission.status import ExitStatus
+from gapflyt.perception.detect import Detection, detect_gap
+from gapflyt.perception.gapsize import GapSize, metric_gap_size, scan_translations, wall_depth_from_scan
+from gapflyt.track.tracker import GapTracker
+from gapflyt.vehicle.body import ClearanceEllipsoid
+from gapflyt.vehicle.camera_mount import CameraFrame, CameraMount
+from gapflyt.vehicle.state import VehicleState
+
+__all__ = ["ScanAnalysis", "scan_spacing", "scan_window_frames", "analyse_scan"]
+
+
+@dataclass(frozen=True, eq=False)
+class ScanAnalysis:
+    """What one scan gave.
+
+    Attributes
+    ----------
+    detection : AcceptedDetection or None
+        None when TS²P found no opening with enough confidence (scan again).
+    track : GapTrack or None
+        The gap to servo on; None when there is none.
+    failure : ExitStatus or None
+        Why an accepted detection gave no track (the mission aborts with it).
+    """
+
+    detection: AcceptedDetection | None
+    track: GapTrack | None = None
+    failure: ExitStatus | None = None
+
+
+def scan_spacing(config: MissionConfig, frame_rate_hz: float) -> int:
+    """Frames between the scan frames used: `scan_step_m` apart at `scan_speed_mps` (at least 1)."""
+    return max(1, round(config.scan_step_m * frame_rate_hz / config.scan_speed_mps))
+
+
+def scan_window_frames(config: MissionConfig, frame_rate_hz: float) -> int:
+    """Frames a scan records before it is analysed: N spaced frames besides the reference."""
+    return config.scan_frames * scan_spacing(config, frame_rate_hz) + 1
+
+
+def analyse_scan(frames: list[tuple[CameraFrame, VehicleState]], config: MissionConfig, mount: CameraMount,
+                 body: ClearanceEllipsoid) -> ScanAnalysis:
+    """Detect the gap in a recorded scan, measure it and start tracking it.
+
+    Parameters
+    ----------
+    frames : list of (CameraFrame, VehicleState)
+        The scan's frames with the odometry at each, at least
+        :func:`scan_window_frames` of them.
+    config : MissionConfig
+    mount : CameraMount
+    body : ClearanceEllipsoid
+        The vehicle's clearance body, for the fit test.
+
+    Returns
+    -------
+    ScanAnalysis
+    """
+    chosen = frames[::scan_spacing(config, mount.frame_rate_hz)][: config.scan_frames + 1]
+    ref_i = len(chosen) // 2
+    ref_frame, ref_state = chosen[ref_i]
+    others = [c for i, c in enumerate(chosen) if i != ref_i]
+    det = _detect(ref_frame, ref_state, others, config, mount)
+    if det is None or not det.found or det.confidence < config.min_confidence:
+        return ScanAnalysis(None)
+    ref_pose = mount.pose_of(ref_state)
+    # Odometry poses of the camera (in the simulator the true state stands in for the Bebop's estimate).
+    translations = scan_translations(ref_pose, [mount.pose_of(s) for _, s in others])
+    try:
+        depth = wall_depth_from_scan(det.mean_flow_magnitude, det.opening, translations, mount.camera)
+        size = metric_gap_size(det.opening, depth, mount.camera, body, config.fit_margin_m)
+    except InvalidInputError:
+        return ScanAnalysis(AcceptedDetection(ref_frame.index, det.opening, None), failure=ExitStatus.ABORTED_NO_GAP)
+    accepted = AcceptedDetection(ref_frame.index, det.opening, size)
+    if not size.fits:
+        return ScanAnalysis(accepted, failure=ExitStatus.GAP_TOO_SMALL)
+    track = _start_track(ref_frame, ref_state, det, depth, size, config, mount)
+    if track is None:
+        return ScanAnalysis(accepted, failure=ExitStatus.ABORTED_NO_GAP)
+    track.catch_up(frames, ref_frame.index)
+    return ScanAnalysis(accepted, track)
+
+
+def _detect(ref_frame: CameraFrame, ref_state: VehicleState, others: list[tuple[CameraFrame, VehicleState]],
+            config: MissionConfig, mount: CameraMount) -> Detection | None:
+    """TS²P on the derotated scan; None when it refuses the frames."""
+    # TS²P wants a scan without rotation (Ω ≈ 0); what rotation the
+    # autopilot leaves (a few tenths of a degree, i.e. pixels of flow, as
+    # the attitude settles) the IMU removes: every scan frame is warped to
+    # the reference frame's attitude.
+    ref_rotation = mount.pose_of(ref_state).rotation
+    scan_images = [derotate(f.image, mount.camera, mount.pose_of(s).rotation, ref_rotation)[0] for f, s in others]
+    try:
+        return detect_gap(ref_frame.image, scan_images, params=config.detection, max_workers=1)
+    except InvalidInputError:
+        return None
+
+
+def _start_track(ref_frame: CameraFrame, ref_state: VehicleState, det: Detection, depth_m: float, size: GapSize,
+                 config: MissionConfig, mount: CameraMount) -> GapTrack | None:
+    """Tracker on the reference frame and the wall geometry; None when the tracker refuses the opening."""
+    try:
+        tracker = GapTracker(ref_frame.image, det.opening, fps=mount.frame_rate_hz)
+    except InvalidInputError:
+        return None
+    ref_pose = mount.pose_of(ref_state)
+    # The wall is taken to face the vehicle's heading (fronto-parallel, as in the paper).
+    heading = level_axes(ref_state)[0]
+    return GapTrack(tracker, mount, wall_point=ref_pose.position + depth_m * ref_pose.rotation[:, 2],
+                    wall_normal=heading, reference_rotation=ref_pose.rotation, best_point_px=size.fit_center_px,
+                    lost_frames=config.lost_frames)
