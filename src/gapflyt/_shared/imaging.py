@@ -7,7 +7,7 @@ from functools import lru_cache
 import numpy as np
 
 #: Statistics over whole images are taken on every n-th pixel in each direction:
-#: at 384×576 that is still ~55 000 samples, and 16× cheaper than all pixels.
+#: at 384×576 that is still ~55 000 samples, a quarter of all pixels.
 STATS_STRIDE = 2
 
 
