@@ -166,6 +166,7 @@ def run_trials(
     trial : callable
         Module-level (picklable) function of one integer seed.
     seeds : sequence of int
+        The seeds to run, each once.
     workers : int
         Local executor: 1 runs in this process, more uses a process pool
         (spawned processes). Ray: the CPUs of a local Ray started here
@@ -180,9 +181,14 @@ def run_trials(
     list of dict
         ``trial(seed)`` for each seed, in the order of `seeds`, whichever
         executor ran them.
+
+    Raises
+    ------
+    InvalidInputError
+        For ``workers < 1`` or an executor :func:`check_executor` refuses.
     """
     if workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
+        raise InvalidInputError(f"workers must be >= 1, got {workers}")
     name = check_executor(executor or default_executor())
     results: dict[int, dict] = {}
 
@@ -196,7 +202,13 @@ def run_trials(
 
 
 def seed_list(first_seed: int, trials: int) -> list[int]:
-    """The seeds of a benchmark: `trials` consecutive integers from `first_seed`."""
+    """The seeds of a benchmark: `trials` consecutive integers from `first_seed`.
+
+    Raises
+    ------
+    InvalidInputError
+        For ``trials < 1``.
+    """
     if trials < 1:
-        raise ValueError(f"trials must be >= 1, got {trials}")
+        raise InvalidInputError(f"trials must be >= 1, got {trials}")
     return list(range(first_seed, first_seed + trials))

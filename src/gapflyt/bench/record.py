@@ -19,7 +19,14 @@ def _cpu_model() -> str:
 
 
 def machine_record() -> dict:
-    """Machine, library versions and the date, as a JSON-ready dict."""
+    """Machine, library versions and the date, as a JSON-ready dict.
+
+    Returns
+    -------
+    dict
+        ``gapflyt``, ``python``, ``numpy``, ``opencv`` (versions), ``machine``
+        (CPU model, logical cores, system) and ``date`` (UTC, to the minute).
+    """
     import cv2
     import numpy
 

@@ -24,7 +24,23 @@ PAPER_TABLE_II = [
 
 
 def load_results(paths: Iterable) -> list[dict]:
-    """Read benchmark JSON files; a missing or malformed file is named in the error."""
+    """Read benchmark JSON files.
+
+    Parameters
+    ----------
+    paths : iterable of str or Path
+        Files written by ``gapflyt bench ... --json``.
+
+    Returns
+    -------
+    list of dict
+        One result per file, in the order of `paths`.
+
+    Raises
+    ------
+    InvalidInputError
+        Naming the file that is missing or not valid JSON.
+    """
     out = []
     for p in paths:
         p = Path(p)
@@ -38,7 +54,29 @@ def load_results(paths: Iterable) -> list[dict]:
 
 
 def detection_table_markdown(results: list[dict], with_paper: bool = True) -> str:
-    """Table II analogue: method, image size, trials, median ms, DR, AFN, AFP, mean IoU."""
+    """Table II analogue: method, image size, trials, median ms, DR, AFN, AFP, mean IoU.
+
+    Parameters
+    ----------
+    results : list of dict
+        Results of ``gapflyt bench detect --json``.
+    with_paper : bool
+        Append the paper's Table II rows (:data:`PAPER_TABLE_II`).
+
+    Returns
+    -------
+    str
+        A Markdown table, one row per result; "–" for a missing value.
+
+    Raises
+    ------
+    InvalidInputError
+        For a result that is not a detection benchmark's.
+
+    References
+    ----------
+    .. [1] Sanket et al., "GapFlyt", RA-L 2018, Sec. IV-B, Table II.
+    """
     lines = [
         "| Method | Image | Trials | Median run time (ms) | DR | AFN | AFP | mean IoU |",
         "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |",
@@ -59,7 +97,23 @@ def detection_table_markdown(results: list[dict], with_paper: bool = True) -> st
 
 
 def flow_table_markdown(result: dict) -> str:
-    """End-point error per flow backend and FlyingChairs pair."""
+    """End-point error per flow backend and FlyingChairs pair.
+
+    Parameters
+    ----------
+    result : dict
+        Result of ``gapflyt bench flow --json`` (its ``rows``).
+
+    Returns
+    -------
+    str
+        A Markdown table: one row per backend, EPE (px) and run time (ms) per pair.
+
+    Raises
+    ------
+    InvalidInputError
+        For a result without ``rows``.
+    """
     rows = result.get("rows")
     if rows is None:
         raise InvalidInputError("not a flow benchmark result (no 'rows')")

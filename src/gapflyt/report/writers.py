@@ -92,7 +92,21 @@ def to_markdown(doc: Document) -> str:
 
 
 def write_document(doc: Document, out_dir: Path, stem: str = "report") -> tuple[Path, Path]:
-    """Write ``stem.html`` and ``stem.md`` into `out_dir`; returns both paths."""
+    """Write the document as ``stem.html`` and ``stem.md`` into `out_dir` (created if needed).
+
+    Parameters
+    ----------
+    doc : Document
+    out_dir : Path
+        The figures' relative paths are taken from here.
+    stem : str
+        File name without its extension.
+
+    Returns
+    -------
+    (Path, Path)
+        The HTML and the Markdown file.
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     html_path, md_path = out_dir / f"{stem}.html", out_dir / f"{stem}.md"

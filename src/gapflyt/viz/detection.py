@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 from gapflyt._shared.validation import as_gray_uint8, as_mask
+from gapflyt.constants import CAMERA_FRAME_RATE_HZ
 from gapflyt.errors import InvalidInputError
 
 __all__ = ["xi_to_color", "overlay_detection", "overlay_opening", "overlay_tracking", "save_png", "save_mp4"]
@@ -27,10 +28,27 @@ WHITE = (255, 255, 255)
 
 
 def xi_to_color(xi: np.ndarray, percentile: float = 99.5, colormap: int = cv2.COLORMAP_INFERNO) -> np.ndarray:
-    """Colour image of Ξ (or any non-negative map), RGB uint8 (H, W, 3).
+    """Colour image of Ξ (or any non-negative map).
 
     Values are scaled by their `percentile`-th percentile so that a few
     extreme pixels do not wash out the picture.
+
+    Parameters
+    ----------
+    xi : ndarray, shape (H, W)
+        Ξ or another non-negative map; NaN counts as 0.
+    percentile : float
+        Percentile, in [0, 100], that maps to the top of the colour map.
+    colormap : int
+        An OpenCV colour map (``cv2.COLORMAP_*``).
+
+    Returns
+    -------
+    rgb : ndarray of uint8, shape (H, W, 3)
+
+    References
+    ----------
+    .. [1] Sanket et al., "GapFlyt", RA-L 2018, Sec. II (Ξ, the inverse stacked flow magnitude).
     """
     xi = np.nan_to_num(np.asarray(xi, np.float32))
     top = float(np.percentile(xi, percentile)) or float(xi.max()) or 1.0
@@ -39,6 +57,7 @@ def xi_to_color(xi: np.ndarray, percentile: float = 99.5, colormap: int = cv2.CO
 
 
 def _base(image) -> np.ndarray:
+    """`image` in gray as a float32 (H, W, 3) canvas, so that colours stand out."""
     gray = as_gray_uint8(image, "image")
     return np.repeat(gray[..., None], 3, axis=2).astype(np.float32)
 
@@ -47,8 +66,16 @@ def _tint(canvas, where, colour, alpha):
     canvas[where] = (1 - alpha) * canvas[where] + alpha * colour
 
 
+def _finish(canvas: np.ndarray, contour: np.ndarray | None) -> np.ndarray:
+    """The canvas as uint8 with the contour C (K, 2), when given, drawn in cyan."""
+    out = np.clip(canvas, 0, 255).astype(np.uint8)
+    if contour is not None and len(contour) > 1:
+        cv2.polylines(out, [np.round(contour).astype(np.int32).reshape(-1, 1, 2)], True, CYAN.tolist(), 1, cv2.LINE_AA)
+    return out
+
+
 def overlay_detection(image, ground_truth, opening, alpha: float = 0.55, contour: np.ndarray | None = None) -> np.ndarray:
-    """Detection against ground truth on a grayed `image`, RGB uint8 (H, W, 3).
+    """Detection against ground truth on a grayed `image`.
 
     Parameters
     ----------
@@ -58,7 +85,16 @@ def overlay_detection(image, ground_truth, opening, alpha: float = 0.55, contour
     alpha : float
         Opacity of the colours.
     contour : ndarray, shape (K, 2), optional
-        Detected contour C, drawn in cyan.
+        Detected contour C (x, y), px, drawn in cyan.
+
+    Returns
+    -------
+    rgb : ndarray of uint8, shape (H, W, 3)
+        Green G ∩ O, yellow G ∩ O′ (missed), red G′ ∩ O (false).
+
+    References
+    ----------
+    .. [1] Sanket et al., "GapFlyt", RA-L 2018, Sec. IV-B (the colours of its detection figures; DR, AFN, AFP).
     """
     canvas = _base(image)
     g = as_mask(ground_truth, "ground truth", shape=canvas.shape[:2])
@@ -66,25 +102,34 @@ def overlay_detection(image, ground_truth, opening, alpha: float = 0.55, contour
     _tint(canvas, g & o, GREEN, alpha)
     _tint(canvas, g & ~o, YELLOW, alpha)
     _tint(canvas, ~g & o, RED, alpha)
-    out = np.clip(canvas, 0, 255).astype(np.uint8)
-    if contour is not None and len(contour) > 1:
-        cv2.polylines(out, [np.round(contour).astype(np.int32).reshape(-1, 1, 2)], True, CYAN.tolist(), 1, cv2.LINE_AA)
-    return out
+    return _finish(canvas, contour)
 
 
 def overlay_opening(image, opening, alpha: float = 0.5, contour: np.ndarray | None = None) -> np.ndarray:
-    """The detected opening alone (no ground truth) on `image`, RGB uint8 (H, W, 3)."""
+    """The detected opening alone (no ground truth, e.g. real frames) in green on `image`.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W) or (H, W, 3)
+    opening : ndarray of bool, shape (H, W)
+        O.
+    alpha : float
+        Opacity of the green.
+    contour : ndarray, shape (K, 2), optional
+        Detected contour C (x, y), px, drawn in cyan.
+
+    Returns
+    -------
+    rgb : ndarray of uint8, shape (H, W, 3)
+    """
     canvas = _base(image)
     o = as_mask(opening, "opening", shape=canvas.shape[:2])
     _tint(canvas, o, GREEN, alpha)
-    out = np.clip(canvas, 0, 255).astype(np.uint8)
-    if contour is not None and len(contour) > 1:
-        cv2.polylines(out, [np.round(contour).astype(np.int32).reshape(-1, 1, 2)], True, CYAN.tolist(), 1, cv2.LINE_AA)
-    return out
+    return _finish(canvas, contour)
 
 
 def overlay_tracking(image, step, true_safe_point=None, alpha: float = 0.4) -> np.ndarray:
-    """One tracked frame like the paper's Fig. 11, RGB uint8 (H, W, 3).
+    """One tracked frame like the paper's Fig. 11.
 
     Blue F, green B, yellow O (the propagated label sets), yellow dots the
     corners of F, red dots those of B, a square at the safe point x_s (blue
@@ -98,6 +143,14 @@ def overlay_tracking(image, step, true_safe_point=None, alpha: float = 0.4) -> n
         Ground-truth safe point (x, y), px.
     alpha : float
         Opacity of the set colours.
+
+    Returns
+    -------
+    rgb : ndarray of uint8, shape (H, W, 3)
+
+    References
+    ----------
+    .. [1] Sanket et al., "GapFlyt", RA-L 2018, Sec. III-A (tracking F, B and O; Fig. 11).
     """
     canvas = _base(image)
     _tint(canvas, step.opening, YELLOW, alpha)
@@ -120,9 +173,19 @@ def overlay_tracking(image, step, true_safe_point=None, alpha: float = 0.4) -> n
 
 
 def save_png(path, rgb: np.ndarray) -> None:
-    """Write an RGB (or gray) uint8 image as PNG, creating parent folders."""
-    from pathlib import Path
+    """Write an image as PNG, creating parent folders.
 
+    Parameters
+    ----------
+    path : str or Path
+    rgb : ndarray of uint8 or bool, shape (H, W, 3) or (H, W)
+        RGB or gray; a bool mask is written as 255 inside, 0 outside.
+
+    Raises
+    ------
+    OSError
+        If OpenCV cannot write the file.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     arr = np.asarray(rgb)
@@ -133,8 +196,22 @@ def save_png(path, rgb: np.ndarray) -> None:
         raise OSError(f"could not write {path}")
 
 
-def save_mp4(path, frames, fps: float = 30.0) -> None:
-    """Write RGB uint8 frames (each (H, W, 3), H and W even) as an H.264 MP4, creating folders."""
+def save_mp4(path, frames, fps: float = CAMERA_FRAME_RATE_HZ) -> None:
+    """Write frames as an H.264 MP4, creating parent folders.
+
+    Parameters
+    ----------
+    path : str or Path
+    frames : iterable of ndarray of uint8, shape (H, W, 3)
+        RGB frames of one size, H and W even (H.264 needs it).
+    fps : float
+        Frame rate, Hz.
+
+    Raises
+    ------
+    InvalidInputError
+        For no frames or an odd frame size.
+    """
     import imageio.v3 as iio  # imported here: only videos need it
 
     frames = list(frames)

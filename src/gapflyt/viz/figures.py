@@ -79,7 +79,17 @@ def image_grid(rows: Sequence[tuple[str, Sequence[np.ndarray]]], column_titles: 
 def plot_sweep(values: Sequence, results: Sequence[dict], xlabel: str, title: str, path: Path) -> None:
     """DR, AFN, AFP and mean IoU of detection benchmark results against a swept value.
 
-    The x axis is categorical (image sizes, scenario numbers), one tick per value.
+    Parameters
+    ----------
+    values : sequence
+        The swept values; the x axis is categorical (image sizes, scenario
+        numbers), one tick per value.
+    results : sequence of dict
+        One detection benchmark result (``dr``, ``afn``, ``afp``,
+        ``mean_iou``) per value.
+    xlabel, title : str
+    path : Path
+        PNG to write.
     """
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.0, 3.4))
@@ -99,7 +109,25 @@ def plot_sweep(values: Sequence, results: Sequence[dict], xlabel: str, title: st
 
 def plot_success_rate(speeds: Sequence[float], rates: Sequence[float], intervals: Sequence[Sequence[float]],
                       path: Path, paper_rate: float | None = None, paper_speed: float | None = None) -> None:
-    """Flight success rate against forward speed, with 95 % intervals and the paper's figure."""
+    """Flight success rate against forward speed, with 95 % intervals and the paper's figure.
+
+    Parameters
+    ----------
+    speeds : sequence of float
+        Forward speeds, m/s.
+    rates : sequence of float
+        Success rate at each speed, in [0, 1].
+    intervals : sequence of (float, float)
+        The 95 % interval (low, high) of each rate.
+    path : Path
+        PNG to write.
+    paper_rate, paper_speed : float, optional
+        The paper's result (success rate, its highest speed in m/s), drawn as a star.
+
+    References
+    ----------
+    .. [1] Sanket et al., "GapFlyt", RA-L 2018, Sec. IV-B (85 % of 150 flights).
+    """
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.0, 3.4))
     lo = [r - i[0] for r, i in zip(rates, intervals)]
