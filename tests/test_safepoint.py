@@ -5,12 +5,12 @@ import pytest
 
 from gapflyt.errors import InvalidInputError
 from gapflyt.track.safepoint import (
-    BEBOP2_AXIS_RATIO,
     SafePointFilter,
     geometric_median,
     largest_inscribed_ellipse,
     median_point,
 )
+from gapflyt.vehicle.airframe import BEBOP2_TX2_AXIS_RATIO
 
 
 def _rect(h=200, w=300, x0=60, x1=241, y0=50, y1=131):
@@ -44,12 +44,12 @@ def test_medians():
 
 def test_ellipse_in_a_rectangle_is_centred():
     m = _rect()
-    e = largest_inscribed_ellipse(m, axis_ratio=BEBOP2_AXIS_RATIO)
+    e = largest_inscribed_ellipse(m, axis_ratio=BEBOP2_TX2_AXIS_RATIO)
     assert e.center == pytest.approx((150.0, 90.0), abs=1.0)
     assert e.angle_deg == 0.0
     # The 181 x 81 px box: a 0.314 ellipse is limited by the width.
     assert e.semi_axes[0] == pytest.approx(90.0, abs=3.0)
-    assert e.semi_axes[1] == pytest.approx(e.semi_axes[0] * BEBOP2_AXIS_RATIO)
+    assert e.semi_axes[1] == pytest.approx(e.semi_axes[0] * BEBOP2_TX2_AXIS_RATIO)
 
 
 def test_ellipse_in_an_l_shape_sits_in_the_thick_part():

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from gapflyt.errors import InvalidInputError, NoTextureError
+from gapflyt.track.params import TrackerParams
 from gapflyt.track.tracker import GapTracker, TrackState
 
 
@@ -63,7 +64,7 @@ def test_propagated_opening_follows_the_zoom(scale):
 def test_works_down_to_32x48():
     frames, masks = zoom_sequence(32, 48, scale=1.02)
     tracker = GapTracker(frames[0], masks[0])
-    assert tracker.window_px == 5 and tracker.pyramid_levels == 0
+    assert tracker.klt.window_px == 5 and tracker.klt.pyramid_levels == 0
     for frame in frames[1:]:
         step = tracker.step(frame)
     assert step.state is not TrackState.LOST
@@ -95,7 +96,7 @@ def test_resets_when_corners_are_lost():
 
 def test_background_reset_uses_its_own_threshold():
     frames, masks = zoom_sequence(n=3, scale=1.02)
-    tracker = GapTracker(frames[0], masks[0], k_background=20)
+    tracker = GapTracker(frames[0], masks[0], TrackerParams(k_background=20))
     occluded = frames[1].copy()
     occluded[masks[1]] = 128  # the hole goes blank: all B corners lost
     step = tracker.step(occluded)
@@ -136,7 +137,7 @@ def test_bad_input():
     with pytest.raises(NoTextureError, match="texture"):
         GapTracker(np.full_like(frames[0], 90), masks[0])
     with pytest.raises(InvalidInputError, match="must exceed"):
-        GapTracker(frames[0], masks[0], k_foreground=50, max_corners_foreground=50)
+        TrackerParams(k_foreground=50, max_corners_foreground=50)
     tracker = GapTracker(frames[0], masks[0])
     with pytest.raises(InvalidInputError, match="frame sizes differ"):
         tracker.step(frames[1][:80])
@@ -149,3 +150,36 @@ def test_rgb_frames_are_accepted():
     rgb = [np.dstack([f, f, f]) for f in frames]
     tracker = GapTracker(rgb[0], masks[0])
     assert tracker.step(rgb[1]).state is not TrackState.LOST
+
+
+@pytest.mark.parametrize(
+    "options, match",
+    [
+        ({"k_foreground": -1}, "k_foreground must be an integer >= 0"),
+        ({"k_background": 2.5}, "k_background must be an integer"),
+        ({"max_corners_background": 20}, "max_corners_background .* must exceed k_background"),
+        ({"window_px": 2}, "window_px must be an integer >= 3"),
+        ({"pyramid_levels": -1}, "pyramid_levels"),
+        ({"predicted_pyramid_levels": -1}, "predicted_pyramid_levels"),
+        ({"fb_max_error_px": 0.0}, r"fb_max_error_px must be a finite number in \(0, inf\)"),
+        ({"fb_mode": "both"}, "fb_mode must be one of"),
+        ({"corner_quality": 1.0}, r"corner_quality must be a finite number in \(0, 1\)"),
+        ({"min_distance_px": float("nan")}, "min_distance_px"),
+        ({"num_threads": 0}, "num_threads must be an integer >= 1 or None"),
+        ({"core_radius_px": -1.0}, "core_radius_px"),
+        ({"outer_radius_px": 3.0, "inner_radius_px": 5.0}, "must exceed inner_radius_px"),
+    ],
+)
+def test_params_are_validated(options, match):
+    with pytest.raises(InvalidInputError, match=match):
+        TrackerParams(**options)
+
+
+def test_params_and_fps_are_checked_by_the_tracker():
+    frames, masks = zoom_sequence(n=1, h=96, w=144)
+    with pytest.raises(InvalidInputError, match="TrackerParams"):
+        GapTracker(frames[0], masks[0], {"k_foreground": 10})
+    with pytest.raises(InvalidInputError, match="fps"):
+        GapTracker(frames[0], masks[0], fps=0.0)
+    tracker = GapTracker(frames[0], masks[0], TrackerParams(window_px=7, pyramid_levels=2))
+    assert (tracker.klt.window_px, tracker.klt.pyramid_levels, tracker.klt.predicted_pyramid_levels) == (7, 2, 1)

@@ -7,6 +7,8 @@ fail with an opaque assertion.
 
 from __future__ import annotations
 
+import math
+import numbers
 from collections.abc import Sequence
 
 import cv2
@@ -119,3 +121,97 @@ def as_mask(mask, name: str = "mask", shape: tuple[int, int] | None = None) -> n
             f"{name} is {arr.shape[0]}x{arr.shape[1]} but {shape[0]}x{shape[1]} was expected"
         )
     return arr != 0
+
+
+def check_integer(value, name: str, minimum: int | None = None, *, allow_none: bool = False) -> int | None:
+    """Return `value` as an ``int``, checking that it is a whole number >= `minimum`.
+
+    Parameters
+    ----------
+    value : int or None
+        Any integral number (Python or NumPy); ``bool`` is refused.
+    name : str
+        Name of the field, used in error messages.
+    minimum : int, optional
+        Smallest value accepted.
+    allow_none : bool
+        Accept None (returned as is), e.g. for "derive a default".
+
+    Raises
+    ------
+    InvalidInputError
+        If `value` is not an integer (or None when allowed) or is below `minimum`.
+    """
+    if value is None and allow_none:
+        return None
+    bound = "" if minimum is None else f" >= {minimum}"
+    expected = f"an integer{bound}" + (" or None" if allow_none else "")
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise InvalidInputError(f"{name} must be {expected}, got {value!r}")
+    if minimum is not None and value < minimum:
+        raise InvalidInputError(f"{name} must be {expected}, got {value!r}")
+    return int(value)
+
+
+def check_real(
+    value,
+    name: str,
+    low: float | None = None,
+    high: float | None = None,
+    *,
+    low_open: bool = False,
+    high_open: bool = False,
+    allow_none: bool = False,
+) -> float | None:
+    """Return `value` as a finite ``float`` inside the interval from `low` to `high`.
+
+    Parameters
+    ----------
+    value : float or None
+    name : str
+        Name of the field, used in error messages.
+    low, high : float, optional
+        Bounds of the interval; None leaves that side unbounded.
+    low_open, high_open : bool
+        Exclude the bound itself (e.g. ``low=0, low_open=True`` for > 0).
+    allow_none : bool
+        Accept None (returned as is).
+
+    Raises
+    ------
+    InvalidInputError
+        If `value` is not a real number, is NaN or infinite, or lies outside
+        the interval; the message names the field and the interval.
+    """
+    if value is None and allow_none:
+        return None
+    left = "(" if low_open or low is None else "["
+    right = ")" if high_open or high is None else "]"
+    interval = f"{left}{'-inf' if low is None else f'{low:g}'}, {'inf' if high is None else f'{high:g}'}{right}"
+    expected = f"a finite number in {interval}" + (" or None" if allow_none else "")
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise InvalidInputError(f"{name} must be {expected}, got {value!r}")
+    v = float(value)
+    inside = math.isfinite(v)
+    if low is not None:
+        inside = inside and (v > low if low_open else v >= low)
+    if high is not None:
+        inside = inside and (v < high if high_open else v <= high)
+    if not inside:
+        raise InvalidInputError(f"{name} must be {expected}, got {value!r}")
+    return v
+
+
+def check_choice(value, name: str, choices: Sequence[str]) -> str:
+    """Return `value` unchanged when it is one of `choices`.
+
+    Raises
+    ------
+    InvalidInputError
+        Otherwise, with the valid choices in the message.
+    """
+    if not isinstance(value, str) or value not in choices:
+        valid = ", ".join(repr(c) for c in choices)
+        raise InvalidInputError(f"{name} must be one of {valid}, got {value!r}")
+    return value
+

@@ -37,6 +37,13 @@ Robustness
     (a pair of points determines the three unknowns), the one with the least
     median residual wins, its robust scale sets an inlier threshold, and the
     model is re-estimated by least squares on the inliers (twice).
+
+References
+----------
+.. [1] N. J. Sanket, C. D. Singh, K. Ganguly, C. Fermüller, Y. Aloimonos,
+   "GapFlyt: Active Vision Based Minimalist Structure-less Gap Detection
+   For Quadrotor Flight", IEEE RA-L 2018, Sec. III-B, Algorithm 1 (label
+   set propagation).
 """
 
 from __future__ import annotations
@@ -59,6 +66,8 @@ __all__ = [
     "propagate_mask",
     "expansion_matrix",
 ]
+
+_NAN = float("nan")
 
 
 class FitStatus(str, enum.Enum):
@@ -271,6 +280,51 @@ def fit_expansion(
     InvalidInputError
         If the arrays are not (N, 2), differ in length, or hold NaN/inf.
     """
+    p0, p1 = _check_pairs(points0, points1, alpha_from)
+    n = len(p0)
+    if n < max(min_points, 2):
+        return _failed(n, FitStatus.TOO_FEW_POINTS, f"too few points: {n} < {max(min_points, 2)}")
+    z = _as_complex(p0)
+    e = _as_complex(p1 - p0)
+    # Least squares on all pairs, which also measures their spread.
+    alpha, b, sxx = _least_squares(z, e, alpha_from)
+    if math.sqrt(sxx / n) < min_spread_px:
+        return _small_spread(n, sxx, n, min_spread_px, "points")
+    if robust and n >= 4:
+        inliers = _lmeds_inliers(z, e, n_hypotheses, min_points, min_inlier_px, alpha_from, rng)
+    else:
+        inliers = np.ones(n, bool)
+    return _fit_inliers(
+        z, e, inliers, (alpha, b, sxx), alpha_from=alpha_from, min_points=min_points,
+        min_spread_px=min_spread_px, min_motion_px=min_motion_px,
+        alpha_significance=alpha_significance,
+    )
+
+
+def _fit_inliers(z, e, inliers, fit_all, *, alpha_from, min_points, min_spread_px, min_motion_px,
+                 alpha_significance) -> ExpansionFit:
+    """Least squares on the inliers of `z`, `e` (complex (n,)), then its statistics and status.
+
+    `fit_all` is the least-squares solution ``(alpha, b, sxx)`` on all pairs,
+    reused when every pair is an inlier; the other options are those of
+    :func:`fit_expansion`.
+    """
+    n = len(z)
+    m = int(np.count_nonzero(inliers))
+    if m < max(min_points, 2):
+        return _failed(
+            n, FitStatus.TOO_FEW_POINTS,
+            f"too few points agree on one expansion: {m} inliers of {n}", inliers=inliers,
+        )
+    zin, ein = (z, e) if m == n else (z[inliers], e[inliers])
+    alpha, b, sxx = fit_all if m == n else _least_squares(zin, ein, alpha_from)
+    if math.sqrt(sxx / m) < min_spread_px:
+        return _small_spread(n, sxx, m, min_spread_px, "inliers", inliers)
+    return _classified_fit(zin, ein, alpha, b, sxx, n, inliers, min_motion_px, alpha_significance)
+
+
+def _check_pairs(points0, points1, alpha_from: str) -> tuple[np.ndarray, np.ndarray]:
+    """The two point sets as float64 (N, 2) arrays of equal length; `alpha_from` checked."""
     p0 = _as_points(points0, "points0")
     p1 = _as_points(points1, "points1")
     if p0.shape != p1.shape:
@@ -279,51 +333,44 @@ def fit_expansion(
         )
     if alpha_from not in ("xy", "x"):
         raise InvalidInputError(f'alpha_from must be "xy" or "x", got {alpha_from!r}')
-    n = len(p0)
-    nan = float("nan")
+    return p0, p1
 
-    def failed(status: FitStatus, reason: str, inliers=None, residual=nan) -> ExpansionFit:
-        return ExpansionFit(
-            alpha=nan, beta=nan, foe_x=nan, foe_y=nan, n_points=n, residual_px=residual,
-            degenerate=True, reason=reason, beta_y=nan, n_inliers=0, status=status,
-            inliers=np.zeros(n, bool) if inliers is None else inliers,
-        )
 
-    if n < max(min_points, 2):
-        return failed(FitStatus.TOO_FEW_POINTS, f"too few points: {n} < {max(min_points, 2)}")
-    z = _as_complex(p0)
-    e = _as_complex(p1 - p0)
+def _failed(n: int, status: FitStatus, reason: str, inliers=None, residual: float = _NAN) -> ExpansionFit:
+    """A fit whose parameters could not be determined (all NaN)."""
+    return ExpansionFit(
+        alpha=_NAN, beta=_NAN, foe_x=_NAN, foe_y=_NAN, n_points=n, residual_px=residual,
+        degenerate=True, reason=reason, beta_y=_NAN, n_inliers=0, status=status,
+        inliers=np.zeros(n, bool) if inliers is None else inliers,
+    )
 
-    alpha, b, sxx = _least_squares(z, e, alpha_from)
-    spread_all = math.sqrt(sxx / n)
-    if spread_all < min_spread_px:
-        return failed(
-            FitStatus.SMALL_SPREAD,
-            f"points too close together: RMS spread {spread_all:.3g} px < {min_spread_px:g} px",
-        )
 
-    inliers = np.ones(n, bool)
-    m = n
-    if robust and n >= 4:
-        inliers = _lmeds_inliers(z, e, n_hypotheses, min_points, min_inlier_px, alpha_from, rng)
-        m = int(np.count_nonzero(inliers))
-    if m < max(min_points, 2):
-        return failed(
-            FitStatus.TOO_FEW_POINTS,
-            f"too few points agree on one expansion: {m} inliers of {n}",
-            inliers=inliers,
-        )
-    zin, ein = (z, e) if m == n else (z[inliers], e[inliers])
-    if m < n:
-        alpha, b, sxx = _least_squares(zin, ein, alpha_from)
-    spread_in = math.sqrt(sxx / m)
-    if spread_in < min_spread_px:
-        return failed(
-            FitStatus.SMALL_SPREAD,
-            f"inliers too close together: RMS spread {spread_in:.3g} px < {min_spread_px:g} px",
-            inliers=inliers,
-        )
+def _small_spread(n, sxx, count, min_spread_px, what, inliers=None) -> ExpansionFit:
+    """The SMALL_SPREAD failure for `count` `what` ("points", "inliers") with spread sum `sxx`."""
+    spread = math.sqrt(sxx / count)
+    return _failed(
+        n, FitStatus.SMALL_SPREAD,
+        f"{what} too close together: RMS spread {spread:.3g} px < {min_spread_px:g} px",
+        inliers=inliers,
+    )
 
+
+def _classified_fit(zin, ein, alpha, b, sxx, n, inliers, min_motion_px, alpha_significance) -> ExpansionFit:
+    """The fit on the inliers `zin`, `ein` with its statistics and status (OK, NO_MOTION, NO_EXPANSION).
+
+    Parameters
+    ----------
+    zin, ein : ndarray of complex, shape (m,)
+        Inlier points and displacements as ``x + iy``, px.
+    alpha, b, sxx : float, complex, float
+        Their least-squares solution (see :func:`_least_squares`).
+    n : int
+        Number of pairs given (inliers and outliers).
+    inliers : ndarray of bool, shape (n,)
+    min_motion_px, alpha_significance : float
+        As for :func:`fit_expansion`.
+    """
+    m = len(zin)
     model = alpha * zin - b  # model displacement, complex (m,)
     res = ein - model
     ss_res = float(np.vdot(res, res).real)
@@ -339,12 +386,12 @@ def fit_expansion(
     )
     if motion < min_motion_px:
         return ExpansionFit(
-            foe_x=nan, foe_y=nan, degenerate=True, status=FitStatus.NO_MOTION,
+            foe_x=_NAN, foe_y=_NAN, degenerate=True, status=FitStatus.NO_MOTION,
             reason=f"no motion: RMS displacement {motion:.3g} px < {min_motion_px:g} px", **common,
         )
     if not abs(alpha) > alpha_significance * alpha_std or alpha == 0.0:
         return ExpansionFit(
-            foe_x=nan, foe_y=nan, degenerate=True, status=FitStatus.NO_EXPANSION,
+            foe_x=_NAN, foe_y=_NAN, degenerate=True, status=FitStatus.NO_EXPANSION,
             reason=(
                 f"no significant expansion: |alpha| = {abs(alpha):.3g} <= "
                 f"{alpha_significance:g} x {alpha_std:.3g} (its standard error); the points "

@@ -22,18 +22,26 @@ __all__ = [
     "default_pyramid_levels",
 ]
 
-# KLT window as a fraction of the image diagonal: 9 px at 384x576, which keeps
-# a forward+backward pass over ~200 corners near 1 ms; never below 5 px.
+# KLT window as a fraction of the image diagonal: 9 px at 384x576, small
+# enough for a forward+backward pass over ~200 corners to fit a frame's
+# budget (see BENCHMARKS.md); never below 5 px.
 WINDOW_FRACTION_OF_DIAGONAL = 0.013
 MIN_WINDOW_PX = 5
 MAX_WINDOW_PX = 31
+#: Backward passes of the forward–backward check; see :func:`track_corners`.
+FB_MODES = ("independent", "seeded")
 #: In fb_mode "seeded", drop tracks whose patch difference exceeds this many
 #: times the median over all tracks of the call.
 PHOTOMETRIC_GATE = 3.0
 
 
-def _odd(v: float, lo: int, hi: int) -> int:
-    k = int(round(v))
+def nearest_odd(value: float, lo: int, hi: int) -> int:
+    """`value` rounded and clipped to [lo, hi], then made odd (an even result goes up by one).
+
+    Window sides of OpenCV's filters must be odd; with an even `hi` the
+    result can be ``hi + 1``.
+    """
+    k = int(round(value))
     k = max(lo, min(hi, k))
     return k if k % 2 == 1 else k + 1
 
@@ -41,7 +49,7 @@ def _odd(v: float, lo: int, hi: int) -> int:
 def default_window_px(shape: tuple[int, int]) -> int:
     """KLT window side (odd, px) for an image of `shape` (H, W)."""
     diag = math.hypot(shape[0], shape[1])
-    return _odd(WINDOW_FRACTION_OF_DIAGONAL * diag, MIN_WINDOW_PX, MAX_WINDOW_PX)
+    return nearest_odd(WINDOW_FRACTION_OF_DIAGONAL * diag, MIN_WINDOW_PX, MAX_WINDOW_PX)
 
 
 def default_pyramid_levels(shape: tuple[int, int], window_px: int) -> int:
@@ -123,7 +131,7 @@ def _detect(g, m, max_corners, min_distance_px, quality, block_size_px) -> np.nd
     if min_distance_px is None:
         min_distance_px = max(1.0, 0.5 * math.sqrt(area / max_corners))
     if block_size_px is None:
-        block_size_px = _odd(math.hypot(*g.shape) / 150.0, 3, 7)
+        block_size_px = nearest_odd(math.hypot(*g.shape) / 150.0, 3, 7)
     # Work on the bounding box of the mask: the eigenvalue image is the cost.
     pad = block_size_px
     y0, y1 = max(0, ys[0] - pad), min(g.shape[0], ys[-1] + pad + 1)
@@ -181,7 +189,7 @@ def track_corners(
         scratch through the full pyramid (the textbook forward–backward
         check). "seeded" starts the backward pass at the original point
         and refines it on the finest level only, which costs about a third
-        of an independent pass (it matters for the 2 ms budget). Started
+        of an independent pass (when time is short). Started
         there, LK can stay put even for a wrong track, so this mode also
         gates on appearance: a track whose mean absolute patch difference
         (KLT's error) exceeds ``PHOTOMETRIC_GATE`` (3) times the median over
@@ -214,24 +222,31 @@ def track_corners(
     g1 = as_gray_uint8(gray1, "gray1")
     check_same_shape([g0, g1], ["gray0", "gray1"])
     p0 = _as_points(points, "points")
+    _check_klt_options(window_px, pyramid_levels, fb_max_error_px, fb_mode)
+    win = default_window_px(g0.shape) if window_px is None else int(window_px)
+    levels = default_pyramid_levels(g0.shape, win) if pyramid_levels is None else int(pyramid_levels)
+    guess = None if predicted_points is None else _as_prediction(predicted_points, p0)
+    return _track(g0, g1, p0, win, levels, float(fb_max_error_px), int(max_iterations), fb_mode, guess)
+
+
+def _check_klt_options(window_px, pyramid_levels, fb_max_error_px, fb_mode) -> None:
     if window_px is not None and int(window_px) < 3:
         raise InvalidInputError(f"window_px must be >= 3, got {window_px}")
     if pyramid_levels is not None and int(pyramid_levels) < 0:
         raise InvalidInputError(f"pyramid_levels must be >= 0, got {pyramid_levels}")
     if not fb_max_error_px > 0:
         raise InvalidInputError(f"fb_max_error_px must be > 0, got {fb_max_error_px}")
-    if fb_mode not in ("seeded", "independent"):
+    if fb_mode not in FB_MODES:
         raise InvalidInputError(f'fb_mode must be "seeded" or "independent", got {fb_mode!r}')
-    win = default_window_px(g0.shape) if window_px is None else int(window_px)
-    levels = default_pyramid_levels(g0.shape, win) if pyramid_levels is None else int(pyramid_levels)
-    guess = None
-    if predicted_points is not None:
-        guess = _as_points(predicted_points, "predicted_points")
-        if guess.shape != p0.shape:
-            raise InvalidInputError(
-                f"predicted_points has shape {guess.shape}, expected that of points {p0.shape}"
-            )
-    return _track(g0, g1, p0, win, levels, float(fb_max_error_px), int(max_iterations), fb_mode, guess)
+
+
+def _as_prediction(predicted_points, points: np.ndarray) -> np.ndarray:
+    guess = _as_points(predicted_points, "predicted_points")
+    if guess.shape != points.shape:
+        raise InvalidInputError(
+            f"predicted_points has shape {guess.shape}, expected that of points {points.shape}"
+        )
+    return guess
 
 
 def _track(g0, g1, p0, win, levels, fb_max, iters, fb_mode="independent", p1_guess=None):
@@ -295,7 +310,7 @@ def _track(g0, g1, p0, win, levels, fb_max, iters, fb_mode="independent", p1_gue
         # prediction: small for a prediction worth using, within reach of a
         # pyramid one level shallower (a point it cannot bring back fails the
         # check and is dropped, never kept wrongly). Building one level less
-        # of two pyramids is a tenth of the frame's budget.
+        # of two pyramids is a noticeable share of the frame's work.
         p0b, st2, _ = cv2.calcOpticalFlowPyrLK(
             b, a, p1, p1 - predicted_motion, winSize=(win, win), maxLevel=max(0, levels - 1),
             criteria=crit, flags=cv2.OPTFLOW_USE_INITIAL_FLOW,

@@ -37,7 +37,11 @@ import cv2
 import numpy as np
 
 from gapflyt._shared.validation import as_gray_uint8
+from gapflyt.constants import CAMERA_FRAME_RATE_HZ, IMAGE_HEIGHT_PX, IMAGE_WIDTH_PX
 from gapflyt.errors import InvalidInputError
+from gapflyt.track.klt import nearest_odd
+from gapflyt.track.params import TrackerParams
+from gapflyt.track.safepoint import SafePointFilter
 from gapflyt.track.tracker import GapTracker
 
 __all__ = ["MATCHING_METHODS", "FeatureMatcher", "FeatureMatchTracker"]
@@ -46,7 +50,7 @@ __all__ = ["MATCHING_METHODS", "FeatureMatcher", "FeatureMatchTracker"]
 MATCHING_METHODS = ("fast", "orb", "sift", "gms")
 #: Features per frame at 384x576; scaled with the image area.
 FEATURES_AT_FULL_SIZE = 500
-FULL_SIZE_AREA_PX = 384 * 576
+FULL_SIZE_AREA_PX = IMAGE_HEIGHT_PX * IMAGE_WIDTH_PX
 #: Detector thresholds below OpenCV's defaults (FAST 20, SIFT 0.04): on
 #: low-contrast walls (the "moon" texture) the defaults leave a handful of
 #: features in F, where Shi–Tomasi's relative threshold still finds 80.
@@ -97,11 +101,6 @@ class Features:
         return [cv2.KeyPoint(float(x), float(y), float(s)) for (x, y), s in zip(self.points, self.sizes)]
 
 
-def _odd(v: float, lo: int, hi: int) -> int:
-    k = max(lo, min(hi, int(round(v))))
-    return k if k % 2 else k + 1
-
-
 class FeatureMatcher:
     """Detect, describe and match features for one baseline method.
 
@@ -137,7 +136,7 @@ class FeatureMatcher:
         diag = math.hypot(h, w)
         # ORB's patch (31 px at 384x576) must shrink with the image, or small
         # frames have no room for a single keypoint.
-        patch = _odd(31.0 * diag / math.hypot(384, 576), 7, 31)
+        patch = nearest_odd(31.0 * diag / math.hypot(IMAGE_HEIGHT_PX, IMAGE_WIDTH_PX), 7, 31)
         if method == "fast":
             self._detector = cv2.FastFeatureDetector_create(
                 threshold=FAST_THRESHOLD, nonmaxSuppression=True
@@ -236,9 +235,14 @@ class FeatureMatchTracker(GapTracker):
         The baseline; see the module docstring.
     max_features : int, optional
         Features per frame; see :class:`FeatureMatcher`.
-    **tracker_options
-        Passed to :class:`GapTracker` (``fps``, label-set radii, filter, ...).
-        The KLT options have no effect, and no set is ever re-seeded.
+    params : TrackerParams, optional
+        As for :class:`GapTracker`; only the label-set radii and the k's
+        matter: the KLT and corner options have no effect, and no set is
+        ever re-seeded.
+    fps : float
+        Frame rate, Hz.
+    safe_point_filter : SafePointFilter, optional
+        As for :class:`GapTracker`.
 
     Notes
     -----
@@ -246,14 +250,21 @@ class FeatureMatchTracker(GapTracker):
     of the set that agree with its expansion fit; ``corners_foreground``
     (``_background``) are this frame's features inside the propagated set,
     which the next frame is matched from.
+
+    References
+    ----------
+    .. [1] N. J. Sanket, C. D. Singh, K. Ganguly, C. Fermüller, Y. Aloimonos,
+       "GapFlyt: Active Vision Based Minimalist Structure-less Gap Detection
+       For Quadrotor Flight", IEEE RA-L 2018, Sec. IV, Table III.
     """
 
     def __init__(self, reference_image, opening, method: str = "orb",
-                 max_features: int | None = None, **tracker_options):
+                 max_features: int | None = None, *, params: TrackerParams | None = None,
+                 fps: float = CAMERA_FRAME_RATE_HZ, safe_point_filter: SafePointFilter | None = None):
         shape = as_gray_uint8(reference_image, "reference_image").shape
         self.matcher = FeatureMatcher(method, shape, max_features)
         self.method = method
-        super().__init__(reference_image, opening, **tracker_options)
+        super().__init__(reference_image, opening, params, fps=fps, safe_point_filter=safe_point_filter)
 
     def _detect_in_sets(self, gray: np.ndarray) -> Features:
         """This frame's features in F and in B as propagated so far, half the budget each."""

@@ -31,20 +31,16 @@ from filterpy.kalman import KalmanFilter
 
 from gapflyt._shared.validation import as_mask
 from gapflyt.errors import InvalidInputError
+from gapflyt.vehicle.airframe import BEBOP2_TX2_AXIS_RATIO
 
 __all__ = [
     "median_point",
     "geometric_median",
     "InscribedEllipse",
     "largest_inscribed_ellipse",
-    "BEBOP2_AXIS_RATIO",
     "FilterUpdate",
     "SafePointFilter",
 ]
-
-#: Minor/major axis ratio of a Parrot Bebop 2 seen from behind (12 cm high, 38.2 cm wide).
-BEBOP2_AXIS_RATIO = 12.0 / 38.2
-
 
 def _nonempty_mask(mask, name: str) -> np.ndarray:
     m = as_mask(mask, name)
@@ -166,7 +162,7 @@ class InscribedEllipse:
 
 def largest_inscribed_ellipse(
     opening,
-    axis_ratio: float = BEBOP2_AXIS_RATIO,
+    axis_ratio: float = BEBOP2_TX2_AXIS_RATIO,
     max_tilt_deg: float = 30.0,
     tilt_penalty: float = 0.1,
     tilt_step_deg: float = 2.5,
@@ -191,7 +187,8 @@ def largest_inscribed_ellipse(
         The opening O. Pixels outside the image count as not open.
     axis_ratio : float
         Minor/major axis ratio of the vehicle's projection, in (0, 1]. The
-        default is a Bebop 2 (12 cm / 38.2 cm).
+        default is a Bebop 2 (12 cm / 38.2 cm,
+        :data:`~gapflyt.vehicle.airframe.BEBOP2_TX2_AXIS_RATIO`).
     max_tilt_deg : float
         Largest tilt |θ| considered, degrees in [0, 90].
     tilt_penalty : float
@@ -211,8 +208,40 @@ def largest_inscribed_ellipse(
     ------
     InvalidInputError
         For an empty or malformed mask or parameters out of range.
+
+    References
+    ----------
+    .. [1] N. J. Sanket, C. D. Singh, K. Ganguly, C. Fermüller, Y. Aloimonos,
+       "GapFlyt: Active Vision Based Minimalist Structure-less Gap Detection
+       For Quadrotor Flight", IEEE RA-L 2018, Sec. III-A (the safest point).
     """
     m = _nonempty_mask(opening, "opening")
+    _check_ellipse_options(axis_ratio, max_tilt_deg, tilt_penalty, tilt_step_deg, max_side_px)
+    r = float(axis_ratio)
+    crop, (x0, y0) = _crop_with_closed_margin(m)
+    h, w = crop.shape
+    g = min(1.0, max_side_px / max(h, w))
+
+    best = None
+    for theta in _candidate_tilts(max_tilt_deg, tilt_step_deg):
+        found = _inscribed_circle_at_tilt(crop, theta, g, r)
+        if found is None:
+            continue
+        a, dist, affine = found
+        score = a * (1.0 - tilt_penalty * abs(theta) / max_tilt_deg) if max_tilt_deg > 0 else a
+        if best is None or score > best[0] + 1e-9:
+            best = (score, theta, a, dist, affine)
+    if best is None:  # pragma: no cover - a non-empty mask always survives θ = 0
+        raise InvalidInputError("opening is too thin to hold any ellipse")
+    score, theta, a, dist, affine = best
+    ox, oy = _plateau_centre(dist, affine)
+    return InscribedEllipse(
+        center=(float(ox + x0), float(oy + y0)), semi_axes=(float(a), float(a * r)),
+        angle_deg=float(theta), scale=float(a), score=float(score),
+    )
+
+
+def _check_ellipse_options(axis_ratio, max_tilt_deg, tilt_penalty, tilt_step_deg, max_side_px) -> None:
     if not (0.0 < float(axis_ratio) <= 1.0):
         raise InvalidInputError(f"axis_ratio must lie in (0, 1] (minor / major), got {axis_ratio}")
     if not (0.0 <= float(max_tilt_deg) <= 90.0):
@@ -223,51 +252,67 @@ def largest_inscribed_ellipse(
         raise InvalidInputError(f"tilt_penalty must be >= 0, got {tilt_penalty}")
     if int(max_side_px) < 16:
         raise InvalidInputError(f"max_side_px must be >= 16, got {max_side_px}")
-    r = float(axis_ratio)
 
-    # Crop to the bounding box (with a margin of closed pixels) to save work.
-    ys, xs = np.nonzero(m)
+
+def _crop_with_closed_margin(mask: np.ndarray) -> tuple[np.ndarray, tuple[int, int]]:
+    """The mask's bounding box with a margin of 2 closed pixels, float32 (h, w), and its (x0, y0)."""
+    ys, xs = np.nonzero(mask)
     y0, x0 = ys.min() - 2, xs.min() - 2
     crop = np.zeros((ys.max() - y0 + 3, xs.max() - x0 + 3), np.float32)
     crop[ys - y0, xs - x0] = 1.0
-    h, w = crop.shape
-    g = min(1.0, max_side_px / max(h, w))
+    return crop, (x0, y0)
 
+
+def _candidate_tilts(max_tilt_deg: float, tilt_step_deg: float) -> list[float]:
+    """0, then ±step, ±2 step, ... up to ±max_tilt_deg (which is always included), degrees."""
     n_half = int(math.floor(max_tilt_deg / tilt_step_deg + 1e-9))
     tilts = [0.0] + [s * k * tilt_step_deg for k in range(1, n_half + 1) for s in (1, -1)]
     if max_tilt_deg > 0 and n_half * tilt_step_deg < max_tilt_deg - 1e-9:
         tilts += [max_tilt_deg, -max_tilt_deg]
+    return tilts
 
+
+def _inscribed_circle_at_tilt(crop: np.ndarray, theta: float, g: float, r: float):
+    """Largest ellipse of tilt `theta` (degrees) in `crop`, as a circle of the warped mask.
+
+    The crop is scaled by `g` and warped by ``diag(1, 1/r) R(-theta)``, which
+    makes every such ellipse a circle. Returns ``(a, dist, affine)``: the
+    major semi-axis in crop pixels, the distance transform of the warped
+    mask (float32) and the 2x3 affine that warped it; None when the warped
+    mask is empty.
+    """
+    h, w = crop.shape
     corners = np.array([[0, 0], [w - 1, 0], [0, h - 1], [w - 1, h - 1]], np.float64)
-    best = None
-    for theta in tilts:
-        t = math.radians(theta)
-        c, s = math.cos(t), math.sin(t)
-        rot_inv = np.array([[c, s], [-s, c]])  # R(-θ)
-        lin = np.diag([g, g / r]) @ rot_inv
-        warped_corners = corners @ lin.T
-        lo = warped_corners.min(axis=0) - 2.0
-        hi = warped_corners.max(axis=0) + 2.0
-        size = np.ceil(hi - lo).astype(int) + 1
-        affine = np.hstack([lin, -lo[:, None]])
-        warped = cv2.warpAffine(
-            crop, affine, (int(size[0]), int(size[1])), flags=cv2.INTER_LINEAR,
-            borderMode=cv2.BORDER_CONSTANT, borderValue=0.0,
-        )
-        binary = (warped >= 0.5).astype(np.uint8)
-        if not binary.any():
-            continue
-        dist = cv2.distanceTransform(binary, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-        rho = float(dist.max())
-        # Inscribed-circle radius: distance to the nearest closed pixel centre
-        # minus half a pixel.
-        a = max(rho - 0.5, 0.0) / g
-        score = a * (1.0 - tilt_penalty * abs(theta) / max_tilt_deg) if max_tilt_deg > 0 else a
-        if best is None or score > best[0] + 1e-9:
-            best = (score, theta, a, dist, affine)
-    if best is None:  # pragma: no cover - a non-empty mask always survives θ = 0
-        raise InvalidInputError("opening is too thin to hold any ellipse")
-    score, theta, a, dist, affine = best
+    t = math.radians(theta)
+    c, s = math.cos(t), math.sin(t)
+    rot_inv = np.array([[c, s], [-s, c]])  # R(-θ)
+    lin = np.diag([g, g / r]) @ rot_inv
+    warped_corners = corners @ lin.T
+    lo = warped_corners.min(axis=0) - 2.0
+    hi = warped_corners.max(axis=0) + 2.0
+    size = np.ceil(hi - lo).astype(int) + 1
+    affine = np.hstack([lin, -lo[:, None]])
+    warped = cv2.warpAffine(
+        crop, affine, (int(size[0]), int(size[1])), flags=cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT, borderValue=0.0,
+    )
+    binary = (warped >= 0.5).astype(np.uint8)
+    if not binary.any():
+        return None
+    dist = cv2.distanceTransform(binary, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    rho = float(dist.max())
+    # Inscribed-circle radius: distance to the nearest closed pixel centre
+    # minus half a pixel.
+    return max(rho - 0.5, 0.0) / g, dist, affine
+
+
+def _plateau_centre(dist: np.ndarray, affine: np.ndarray) -> tuple[float, float]:
+    """Centroid of the distance transform's top plateau, mapped back to crop pixels (x, y).
+
+    An ellipse that can slide (a long rectangle) has a plateau of maxima; its
+    centroid is the centre of symmetry of symmetric openings. A bent plateau
+    whose centroid is off it gives the first maximum instead.
+    """
     rho = float(dist.max())
     plateau = (dist >= rho - 0.5).astype(np.uint8)
     iy, ix = np.unravel_index(int(np.argmax(dist)), dist.shape)
@@ -276,14 +321,10 @@ def largest_inscribed_ellipse(
     py, px = np.nonzero(comp)
     cx, cy = float(px.mean()), float(py.mean())
     if not comp[int(round(cy)), int(round(cx))]:
-        cx, cy = float(ix), float(iy)  # a bent plateau: keep a point that is on it
+        cx, cy = float(ix), float(iy)
     inv = cv2.invertAffineTransform(affine)
     ox, oy = inv @ np.array([cx, cy, 1.0])
-    center = (float(ox + x0), float(oy + y0))
-    return InscribedEllipse(
-        center=center, semi_axes=(float(a), float(a * r)), angle_deg=float(theta),
-        scale=float(a), score=float(score),
-    )
+    return ox, oy
 
 
 @dataclass(frozen=True)
