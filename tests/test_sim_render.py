@@ -10,9 +10,10 @@ from shapely.geometry import Polygon
 from gapflyt.errors import InvalidInputError
 from gapflyt.geometry.camera import PinholeCamera, Pose
 from gapflyt.sim.io import load_scene_files, write_scene_files
+from gapflyt.sim.random_scenes import random_scene
 from gapflyt.sim.render import Effects, render, true_flow
 from gapflyt.sim.scan import reference_index, render_scan, scan_poses
-from gapflyt.sim.scene import Scene, Wall, make_scene, random_scene
+from gapflyt.sim.scene import Scene, Wall, make_scene
 from gapflyt.sim.textures import load_texture
 
 CAM = PinholeCamera.from_hfov()  # 576 x 384, 70 deg

@@ -215,3 +215,51 @@ def check_choice(value, name: str, choices: Sequence[str]) -> str:
         raise InvalidInputError(f"{name} must be one of {valid}, got {value!r}")
     return value
 
+
+def check_pair(value, name: str) -> tuple[float, float]:
+    """Return `value` as two finite floats, e.g. a ``(low, high)`` range or a ``(width, height)`` size.
+
+    Parameters
+    ----------
+    value : array_like, shape (2,)
+    name : str
+        Name of the field, used in error messages.
+
+    Raises
+    ------
+    InvalidInputError
+        If `value` is not two numbers or one of them is NaN or infinite.
+    """
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{name} must be two numbers, got {value!r}") from exc
+    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
+        raise InvalidInputError(f"{name} must be two finite numbers, got {value!r}")
+    return float(arr[0]), float(arr[1])
+
+
+def check_range(value, name: str, low: float | None = None, *, low_open: bool = False) -> tuple[float, float]:
+    """Return `value` as a ``(low, high)`` pair of finite floats with ``low <= high``.
+
+    Parameters
+    ----------
+    value : array_like, shape (2,)
+    name : str
+        Name of the field, used in error messages.
+    low : float, optional
+        Smallest value the range may start at; None leaves it unbounded.
+    low_open : bool
+        Exclude `low` itself (e.g. ``low=0, low_open=True`` for ranges of positive values).
+
+    Raises
+    ------
+    InvalidInputError
+        If `value` is not two finite numbers, is decreasing, or starts below `low`.
+    """
+    lo, hi = check_pair(value, name)
+    below = low is not None and (lo <= low if low_open else lo < low)
+    if below or lo > hi:
+        bound = "" if low is None else f"{low:g} {'<' if low_open else '<='} "
+        raise InvalidInputError(f"{name} must be {bound}low <= high, got {value!r}")
+    return lo, hi

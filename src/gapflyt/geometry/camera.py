@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gapflyt.constants import CAMERA_HFOV_DEG, IMAGE_HEIGHT_PX, IMAGE_WIDTH_PX
 from gapflyt.errors import InvalidInputError
 
 #: Tolerance on ``R.T @ R - I`` (max abs entry) for a rotation to be accepted.
@@ -153,10 +154,12 @@ class Pose:
         return pts @ self.rotation.T + self.position
 
     def to_dict(self) -> dict:
+        """JSON-ready dict: position and rotation as nested lists."""
         return {"position": self.position.tolist(), "rotation": self.rotation.tolist()}
 
     @classmethod
     def from_dict(cls, data: dict) -> "Pose":
+        """Inverse of :meth:`to_dict`; :class:`InvalidInputError` when a key is missing."""
         try:
             return cls(data["position"], data["rotation"])
         except (KeyError, TypeError) as exc:
@@ -224,8 +227,22 @@ class PinholeCamera:
             object.__setattr__(self, name, val)
 
     @classmethod
-    def from_hfov(cls, width: int = 576, height: int = 384, hfov_deg: float = 70.0) -> "PinholeCamera":
-        """Camera with square pixels, centred principal point and horizontal field of view `hfov_deg`."""
+    def from_hfov(cls, width: int = IMAGE_WIDTH_PX, height: int = IMAGE_HEIGHT_PX,
+                  hfov_deg: float = CAMERA_HFOV_DEG) -> "PinholeCamera":
+        """Camera with square pixels, centred principal point and horizontal field of view `hfov_deg`.
+
+        Parameters
+        ----------
+        width, height : int
+            Image size, pixels (> 0); default :data:`gapflyt.constants.IMAGE_WIDTH_PX`
+            × :data:`gapflyt.constants.IMAGE_HEIGHT_PX`.
+        hfov_deg : float
+            Horizontal field of view, degrees, in (0, 180).
+
+        Returns
+        -------
+        PinholeCamera
+        """
         width = _positive_int(width, "width")
         height = _positive_int(height, "height")
         if not (np.isfinite(hfov_deg) and 0.0 < hfov_deg < 180.0):
@@ -245,6 +262,7 @@ class PinholeCamera:
 
     @property
     def hfov_deg(self) -> float:
+        """Horizontal field of view, degrees."""
         return math.degrees(2.0 * math.atan(0.5 * self.width / self.fx))
 
     def scaled(self, width: int, height: int) -> "PinholeCamera":
@@ -300,10 +318,12 @@ class PinholeCamera:
         return pose.camera_to_world(pc)
 
     def to_dict(self) -> dict:
+        """JSON-ready dict of the intrinsics."""
         return {k: getattr(self, k) for k in ("width", "height", "fx", "fy", "cx", "cy")}
 
     @classmethod
     def from_dict(cls, data: dict) -> "PinholeCamera":
+        """Inverse of :meth:`to_dict`; :class:`InvalidInputError` when a key is missing."""
         try:
             return cls(**{k: data[k] for k in ("width", "height", "fx", "fy", "cx", "cy")})
         except (KeyError, TypeError) as exc:

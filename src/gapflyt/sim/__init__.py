@@ -2,10 +2,16 @@
 
 A scene is a textured foreground wall with a hole (the gap) in front of a
 textured background wall. :func:`render` draws it from a :class:`Pose` of a
-:class:`PinholeCamera` in a few milliseconds, with the exact gap mask, depth
-and (:func:`true_flow`) optical flow. :func:`scan_poses` and
-:func:`render_scan` produce the paper's active scan, :func:`write_scene_files`
-stores it.
+:class:`PinholeCamera` with the exact gap mask, depth and (:func:`true_flow`)
+optical flow. :func:`scan_poses` and :func:`render_scan` produce an active
+scan, :func:`simulate_scan` the paper's, :func:`write_scene_files` stores it;
+:func:`random_scene` draws seeded scenes for the benchmarks.
+
+Modules, bottom up: ``shapes``, ``textures``, ``scene`` (walls and gaps),
+``projection`` (wall homography, closed-form depth), ``gap_coverage``,
+``texturing``, ``relief``, ``render``, ``scan``, ``random_scenes``,
+``approach``, ``flight``, ``io``, ``oracle``; the vehicle's ``dynamics``,
+``sensors`` and ``judge`` sit on top of them.
 
 Frames: world W right-handed, z up, metres; camera frame OpenCV (x right,
 y down, z forward); images (H, W, 3) uint8 RGB.
@@ -19,34 +25,27 @@ from gapflyt.geometry.camera import (
     rotation_about_axis,
 )
 from gapflyt.sim.dynamics import CONTROL_ABSTRACTIONS, R_WORLD_FROM_SIM, Quadrotor
+from gapflyt.sim.gap_coverage import polygon_coverage
 from gapflyt.sim.io import SceneFiles, load_scene_files, write_scene_files
+from gapflyt.sim.projection import inverse_depth_coefficients, wall_homography
+from gapflyt.sim.random_scenes import random_scene
 from gapflyt.sim.relief import Relief
-from gapflyt.sim.render import (
-    Effects,
-    RenderedFrame,
-    apply_effects,
-    inverse_depth_coefficients,
-    polygon_coverage,
-    render,
-    true_flow,
-    wall_homography,
-)
-from gapflyt.sim.scan import DIAGONAL_XZ, reference_index, render_scan, scan_poses
+from gapflyt.sim.render import Effects, RenderedFrame, apply_effects, render, true_flow
+from gapflyt.sim.scan import DIAGONAL_XZ, reference_index, render_scan, scan_camera, scan_poses, simulate_scan
 from gapflyt.sim.scene import (
-    RANDOM_SCENE_TEXTURES,
     Scene,
     Wall,
     check_gap_in_view,
     gap_image_outline,
     gap_in_view,
     make_scene,
-    random_scene,
 )
 from gapflyt.sim.sensors import OnboardCamera
 from gapflyt.sim.shapes import GAP_SHAPES, make_gap_shape
 from gapflyt.sim.textures import (
     PHOTO_TEXTURES,
     PROCEDURAL_TEXTURES,
+    RANDOM_SCENE_TEXTURES,
     TEXTURES,
     Texture,
     load_texture,
@@ -59,5 +58,5 @@ __all__ = [
     "Wall", "apply_effects", "check_gap_in_view", "check_rotation", "gap_image_outline", "gap_in_view",
     "inverse_depth_coefficients", "load_scene_files", "load_texture", "make_gap_shape", "make_scene",
     "polygon_coverage", "random_scene", "reference_index", "render", "render_scan", "rotation_about_axis",
-    "scan_poses", "true_flow", "wall_homography", "write_scene_files",
+    "scan_camera", "scan_poses", "simulate_scan", "true_flow", "wall_homography", "write_scene_files",
 ]

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gapflyt.constants import CAMERA_FRAME_RATE_HZ
 from gapflyt.errors import InvalidInputError
 from gapflyt.geometry.camera import PinholeCamera, Pose, rotation_about_axis
 from gapflyt.sim.render import Effects, render
@@ -20,11 +21,36 @@ from gapflyt.sim.scene import Scene
 __all__ = ["approach_poses", "ApproachSequence", "render_approach"]
 
 
+#: Correlation of the attitude jitter from one frame to the next (AR(1) coefficient).
+JITTER_CORRELATION = 0.8
+
+
+def _check_approach_args(start_pose, n_frames, fps, **non_negative) -> None:
+    """Raise :class:`InvalidInputError` naming the first argument out of range."""
+    if not isinstance(start_pose, Pose):
+        raise InvalidInputError(f"start_pose must be a Pose, got {type(start_pose).__name__}")
+    if int(n_frames) < 1:
+        raise InvalidInputError(f"n_frames must be >= 1, got {n_frames}")
+    for name, val in non_negative.items():
+        if not (np.isfinite(val) and val >= 0):
+            raise InvalidInputError(f"{name} must be a finite number >= 0, got {val!r}")
+    if not (np.isfinite(fps) and fps > 0):
+        raise InvalidInputError(f"fps must be > 0, got {fps!r}")
+
+
+def _jittered_rotation(r0: np.ndarray, jitter_deg: np.ndarray) -> np.ndarray:
+    """`r0` turned by `jitter_deg` (3,) degrees about its own x, then y, then z axis (world-fixed)."""
+    rot = r0
+    for axis, angle in zip((r0[:, 0], r0[:, 1], r0[:, 2]), jitter_deg):
+        rot = rotation_about_axis(axis, float(angle)) @ rot
+    return rot
+
+
 def approach_poses(
     start_pose: Pose,
     n_frames: int,
     forward_speed_mps: float,
-    fps: float = 30.0,
+    fps: float = CAMERA_FRAME_RATE_HZ,
     lateral_amplitude_m: float = 0.0,
     vertical_amplitude_m: float = 0.0,
     rotation_noise_deg: float = 0.0,
@@ -38,8 +64,9 @@ def approach_poses(
     + phi_x) x_c - A_z sin(2 pi f t + phi_z) y_c`` where ``x_c, y_c, z_c`` are
     the start pose's camera axes (right, down, forward), so the sway starts at
     a random phase. The attitude is the start attitude perturbed by a smooth
-    random rotation (an AR(1) process per axis, correlation 0.8 per frame)
-    whose per-axis standard deviation is `rotation_noise_deg`.
+    random rotation (an AR(1) process per axis, correlation
+    ``JITTER_CORRELATION`` per frame) whose per-axis standard deviation is
+    `rotation_noise_deg`.
 
     Parameters
     ----------
@@ -49,7 +76,7 @@ def approach_poses(
     forward_speed_mps : float
         Speed along the optical axis, m/s (>= 0).
     fps : float
-        Frame rate, Hz.
+        Frame rate, Hz (> 0).
     lateral_amplitude_m, vertical_amplitude_m : float
         Amplitudes of the sideways and up-down sway, metres (>= 0).
     rotation_noise_deg : float
@@ -57,30 +84,20 @@ def approach_poses(
     seed : int
         Seed for the sway phases and the jitter.
     sway_frequency_hz : float
-        Frequency of the sway, Hz.
+        Frequency of the sway, Hz (>= 0).
 
     Returns
     -------
     list of Pose
     """
-    if not isinstance(start_pose, Pose):
-        raise InvalidInputError(f"start_pose must be a Pose, got {type(start_pose).__name__}")
-    if int(n_frames) < 1:
-        raise InvalidInputError(f"n_frames must be >= 1, got {n_frames}")
-    for name, val in (
-        ("forward_speed_mps", forward_speed_mps), ("lateral_amplitude_m", lateral_amplitude_m),
-        ("vertical_amplitude_m", vertical_amplitude_m), ("rotation_noise_deg", rotation_noise_deg),
-        ("sway_frequency_hz", sway_frequency_hz),
-    ):
-        if not (np.isfinite(val) and val >= 0):
-            raise InvalidInputError(f"{name} must be a finite number >= 0, got {val!r}")
-    if not (np.isfinite(fps) and fps > 0):
-        raise InvalidInputError(f"fps must be > 0, got {fps!r}")
+    _check_approach_args(start_pose, n_frames, fps, forward_speed_mps=forward_speed_mps,
+                         lateral_amplitude_m=lateral_amplitude_m, vertical_amplitude_m=vertical_amplitude_m,
+                         rotation_noise_deg=rotation_noise_deg, sway_frequency_hz=sway_frequency_hz)
     rng = np.random.default_rng(seed)
     phase_x, phase_z = rng.uniform(0, 2 * math.pi, 2)
     r0 = start_pose.rotation
     x_c, y_c, z_c = r0[:, 0], r0[:, 1], r0[:, 2]
-    rho = 0.8
+    rho = JITTER_CORRELATION
     jitter = np.zeros(3)
     poses = []
     for k in range(int(n_frames)):
@@ -91,14 +108,12 @@ def approach_poses(
             + lateral_amplitude_m * math.sin(w + phase_x) * x_c
             - vertical_amplitude_m * math.sin(w + phase_z) * y_c
         )
+        rot = r0
         if rotation_noise_deg > 0:
+            # Both draws happen every frame (the first frame's step is unused), as the seeds expect.
             step = rng.normal(0.0, rotation_noise_deg * math.sqrt(1 - rho**2), 3)
             jitter = rho * jitter + step if k else rng.normal(0.0, rotation_noise_deg, 3)
-            rot = r0
-            for axis, angle in zip((x_c, y_c, z_c), jitter):
-                rot = rotation_about_axis(axis, float(angle)) @ rot
-        else:
-            rot = r0
+            rot = _jittered_rotation(r0, jitter)
         poses.append(Pose(position, rot))
     return poses
 

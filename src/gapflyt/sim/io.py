@@ -29,6 +29,7 @@ FORMAT_VERSION = 1
 
 
 def frame_name(index: int) -> str:
+    """File name of scan frame `index`, e.g. ``frame_00.png``."""
     return f"frame_{index:02d}.png"
 
 
@@ -61,6 +62,7 @@ class SceneFiles:
 
     @property
     def reference_frame(self) -> np.ndarray:
+        """The reference frame's image."""
         return self.frames[self.reference_index]
 
 

@@ -21,13 +21,22 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from gapflyt.errors import InvalidInputError
 from gapflyt.geometry.camera import PinholeCamera, Pose
-from gapflyt.sim.scene import Scene
+from gapflyt.sim.gap_coverage import frame_geometry
+from gapflyt.sim.projection import (
+    depth_from_coefficients,
+    inverse_depth_coefficients,
+    pixel_grid,
+    wall_homography,
+)
+from gapflyt.sim.scene import Scene, Wall
+from gapflyt.sim.texturing import render_wall
 
-__all__ = ["Relief"]
+__all__ = ["RAY_STEPS", "Relief", "render_relief_exact"]
 
 #: Fixed-point steps of the ray–surface intersection; the error shrinks by the
 #: slope times the ray obliquity per step (< 0.4 for the default relief, so
@@ -51,7 +60,9 @@ class Relief:
     wavelength_m : float
         Typical bump spacing, metres.
     seed : int
+        Seed of the waves' directions, wavelengths, phases and weights.
     n_waves : int
+        Number of cosine waves summed (>= 1).
     """
 
     amplitude_m: float = 0.08
@@ -97,7 +108,7 @@ def _rays(camera: PinholeCamera, pose: Pose):
     return dirs @ pose.rotation.T
 
 
-def _hit_points(wall, relief: Relief, camera: PinholeCamera, pose: Pose):
+def _hit_points(wall: Wall, relief: Relief, camera: PinholeCamera, pose: Pose):
     """Wall coordinates (u, v) and camera depth of each pixel's hit on the relief surface."""
     rays = _rays(camera, pose)
     normal = wall.normal
@@ -122,18 +133,30 @@ def render_relief_exact(scene: Scene, camera: PinholeCamera, pose: Pose, relief:
 
     Same outputs as the flat renderer's per-sensor function, so that
     :func:`gapflyt.sim.render` can supersample and add effects the same way.
+
+    Parameters
+    ----------
+    scene : Scene
+    camera : PinholeCamera
+    pose : Pose
+    relief : Relief
+
+    Returns
+    -------
+    image : ndarray of uint8, shape (H, W, 3)
+    gap_mask : ndarray of bool, shape (H, W)
+        Pixels whose gap coverage is at least 0.5.
+    depth : ndarray of float32, shape (H, W)
+        Camera z of the visible surface, metres.
+    coverage : ndarray of float32, shape (H, W)
+        Fraction of each pixel covered by the gap, in [0, 1].
+
+    Raises
+    ------
+    InvalidInputError
+        If the relief wall does not face the camera and cover its whole view,
+        or the background is not behind it where the gap is seen.
     """
-    import cv2
-
-    from gapflyt.sim.render import (
-        _depth_from,
-        _frame_geometry,
-        _pixel_grid,
-        inverse_depth_coefficients,
-        render_wall,
-        wall_homography,
-    )
-
     fg, bg = scene.foreground, scene.background
     u, v, fg_depth = _hit_points(fg, relief, camera, pose)
     # Flat rendering on a sensor enlarged by the largest parallax the relief
@@ -142,7 +165,7 @@ def render_relief_exact(scene: Scene, camera: PinholeCamera, pose: Pose, relief:
     margin = int(math.ceil(0.5 * math.hypot(camera.width, camera.height) * relief.amplitude_m / near)) + 4
     big = PinholeCamera(camera.width + 2 * margin, camera.height + 2 * margin, camera.fx, camera.fy,
                         camera.cx + margin, camera.cy + margin)
-    geo = _frame_geometry(scene, big, pose)
+    geo = frame_geometry(scene, big, pose)
     flat = render_wall(fg, big, pose)
     coverage = np.zeros(big.shape, np.float32)
     if geo.bbox is not None:
@@ -157,8 +180,8 @@ def render_relief_exact(scene: Scene, camera: PinholeCamera, pose: Pose, relief:
     bg_img = render_wall(bg, camera, pose).astype(np.float32)
     image = np.round(fg_img + alpha[..., None] * (bg_img - fg_img)).astype(np.uint8)
     gap_mask = alpha >= 0.5
-    xs, ys = _pixel_grid(camera)
-    bg_depth = _depth_from(inverse_depth_coefficients(bg, camera, pose), xs, ys)
+    xs, ys = pixel_grid(camera)
+    bg_depth = depth_from_coefficients(inverse_depth_coefficients(bg, camera, pose), xs, ys)
     if np.any(bg_depth[gap_mask] <= fg_depth[gap_mask]):
         raise InvalidInputError("the background wall is not behind the relief wall where the gap is seen")
     depth = np.where(gap_mask, bg_depth, fg_depth).astype(np.float32)

@@ -1,44 +1,47 @@
-"""Fast rendering of a scene with exact ground truth.
+"""Fast rendering of a scene with exact ground truth, and the exact optical flow.
 
-Each wall is a plane, so it maps to the image by a homography: the texture is
-warped with one ``cv2.warpPerspective`` from a mip level chosen so that
-minification does not alias. The gap polygon maps to the image by the same
-homography (lines stay lines), so its exact outline in the image is the
+Each wall is a plane, so it maps to the image by a homography
+(:mod:`gapflyt.sim.projection`): the texture is warped with one
+``cv2.warpPerspective`` from a mip level chosen so that minification does not
+alias (:mod:`gapflyt.sim.texturing`). The gap polygon maps to the image by the
+same homography (lines stay lines), so its exact outline in the image is the
 projection of its vertices; its per-pixel coverage is computed analytically
-along image rows (exact horizontally, 8 sub-rows vertically) and used as the
-alpha that composites the background into the foreground. Inverse depth of a
-plane is affine in pixel coordinates, which gives the depth map in closed form.
+along image rows (:mod:`gapflyt.sim.gap_coverage`) and used as the alpha that
+composites the background into the foreground. Inverse depth of a plane is
+affine in pixel coordinates, which gives the depth map in closed form. Walls
+with relief are rendered by :mod:`gapflyt.sim.relief`.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
 
 import cv2
 import numpy as np
-from shapely.geometry import MultiPolygon, Polygon
-from shapely.geometry.base import BaseGeometry
 
 from gapflyt.errors import InvalidInputError
 from gapflyt.geometry.camera import PinholeCamera, Pose
-from gapflyt.sim.scene import Scene, Wall
+from gapflyt.sim.gap_coverage import frame_geometry
+from gapflyt.sim.projection import (
+    depth_from_coefficients,
+    inverse_depth_at,
+    inverse_depth_coefficients,
+    pixel_grid,
+    wall_homography,
+)
+from gapflyt.sim.relief import render_relief_exact
+from gapflyt.sim.scene import Scene
 from gapflyt.sim.shapes import as_rng
+from gapflyt.sim.texturing import render_wall
 
-#: Sub-rows per pixel row when integrating the gap coverage.
-COVERAGE_SUBROWS = 8
-#: Pixels beyond the image border that the clipped gap outline may reach.
-CLIP_MARGIN_PX = 2.0
-#: Texel coordinates that warpPerspective can address (it stores them as int16).
-_MAX_TEXEL_COORD = 30000.0
-#: Largest texture window cut for one warp; obliquely seen walls need more and
-#: take the slower per-pixel path instead.
-_MAX_WINDOW_TEXELS = 4 * 1024 * 1024
-
+__all__ = ["SUPERSAMPLE_BELOW_PX", "Effects", "RenderedFrame", "apply_effects", "render", "true_flow"]
 
 #: Sensors whose shorter side is below this many pixels are rendered
 #: supersampled and area-averaged (see :func:`_render_sensor`).
 SUPERSAMPLE_BELOW_PX = 160
+
 
 @dataclass(frozen=True)
 class Effects:
@@ -72,6 +75,7 @@ class Effects:
 
     @property
     def is_identity(self) -> bool:
+        """True when the effects leave an image unchanged."""
         return (self.noise_sigma == 0 and self.blur_sigma_px == 0
                 and self.brightness_gain == 1 and self.brightness_offset == 0)
 
@@ -101,255 +105,6 @@ class RenderedFrame:
     pose: Pose
     camera: PinholeCamera
     gap_coverage: np.ndarray | None = None
-
-
-# --------------------------------------------------------------------------- geometry
-
-
-def wall_homography(wall: Wall, camera: PinholeCamera, pose: Pose) -> np.ndarray:
-    """Homography (3, 3) from wall coordinates ``(u, v, 1)`` (metres) to image pixels."""
-    r_cw = pose.rotation.T
-    m = np.column_stack([wall.u_axis, wall.v_axis, wall.center - pose.position])
-    return camera.K @ r_cw @ m
-
-
-def inverse_depth_coefficients(wall: Wall, camera: PinholeCamera, pose: Pose) -> np.ndarray:
-    """``(a, b, c)`` with ``1 / Z = a x + b y + c`` for pixel ``(x, y)`` on the wall's plane."""
-    r_cw = pose.rotation.T
-    n_c = r_cw @ wall.normal
-    d = float(n_c @ (r_cw @ (wall.center - pose.position)))
-    if abs(d) < 1e-9:
-        raise InvalidInputError("the camera lies on a wall plane; move it off the wall")
-    return (n_c @ np.linalg.inv(camera.K)) / d
-
-
-def _inverse_depth_at(coef: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    return xy[:, 0] * coef[0] + xy[:, 1] * coef[1] + coef[2]
-
-
-def _image_corners(camera: PinholeCamera, margin: float) -> np.ndarray:
-    lo_x, lo_y = -0.5 - margin, -0.5 - margin
-    hi_x, hi_y = camera.width - 0.5 + margin, camera.height - 0.5 + margin
-    return np.array([[lo_x, lo_y], [hi_x, lo_y], [hi_x, hi_y], [lo_x, hi_y]])
-
-
-def _apply_h(h: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    p = xy @ h[:, :2].T + h[:, 2]
-    return p[:, :2] / p[:, 2:3]
-
-
-def _polygons(geom: BaseGeometry) -> list[Polygon]:
-    if geom.is_empty:
-        return []
-    if isinstance(geom, Polygon):
-        return [geom]
-    if isinstance(geom, MultiPolygon):
-        return list(geom.geoms)
-    return [g for part in getattr(geom, "geoms", []) for g in _polygons(part)]
-
-
-@dataclass
-class _Geometry:
-    fg_h: np.ndarray  # wall (u, v) -> pixels, foreground
-    fg_inv_depth: np.ndarray  # (a, b, c)
-    rings: list[np.ndarray]  # gap outline rings in pixels, clipped near the image
-    bbox: tuple[int, int, int, int] | None  # y0, y1, x0, x1 (exclusive) of the gap's pixels
-    coverage: np.ndarray | None  # (y1 - y0, x1 - x0) float32
-
-
-def _frame_geometry(scene: Scene, camera: PinholeCamera, pose: Pose) -> _Geometry:
-    if not isinstance(scene, Scene):
-        raise InvalidInputError(f"scene must be a Scene, got {type(scene).__name__}")
-    if not isinstance(camera, PinholeCamera):
-        raise InvalidInputError(f"camera must be a PinholeCamera, got {type(camera).__name__}")
-    if not isinstance(pose, Pose):
-        raise InvalidInputError(f"pose must be a Pose, got {type(pose).__name__}")
-    fg = scene.foreground
-    coef = inverse_depth_coefficients(fg, camera, pose)
-    corners = _image_corners(camera, CLIP_MARGIN_PX)
-    if np.any(_inverse_depth_at(coef, corners) <= 1e-6):
-        raise InvalidInputError(
-            "the foreground wall does not cover the whole view: it is behind the camera or seen "
-            "(nearly) edge-on; check the wall distance, tilt and the camera pose"
-        )
-    h = wall_homography(fg, camera, pose)
-    rings: list[np.ndarray] = []
-    bbox = coverage = None
-    if fg.hole is not None:
-        # Clip the hole to the part of the wall that the (slightly enlarged)
-        # image shows, so projected coordinates stay small and finite.
-        view = Polygon(_apply_h(np.linalg.inv(h), corners))
-        for poly in _polygons(fg.hole.intersection(view)):
-            for ring in (poly.exterior, *poly.interiors):
-                rings.append(_apply_h(h, np.asarray(ring.coords)[:-1]))
-        if rings:
-            pts = np.concatenate(rings)
-            x0 = max(0, int(math.floor(pts[:, 0].min() + 0.5)))
-            x1 = min(camera.width, int(math.floor(pts[:, 0].max() + 0.5)) + 1)
-            y0 = max(0, int(math.floor(pts[:, 1].min() + 0.5)))
-            y1 = min(camera.height, int(math.floor(pts[:, 1].max() + 0.5)) + 1)
-            if x1 > x0 and y1 > y0:
-                bbox = (y0, y1, x0, x1)
-                coverage = polygon_coverage(rings, bbox)
-    return _Geometry(h, coef, rings, bbox, coverage)
-
-
-def polygon_coverage(rings, bbox, subrows: int = COVERAGE_SUBROWS) -> np.ndarray:
-    """Fraction of each pixel covered by a polygon (even-odd rule over all rings).
-
-    Parameters
-    ----------
-    rings : list of ndarray, shape (N_i, 2)
-        Closed rings (last vertex not repeated) in pixel coordinates; pixel
-        ``(col, row)`` covers ``[col - 0.5, col + 0.5] x [row - 0.5, row + 0.5]``.
-    bbox : (y0, y1, x0, x1)
-        Pixel rows ``y0:y1`` and columns ``x0:x1`` to compute.
-    subrows : int
-        Scan lines per pixel row; horizontally the coverage is exact.
-
-    Returns
-    -------
-    coverage : ndarray of float32, shape (y1 - y0, x1 - x0)
-    """
-    y0, y1, x0, x1 = bbox
-    n_rows, n_cols = y1 - y0, x1 - x0
-    p = np.concatenate(rings)
-    q = np.concatenate([np.roll(r, -1, axis=0) for r in rings])
-    ys = y0 - 0.5 + (np.arange(n_rows * subrows) + 0.5) / subrows
-    ya, yb = p[None, :, 1], q[None, :, 1]
-    yy = ys[:, None]
-    crosses = ((ya <= yy) & (yy < yb)) | ((yb <= yy) & (yy < ya))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x = p[None, :, 0] + (yy - ya) * (q[None, :, 0] - p[None, :, 0]) / (yb - ya)
-    x = np.sort(np.where(crosses, x, np.inf), axis=1)
-    if x.shape[1] % 2:  # an odd edge count still has an even number of crossings per row
-        x = np.concatenate([x, np.full((x.shape[0], 1), np.inf)], axis=1)
-    starts, ends = x[:, 0::2], x[:, 1::2]
-    valid = np.isfinite(starts) & np.isfinite(ends)
-    sub, _ = np.nonzero(valid)
-    # Local column coordinates: pixel j covers [j, j + 1].
-    a = np.clip(starts[valid] - (x0 - 0.5), 0.0, n_cols)
-    b = np.clip(ends[valid] - (x0 - 0.5), 0.0, n_cols)
-    keep = b > a
-    a, b, row = a[keep], b[keep], sub[keep] // subrows
-    ja = np.minimum(np.floor(a).astype(np.int64), n_cols - 1)
-    jb = np.minimum(np.floor(b).astype(np.int64), n_cols - 1)
-    direct = np.zeros(n_rows * n_cols, np.float64)
-    diff = np.zeros(n_rows * (n_cols + 1), np.float64)
-    same = ja == jb
-    np.add.at(direct, row[same] * n_cols + ja[same], b[same] - a[same])
-    d = ~same
-    np.add.at(direct, row[d] * n_cols + ja[d], ja[d] + 1 - a[d])
-    np.add.at(direct, row[d] * n_cols + jb[d], b[d] - jb[d])
-    np.add.at(diff, row[d] * (n_cols + 1) + ja[d] + 1, 1.0)
-    np.add.at(diff, row[d] * (n_cols + 1) + jb[d], -1.0)
-    full = np.cumsum(diff.reshape(n_rows, n_cols + 1), axis=1)[:, :n_cols]
-    cov = (direct.reshape(n_rows, n_cols) + full) / subrows
-    return np.clip(cov, 0.0, 1.0).astype(np.float32)
-
-
-# --------------------------------------------------------------------------- texturing
-
-
-def _texture_to_wall(wall: Wall, level: int) -> np.ndarray:
-    """Matrix (3, 3) from texel ``(col, row, 1)`` at mip `level` to wall ``(u, v, 1)``."""
-    tex = wall.texture
-    h0, w0 = tex.image.shape[:2]
-    m = tex.metres_per_texel
-    cx, cy = w0 / 2.0 - 0.5, h0 / 2.0 - 0.5  # texture centre sits at the wall centre
-    a = np.array([[m, 0.0, -m * cx], [0.0, -m, m * cy], [0.0, 0.0, 1.0]])
-    s = 2.0 ** level
-    to_level0 = np.array([[s, 0.0, (s - 1) / 2.0], [0.0, s, (s - 1) / 2.0], [0.0, 0.0, 1.0]])
-    return a @ to_level0
-
-
-def render_wall(wall: Wall, camera: PinholeCamera, pose: Pose, bbox=None) -> np.ndarray:
-    """Warp the wall's texture into the image (or into the `bbox` part of it).
-
-    Returns
-    -------
-    ndarray of uint8, shape (y1 - y0, x1 - x0, 3)
-    """
-    y0, y1, x0, x1 = bbox if bbox is not None else (0, camera.height, 0, camera.width)
-    out_w, out_h = x1 - x0, y1 - y0
-    img_from_wall = wall_homography(wall, camera, pose)
-    wall_from_img = np.linalg.inv(img_from_wall)
-    offset = np.array([[1.0, 0.0, x0], [0.0, 1.0, y0], [0.0, 0.0, 1.0]])
-    tex_from_img0 = np.linalg.inv(_texture_to_wall(wall, 0)) @ wall_from_img @ offset
-    # Mip level from the texel footprint of one pixel at the middle of the region.
-    c = np.array([[out_w / 2.0, out_h / 2.0], [out_w / 2.0 + 1, out_h / 2.0], [out_w / 2.0, out_h / 2.0 + 1]])
-    t = _apply_h(tex_from_img0, c)
-    (ax, ay), (bx, by) = t[1] - t[0], t[2] - t[0]
-    texels_per_px = math.sqrt(abs(ax * by - ay * bx))
-    pyramid = wall.texture.pyramid()
-    level = 0 if texels_per_px <= 1.19 else int(math.ceil(math.log2(texels_per_px) - 0.25))
-    level = min(level, len(pyramid) - 1)
-    src = pyramid[level]
-    th, tw = src.shape[:2]
-    m = np.linalg.inv(_texture_to_wall(wall, level)) @ wall_from_img @ offset
-    # Reflection tiling repeats every 2 texture sides: shift the texel
-    # coordinates by whole periods so they stay in warpPerspective's int16 range.
-    tc = _apply_h(m, np.array([[out_w / 2.0, out_h / 2.0]]))[0]
-    shift = np.array([[1.0, 0.0, -2 * tw * math.floor(tc[0] / (2 * tw))],
-                      [0.0, 1.0, -2 * th * math.floor(tc[1] / (2 * th))], [0.0, 0.0, 1.0]])
-    m = shift @ m
-    corners = _apply_h(m, np.array([[-1.0, -1.0], [out_w, -1.0], [out_w, out_h], [-1.0, out_h]]))
-    lo, hi = np.floor(corners.min(axis=0)) - 2, np.ceil(corners.max(axis=0)) + 3
-    if (np.all(np.isfinite(corners)) and np.abs(corners).max() < _MAX_TEXEL_COORD
-            and np.prod(hi - lo) < _MAX_WINDOW_TEXELS):
-        # OpenCV samples outside the source per pixel (slow), so cut the
-        # reflected window the warp needs and warp from that instead.
-        (lx, ly), (hx, hy) = lo, hi
-        if lx < 0 or ly < 0 or hx > tw or hy > th:
-            src = reflected_window(src, int(ly), int(hy), int(lx), int(hx))
-            m = np.array([[1.0, 0.0, -lx], [0.0, 1.0, -ly], [0.0, 0.0, 1.0]]) @ m
-        return cv2.warpPerspective(src, m, (out_w, out_h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                                   borderMode=cv2.BORDER_REFLECT)
-    # Very oblique wall: fold the coordinates into one period per pixel.
-    gx, gy = np.meshgrid(np.arange(out_w, dtype=np.float64), np.arange(out_h, dtype=np.float64))
-    den = m[2, 0] * gx + m[2, 1] * gy + m[2, 2]
-    maps = []
-    for row, size in ((0, tw), (1, th)):
-        t = (m[row, 0] * gx + m[row, 1] * gy + m[row, 2]) / den
-        s = np.mod(t + 0.5, 2 * size)
-        maps.append((np.where(s < size, s, 2 * size - s) - 0.5).astype(np.float32))
-    return cv2.remap(src, maps[0], maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
-
-
-def _reflected_slices(lo: int, hi: int, size: int) -> list[slice]:
-    """Slices of one axis of length `size` that, concatenated, give indices lo..hi-1 of its reflection tiling."""
-    out = []
-    i = lo
-    while i < hi:
-        k = i // size  # which copy; odd copies are mirrored
-        end = min(hi, (k + 1) * size)
-        a, b = i - k * size, end - k * size
-        if k % 2 == 0:
-            out.append(slice(a, b))
-        else:
-            out.append(slice(size - 1 - a, size - 1 - b if size - 1 - b >= 0 else None, -1))
-        i = end
-    return out
-
-
-def reflected_window(src: np.ndarray, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
-    """Rows y0:y1 and columns x0:x1 of the infinite reflection tiling of `src` (BORDER_REFLECT)."""
-    rows = [src[s] for s in _reflected_slices(y0, y1, src.shape[0])]
-    band = rows[0] if len(rows) == 1 else np.concatenate(rows, axis=0)
-    cols = [band[:, s] for s in _reflected_slices(x0, x1, src.shape[1])]
-    return np.ascontiguousarray(cols[0] if len(cols) == 1 else np.concatenate(cols, axis=1))
-
-
-# --------------------------------------------------------------------------- public API
-
-
-def _pixel_grid(camera: PinholeCamera):
-    return (np.arange(camera.width, dtype=np.float32)[None, :],
-            np.arange(camera.height, dtype=np.float32)[:, None])
-
-
-def _depth_from(coef, xs, ys) -> np.ndarray:
-    return 1.0 / (np.float32(coef[0]) * xs + np.float32(coef[1]) * ys + np.float32(coef[2]))
 
 
 def render(scene: Scene, camera: PinholeCamera, pose: Pose, effects: Effects | None = None,
@@ -385,10 +140,6 @@ def render(scene: Scene, camera: PinholeCamera, pose: Pose, effects: Effects | N
         raise InvalidInputError(f"effects must be an Effects or None, got {type(effects).__name__}")
     exact = _render_exact
     if relief is not None:
-        from functools import partial
-
-        from gapflyt.sim.relief import render_relief_exact
-
         exact = partial(render_relief_exact, relief=relief)
     image, gap_mask, depth, coverage_full = _render_sensor(scene, camera, pose, exact)
     if effects is not None and not effects.is_identity:
@@ -424,10 +175,11 @@ def _render_sensor(scene: Scene, camera: PinholeCamera, pose: Pose, exact=None):
 
 
 def _render_exact(scene: Scene, camera: PinholeCamera, pose: Pose):
-    geo = _frame_geometry(scene, camera, pose)
+    """Noise-free image, gap mask, depth and coverage of flat walls at the sensor's own resolution."""
+    geo = frame_geometry(scene, camera, pose)
     image = render_wall(scene.foreground, camera, pose)
-    xs, ys = _pixel_grid(camera)
-    depth = _depth_from(geo.fg_inv_depth, xs, ys).astype(np.float32)
+    xs, ys = pixel_grid(camera)
+    depth = depth_from_coefficients(geo.fg_inv_depth, xs, ys).astype(np.float32)
     gap_mask = np.zeros(camera.shape, bool)
     coverage_full = np.zeros(camera.shape, np.float32)
     if geo.bbox is not None:
@@ -435,7 +187,7 @@ def _render_exact(scene: Scene, camera: PinholeCamera, pose: Pose):
         bg = scene.background
         bg_coef = inverse_depth_coefficients(bg, camera, pose)
         box = np.array([[x0 - 0.5, y0 - 0.5], [x1 - 0.5, y0 - 0.5], [x1 - 0.5, y1 - 0.5], [x0 - 0.5, y1 - 0.5]])
-        inv_bg, inv_fg = _inverse_depth_at(bg_coef, box), _inverse_depth_at(geo.fg_inv_depth, box)
+        inv_bg, inv_fg = inverse_depth_at(bg_coef, box), inverse_depth_at(geo.fg_inv_depth, box)
         if np.any(inv_bg <= 1e-6):
             raise InvalidInputError("the background wall is behind the camera where the gap is seen")
         if np.any(inv_bg >= inv_fg):
@@ -450,7 +202,7 @@ def _render_exact(scene: Scene, camera: PinholeCamera, pose: Pose):
         inside = alpha >= 0.5
         gap_mask[y0:y1, x0:x1] = inside
         coverage_full[y0:y1, x0:x1] = alpha
-        bg_depth = _depth_from(bg_coef, xs[:, x0:x1], ys[y0:y1])
+        bg_depth = depth_from_coefficients(bg_coef, xs[:, x0:x1], ys[y0:y1])
         depth[y0:y1, x0:x1] = np.where(inside, bg_depth, depth[y0:y1, x0:x1])
     return image, gap_mask, depth, coverage_full
 
@@ -482,7 +234,7 @@ def true_flow(scene: Scene, camera: PinholeCamera, pose0: Pose, pose1: Pose) -> 
     flow : ndarray of float32, shape (H, W, 2)
         ``(dx, dy)`` pixels; NaN where the point is behind camera 1.
     """
-    geo = _frame_geometry(scene, camera, pose0)
+    geo = frame_geometry(scene, camera, pose0)
     if not isinstance(pose1, Pose):
         raise InvalidInputError(f"pose1 must be a Pose, got {type(pose1).__name__}")
     gx, gy = np.meshgrid(np.arange(camera.width, dtype=np.float64), np.arange(camera.height, dtype=np.float64))
@@ -497,6 +249,7 @@ def true_flow(scene: Scene, camera: PinholeCamera, pose0: Pose, pose1: Pose) -> 
 
 def _plane_flow(wall, camera, pose0, pose1, gx, gy) -> np.ndarray:
     # Plane-induced homography frame 0 -> frame 1, exact for points on the plane.
+    """Flow (H, W, 2) of the pixels `gx`, `gy` if they all saw the plane of `wall`; NaN behind camera 1."""
     h = wall_homography(wall, camera, pose1) @ np.linalg.inv(wall_homography(wall, camera, pose0))
     h = h / np.linalg.norm(h)
     den = h[2, 0] * gx + h[2, 1] * gy + h[2, 2]

@@ -17,6 +17,7 @@ import numpy as np
 from shapely import affinity
 from shapely.geometry import Polygon
 
+from gapflyt._shared.validation import check_pair
 from gapflyt.errors import InvalidInputError
 from gapflyt.geometry.camera import (
     PinholeCamera,
@@ -26,17 +27,16 @@ from gapflyt.geometry.camera import (
     rotation_about_axis,
 )
 from gapflyt.sim.shapes import (
-    GAP_SHAPES,
-    as_rng,
     check_polygon,
     make_gap_shape,
     normalise_shape_name,
 )
-from gapflyt.sim.textures import TEXTURES, Texture, load_texture
+from gapflyt.sim.textures import Texture, load_texture
 
-#: Textures :func:`random_scene` draws from by default: all but "low-texture",
-#: on which no flow method can see parallax.
-RANDOM_SCENE_TEXTURES = tuple(t for t in TEXTURES if t != "low-texture")
+__all__ = [
+    "R_WALL_FACING", "Scene", "Wall", "check_gap_in_view", "check_seed", "child_seeds", "gap_image_outline",
+    "gap_in_view", "make_scene", "polygon_from_list", "polygon_to_list",
+]
 
 #: Wall rotation of a wall facing a camera that looks along world +y:
 #: u = +x, v = +z, normal = -y (towards the camera).
@@ -44,21 +44,12 @@ R_WALL_FACING = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
 
 def _as_texture(texture, rng=None, name: str = "texture") -> Texture:
+    """`texture` itself, or the texture of that name drawn with `rng`."""
     if isinstance(texture, Texture):
         return texture
     if isinstance(texture, str):
         return load_texture(texture, rng=rng)
     raise InvalidInputError(f"{name} must be a Texture or a texture name, got {type(texture).__name__}")
-
-
-def _pair(value, name: str) -> tuple[float, float]:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{name} must be two numbers, got {value!r}") from exc
-    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
-        raise InvalidInputError(f"{name} must be two finite numbers, got {value!r}")
-    return float(arr[0]), float(arr[1])
 
 
 def polygon_to_list(polygon: Polygon) -> dict:
@@ -70,6 +61,7 @@ def polygon_to_list(polygon: Polygon) -> dict:
 
 
 def polygon_from_list(data) -> Polygon:
+    """Polygon from :func:`polygon_to_list`'s dict, or from a plain list of ``[u, v]`` vertices."""
     if isinstance(data, dict):
         return Polygon(data["exterior"], data.get("interiors", []))
     return Polygon(data)
@@ -107,14 +99,17 @@ class Wall:
 
     @property
     def u_axis(self) -> np.ndarray:
+        """Unit vector (3,) of the wall's u axis (right) in the world."""
         return self.rotation[:, 0]
 
     @property
     def v_axis(self) -> np.ndarray:
+        """Unit vector (3,) of the wall's v axis (up) in the world."""
         return self.rotation[:, 1]
 
     @property
     def normal(self) -> np.ndarray:
+        """Unit normal (3,) of the wall, towards the viewer."""
         return self.rotation[:, 2]
 
     @classmethod
@@ -137,7 +132,7 @@ class Wall:
             math.isfinite(distance_m) and distance_m > 0
         ):
             raise InvalidInputError(f"distance_m must be a positive number of metres, got {distance_m!r}")
-        about_v, about_u = _pair(tilt_deg, "tilt_deg")
+        about_v, about_u = check_pair(tilt_deg, "tilt_deg")
         if max(abs(about_v), abs(about_u)) >= 90:
             raise InvalidInputError(f"tilt_deg must be within (-90, 90) degrees, got {tilt_deg!r}")
         rot = R_WALL_FACING @ rotation_about_axis((0, 1, 0), about_v) @ rotation_about_axis((1, 0, 0), about_u)
@@ -160,6 +155,7 @@ class Wall:
         return self.to_world(np.asarray(self.hole.exterior.coords)[:-1])
 
     def to_dict(self) -> dict:
+        """JSON-ready dict of the wall (texture by name and seed, hole as vertex lists)."""
         return {
             "center": self.center.tolist(),
             "rotation": self.rotation.tolist(),
@@ -169,6 +165,7 @@ class Wall:
 
     @classmethod
     def from_dict(cls, data: dict) -> "Wall":
+        """Inverse of :meth:`to_dict`; :class:`InvalidInputError` when a key is missing."""
         try:
             hole = data.get("hole")
             return cls(data["center"], data["rotation"], Texture.from_dict(data["texture"]),
@@ -222,6 +219,7 @@ class Scene:
         return self.foreground.to_world([[c.x, c.y]])[0]
 
     def to_dict(self) -> dict:
+        """JSON-ready dict of the scene (both walls, shape name and seed)."""
         return {
             "shape": self.shape,
             "seed": self.seed,
@@ -231,6 +229,7 @@ class Scene:
 
     @classmethod
     def from_dict(cls, data: dict) -> "Scene":
+        """Inverse of :meth:`to_dict`; :class:`InvalidInputError` when a key is missing."""
         try:
             return cls(Wall.from_dict(data["foreground"]), Wall.from_dict(data["background"]),
                        shape=data.get("shape", "custom"), seed=data.get("seed"))
@@ -238,13 +237,15 @@ class Scene:
             raise InvalidInputError(f"scene dict needs 'foreground' and 'background': {exc}") from exc
 
 
-def _check_seed(seed) -> int:
+def check_seed(seed) -> int:
+    """Return `seed` as an ``int``; raise :class:`InvalidInputError` unless it is a non-negative integer."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InvalidInputError(f"seed must be a non-negative integer, got {seed!r}")
     return int(seed)
 
 
-def _child_seeds(seed: int, n: int) -> list[int]:
+def child_seeds(seed: int, n: int) -> list[int]:
+    """`n` independent integer seeds derived from `seed` (``SeedSequence.spawn``)."""
     return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(n)]
 
 
@@ -293,7 +294,7 @@ def make_scene(
     -------
     Scene
     """
-    seed = _check_seed(seed)
+    seed = check_seed(seed)
     for name, val in (("z_foreground_m", z_foreground_m), ("z_background_m", z_background_m)):
         if not isinstance(val, (int, float, np.integer, np.floating)) or not (math.isfinite(val) and val > 0):
             raise InvalidInputError(f"{name} must be a positive number of metres, got {val!r}")
@@ -302,14 +303,14 @@ def make_scene(
             f"z_background_m ({z_background_m}) must be larger than z_foreground_m ({z_foreground_m}): "
             "the background wall has to be behind the foreground wall"
         )
-    center = _pair(gap_center_m, "gap_center_m")
-    shape_seed, fg_seed, bg_seed = _child_seeds(seed, 3)
+    center = check_pair(gap_center_m, "gap_center_m")
+    shape_seed, fg_seed, bg_seed = child_seeds(seed, 3)
     if isinstance(shape, Polygon):
         hole = affinity.translate(check_polygon(shape, "shape"), *center)
         shape_name = "custom"
     else:
         shape_name = normalise_shape_name(shape)
-        width, height = _pair(gap_size_m, "gap_size_m")
+        width, height = check_pair(gap_size_m, "gap_size_m")
         hole = affinity.translate(
             make_gap_shape(shape_name, width, height, rng=shape_seed, rotation_deg=rotation_deg), *center
         )
@@ -355,98 +356,3 @@ def check_gap_in_view(scene: Scene, camera: PinholeCamera, poses: Sequence[Pose]
                 f"gap not fully in view from pose {i}: its outline is {where}, but the image is "
                 f"{camera.width}x{camera.height} px (margin {margin_px} px)"
             )
-
-
-def random_scene(
-    seed: int,
-    z_foreground_range_m=(1.5, 3.0),
-    z_background_range_m=(4.0, 6.0),
-    shapes: Sequence[str] = GAP_SHAPES,
-    textures: Sequence[str] = RANDOM_SCENE_TEXTURES,
-    *,
-    gap_size_range_m=(0.5, 1.1),
-    rotation_range_deg=(-25.0, 25.0),
-    camera: PinholeCamera | None = None,
-    poses: Sequence[Pose] | None = None,
-    margin_px: float = 8.0,
-) -> Scene:
-    """Random scene whose gap is fully in view from every scan pose.
-
-    Draws the shape, gap width and height (each in `gap_size_range_m`),
-    in-plane rotation, wall distances, two different textures and a gap
-    centre near the view centre, then redraws the gap size and position until
-    the gap is in view (at least `margin_px` from the border) from all `poses`.
-
-    Parameters
-    ----------
-    seed : int
-    z_foreground_range_m, z_background_range_m : (float, float)
-        Uniform ranges of the wall distances, metres; the background is
-        always drawn behind the foreground.
-    shapes, textures : sequence of str
-        Names to draw from (at least two textures).
-    gap_size_range_m : (float, float)
-        Range of the gap bounding-box sides, metres.
-    rotation_range_deg : (float, float)
-        Range of the in-plane gap rotation, degrees.
-    camera : PinholeCamera, optional
-        Default :meth:`PinholeCamera.from_hfov`.
-    poses : sequence of Pose, optional
-        Default: the paper's diagonal scan around a camera at the origin,
-        ``scan_poses(Pose.looking_forward())``.
-    margin_px : float
-
-    Returns
-    -------
-    Scene
-    """
-    from gapflyt.sim.scan import scan_poses  # scan imports scene
-
-    seed = _check_seed(seed)
-    zf_lo, zf_hi = _pair(z_foreground_range_m, "z_foreground_range_m")
-    zb_lo, zb_hi = _pair(z_background_range_m, "z_background_range_m")
-    s_lo, s_hi = _pair(gap_size_range_m, "gap_size_range_m")
-    r_lo, r_hi = _pair(rotation_range_deg, "rotation_range_deg")
-    if not (0 < zf_lo <= zf_hi) or not (0 < zb_lo <= zb_hi) or zb_hi <= zf_lo:
-        raise InvalidInputError(
-            f"depth ranges must be positive and allow background > foreground, got "
-            f"z_foreground_range_m={z_foreground_range_m}, z_background_range_m={z_background_range_m}"
-        )
-    if not (0 < s_lo <= s_hi):
-        raise InvalidInputError(f"gap_size_range_m must be 0 < low <= high, got {gap_size_range_m}")
-    shapes = [normalise_shape_name(s) for s in shapes]
-    textures = list(dict.fromkeys(textures))
-    if not shapes:
-        raise InvalidInputError("shapes is empty")
-    if len(textures) < 2:
-        raise InvalidInputError(f"textures needs at least two names (foreground and background differ), got {textures}")
-    camera = camera if camera is not None else PinholeCamera.from_hfov()
-    poses = list(poses) if poses is not None else scan_poses(Pose.looking_forward())
-    rng = as_rng(seed)
-
-    shape = shapes[int(rng.integers(len(shapes)))]
-    fg_tex, bg_tex = rng.choice(len(textures), size=2, replace=False)
-    z_fg = float(rng.uniform(zf_lo, zf_hi))
-    z_bg = float(rng.uniform(max(zb_lo, z_fg + 0.5), max(zb_hi, z_fg + 0.5)))
-    width, height = rng.uniform(s_lo, s_hi, size=2)
-    rotation = float(rng.uniform(r_lo, r_hi))
-    # The walls are built once; only the hole changes while searching a placement.
-    scene = make_scene(shape, z_fg, z_bg, (width, height), (0.0, 0.0), textures[fg_tex],
-                       textures[bg_tex], seed=seed, rotation_deg=rotation)
-    base_hole = scene.foreground.hole
-    scale = 1.0
-    for attempt in range(200):
-        if attempt and attempt % 20 == 0:
-            scale *= 0.9  # too big to fit anywhere: shrink
-        # Offsets up to a quarter of the wall area the camera sees, so the gap stays near the centre.
-        half_w = 0.25 * z_fg * (camera.width / camera.fx)
-        half_h = 0.25 * z_fg * (camera.height / camera.fy)
-        offset = rng.uniform([-half_w, -half_h], [half_w, half_h]) if attempt else np.zeros(2)
-        hole = affinity.translate(affinity.scale(base_hole, scale, scale, origin=(0, 0)), *offset)
-        scene.foreground.hole = hole
-        if all(gap_in_view(scene, camera, p, margin_px) for p in poses):
-            return scene
-    raise InvalidInputError(
-        "could not place the gap in view from all poses; widen the camera field of view, "
-        "shorten the scan or allow smaller gaps"
-    )

@@ -42,6 +42,7 @@ def as_rng(rng, default_seed: int = 0) -> np.random.Generator:
 
 
 def normalise_shape_name(name) -> str:
+    """Canonical name in :data:`GAP_SHAPES` of `name` (case, ``_`` and a few aliases forgiven)."""
     if not isinstance(name, str):
         raise InvalidInputError(f"shape name must be a string, got {type(name).__name__}")
     key = name.strip().lower().replace("_", "-").replace(" ", "-")

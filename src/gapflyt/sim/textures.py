@@ -24,6 +24,9 @@ PHOTO_TEXTURES = (
 PROCEDURAL_TEXTURES = ("newsprint", "low-texture", "noise")
 #: Every name :func:`load_texture` accepts.
 TEXTURES = PROCEDURAL_TEXTURES + PHOTO_TEXTURES
+#: Textures random scenes draw from by default: all but "low-texture",
+#: on which no flow method can see parallax.
+RANDOM_SCENE_TEXTURES = tuple(t for t in TEXTURES if t != "low-texture")
 
 #: Smallest texture side after mirror tiling, texels; keeps the mip pyramid deep.
 MIN_TEXTURE_SIDE = 1024
@@ -94,6 +97,7 @@ class Texture:
         return self._pyramid
 
     def to_dict(self) -> dict:
+        """JSON-ready dict: name, seed and metres per texel (the image is regenerated on load)."""
         if self.name is None:
             raise InvalidInputError(
                 "a texture built from a custom image has no name and cannot be saved; "
@@ -103,6 +107,7 @@ class Texture:
 
     @classmethod
     def from_dict(cls, data: dict) -> "Texture":
+        """Inverse of :meth:`to_dict`; :class:`InvalidInputError` when a key is missing."""
         try:
             return load_texture(data["name"], rng=data.get("seed"),
                                 metres_per_texel=data.get("metres_per_texel"))
@@ -111,6 +116,7 @@ class Texture:
 
 
 def normalise_texture_name(name) -> str:
+    """Canonical name in :data:`TEXTURES` of `name` (case and a few aliases forgiven)."""
     if not isinstance(name, str):
         raise InvalidInputError(f"texture name must be a string, got {type(name).__name__}")
     key = name.strip().lower()
