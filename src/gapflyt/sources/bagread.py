@@ -1,0 +1,437 @@
+"""ROS 1 (``.bag``) and ROS 2 (``.db3``, ``.mcap``) bags as a frame source, read with rosbags.
+
+A bag is read in two passes. The first (:func:`scan_bag`) reads every stamp
+of the image topic and the whole odometry, IMU and ``camera_info`` topics,
+which are small, so that the selection, the time overlap and the encodings
+are checked before the first frame is yielded. The second
+(:func:`read_bag_frames`) decodes only the selected images, stopping after
+the last one. Memory stays bounded by one image plus the recorded poses.
+
+Times are the messages' header stamps (the bag's receive time where a stamp
+is zero); a frame's ``time_s`` counts from the image topic's first stamp.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gapflyt.errors import InvalidInputError
+from gapflyt.sources.calibration import CameraCalibration, calibration_from_camera_info
+from gapflyt.sources.frame import Frame
+from gapflyt.sources.imagemsg import RAW_ENCODINGS, decode_compressed_image, decode_raw_image
+from gapflyt.sources.posetrack import MAX_MATCH_OFFSET_S, PoseTrack, rotations_from_quaternions
+from gapflyt.sources.selection import FrameSelection, select
+
+__all__ = [
+    "BAG_SUFFIXES", "IMAGE_TYPES", "POSE_TYPES", "IMU_TYPE", "CAMERA_INFO_TYPE",
+    "TopicSummary", "BagInfo", "BagScan", "bag_paths", "is_bag", "bag_info", "scan_bag",
+    "plan_bag_frames", "read_bag_frames", "require_rosbags",
+]
+
+#: File endings of bags: a ROS 1 file, or the storage file inside a ROS 2 bag folder.
+BAG_SUFFIXES = (".bag", ".db3", ".mcap")
+IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
+#: Pose topics, preferred first.
+POSE_TYPES = ("nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseStamped")
+IMU_TYPE = "sensor_msgs/msg/Imu"
+CAMERA_INFO_TYPE = "sensor_msgs/msg/CameraInfo"
+
+
+def is_bag(spec) -> bool:
+    """Whether `spec` names a bag: a ``.bag``/``.db3``/``.mcap`` path or a folder with ``metadata.yaml``."""
+    path = Path(spec)
+    return path.suffix.lower() in BAG_SUFFIXES or (path / "metadata.yaml").is_file()
+
+
+def bag_paths(spec) -> tuple[list[Path], str]:
+    """The paths to hand to ``rosbags.highlevel.AnyReader`` and the kind, ``"ros1"`` or ``"ros2"``.
+
+    A ROS 2 bag is a folder holding ``metadata.yaml``; its ``.db3`` or
+    ``.mcap`` file may be named instead of the folder.
+
+    Raises
+    ------
+    InvalidInputError
+        If the path does not exist, or is a ROS 2 storage file without its
+        ``metadata.yaml`` (rosbags reads ROS 2 bags as folders only).
+    """
+    path = Path(spec)
+    if not path.exists():
+        raise InvalidInputError(f"bag not found: {path}")
+    if path.is_dir():
+        if not (path / "metadata.yaml").is_file():
+            raise InvalidInputError(f"{path} is a folder without metadata.yaml, so not a ROS 2 bag")
+        return [path], "ros2"
+    if path.suffix.lower() == ".bag":
+        return [path], "ros1"
+    if (path.parent / "metadata.yaml").is_file():
+        return [path.parent], "ros2"
+    raise InvalidInputError(
+        f"{path} is a ROS 2 storage file without the metadata.yaml of its bag folder; "
+        "pass the bag folder (rosbags reads ROS 2 bags as folders)")
+
+
+def require_rosbags() -> None:
+    """Raise :class:`InvalidInputError` saying how to install rosbags when it is missing."""
+    try:
+        import rosbags  # noqa: F401
+    except ImportError as exc:
+        raise InvalidInputError(
+            "reading or writing ROS bags needs the rosbags package: pip install 'gapflyt[bags]'") from exc
+
+
+@contextmanager
+def _reader(spec):
+    """An open AnyReader, its errors turned into InvalidInputError."""
+    require_rosbags()
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.typesys import Stores, get_typestore
+
+    paths, kind = bag_paths(spec)
+    # ROS 2 bags written without message definitions (sqlite3) need a typestore.
+    store = get_typestore(Stores.ROS2_HUMBLE if kind == "ros2" else Stores.ROS1_NOETIC)
+    try:
+        reader = AnyReader(paths, default_typestore=store)
+        reader.open()
+    except (AnyReaderError, OSError, ValueError, KeyError) as exc:
+        raise InvalidInputError(f"cannot read the bag {spec}: {exc}") from exc
+    try:
+        yield reader, kind
+    except AnyReaderError as exc:
+        raise InvalidInputError(f"the bag {spec} is corrupt: {exc}") from exc
+    finally:
+        reader.close()
+
+
+@dataclass(frozen=True)
+class TopicSummary:
+    """One topic of a bag: name, message type, count, and rate from the receive times."""
+
+    name: str
+    msgtype: str
+    count: int
+    first_s: float | None
+    last_s: float | None
+
+    @property
+    def rate_hz(self) -> float | None:
+        """Mean message rate, Hz; None with fewer than two messages or no time span."""
+        if self.count < 2 or self.first_s is None or self.last_s <= self.first_s:
+            return None
+        return (self.count - 1) / (self.last_s - self.first_s)
+
+
+@dataclass(frozen=True)
+class BagInfo:
+    """What :func:`bag_info` reports: kind, time span and topics of a bag."""
+
+    path: Path
+    kind: str
+    start_ns: int
+    duration_s: float
+    topics: tuple[TopicSummary, ...]
+
+    def table(self) -> list[dict]:
+        """One dict per topic (name, type, count, rate_hz), for printing or JSON."""
+        return [{"topic": t.name, "type": t.msgtype, "count": t.count, "rate_hz": t.rate_hz}
+                for t in self.topics]
+
+
+def bag_info(path) -> BagInfo:
+    """Topics, types, message counts and rates of a ROS 1 or ROS 2 bag.
+
+    Rates come from the receive times of every message (read, not decoded).
+
+    Raises
+    ------
+    InvalidInputError
+        If the bag is missing or unreadable.
+    """
+    with _reader(path) as (reader, kind):
+        start = int(reader.start_time) if reader.message_count else 0
+        spans: dict[str, list[int]] = {}
+        for conn, logtime, _raw in reader.messages():
+            span = spans.setdefault(conn.topic, [logtime, logtime])
+            span[0], span[1] = min(span[0], logtime), max(span[1], logtime)
+        topics = tuple(
+            TopicSummary(
+                name=name, msgtype=info.msgtype or "(several types)", count=int(info.msgcount),
+                first_s=(spans[name][0] - start) / 1e9 if name in spans else None,
+                last_s=(spans[name][1] - start) / 1e9 if name in spans else None,
+            )
+            for name, info in sorted(reader.topics.items())
+        )
+        duration = reader.duration / 1e9 if reader.message_count else 0.0
+    return BagInfo(path=Path(path), kind=kind, start_ns=start, duration_s=duration, topics=topics)
+
+
+def _topic_list(reader) -> str:
+    return ", ".join(f"{name} ({info.msgtype})" for name, info in sorted(reader.topics.items())) or "none"
+
+
+def _pick_topic(reader, types, wanted: str | None, what: str, required: bool) -> str | None:
+    """The topic of one of `types` to read: `wanted`, the only one, or an error listing the choice."""
+    topics = reader.topics
+    if wanted is not None:
+        if wanted not in topics or topics[wanted].msgtype not in types:
+            raise InvalidInputError(
+                f"the bag has no {what} topic {wanted!r}; its topics: {_topic_list(reader)}")
+        return wanted
+    matching = sorted((types.index(info.msgtype), name) for name, info in topics.items()
+                      if info.msgtype in types)
+    if not matching:
+        if required:
+            raise InvalidInputError(
+                f"the bag has no {what} topic ({', '.join(types)}); its topics: {_topic_list(reader)}")
+        return None
+    if required and len(matching) > 1:
+        names = ", ".join(name for _, name in matching)
+        raise InvalidInputError(f"the bag has several {what} topics ({names}); choose one with topic=")
+    return matching[0][1]
+
+
+def _stamp_ns(msg, logtime: int) -> int:
+    stamp = msg.header.stamp
+    ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    return ns if ns else int(logtime)
+
+
+def _vec(v) -> list[float]:
+    return [v.x, v.y, v.z]
+
+
+def _quat(q) -> list[float]:
+    return [q.x, q.y, q.z, q.w]
+
+
+class _PoseCollector:
+    """Accumulates the messages of a pose topic (Odometry, PoseStamped or Imu) into a PoseTrack."""
+
+    def __init__(self, topic: str, msgtype: str):
+        self.topic, self.msgtype = topic, msgtype
+        self.stamps, self.quats, self.positions, self.velocities, self.rates = [], [], [], [], []
+        self.has_orientation = True
+
+    def add(self, msg, logtime: int) -> None:
+        self.stamps.append(_stamp_ns(msg, logtime))
+        if self.msgtype == IMU_TYPE:
+            # REP 145: covariance[0] == -1 means the IMU gives no orientation.
+            self.has_orientation &= float(msg.orientation_covariance[0]) != -1.0
+            self.quats.append(_quat(msg.orientation))
+            self.rates.append(_vec(msg.angular_velocity))
+            return
+        pose = msg.pose.pose if self.msgtype == POSE_TYPES[0] else msg.pose
+        self.quats.append(_quat(pose.orientation))
+        self.positions.append(_vec(pose.position))
+        if self.msgtype == POSE_TYPES[0]:
+            self.velocities.append(_vec(msg.twist.twist.linear))
+            self.rates.append(_vec(msg.twist.twist.angular))
+
+    def track(self) -> PoseTrack | None:
+        if not self.stamps or not self.has_orientation:
+            return None
+        rot = rotations_from_quaternions(np.array(self.quats), self.topic)
+        vel = None
+        if self.velocities:
+            # Odometry's twist is in the child (body) frame; VehicleState wants the world frame.
+            vel = np.einsum("nij,nj->ni", rot, np.array(self.velocities))
+        return PoseTrack(
+            topic=self.topic, stamps_ns=np.array(self.stamps, dtype=np.int64), rotations=rot,
+            positions=np.array(self.positions) if self.positions else None, velocities=vel,
+            body_rates=np.array(self.rates) if self.rates else None,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class BagScan:
+    """The first pass over a bag: image stamps and the recorded poses and calibration.
+
+    Attributes
+    ----------
+    spec : str
+        The bag as given.
+    kind : {"ros1", "ros2"}
+    image_topic, image_type : str
+    stamps_ns : ndarray of int64, shape (N,)
+        Stamp of every image message, in bag order.
+    logtimes_ns : ndarray of int64, shape (N,)
+        Receive time of every image message, to restart the second pass there.
+    odometry, attitude : PoseTrack or None
+    calibration : CameraCalibration or None
+        From the first usable ``camera_info`` message.
+    image_shape : (int, int) or None
+        ``(height, width)`` of the first raw image; None for compressed images.
+    notes : list of str
+        What was chosen or left out, in words.
+    """
+
+    spec: str
+    kind: str
+    image_topic: str
+    image_type: str
+    stamps_ns: np.ndarray
+    logtimes_ns: np.ndarray
+    odometry: PoseTrack | None
+    attitude: PoseTrack | None
+    calibration: CameraCalibration | None
+    image_shape: tuple[int, int] | None = None
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def origin_ns(self) -> int:
+        """Stamp that frame times count from: the image topic's first stamp."""
+        return int(self.stamps_ns.min())
+
+
+def _camera_info_topic(reader, image_topic: str) -> str | None:
+    """The camera_info beside the image topic (same namespace) if there is one, else the first."""
+    infos = sorted(name for name, info in reader.topics.items() if info.msgtype == CAMERA_INFO_TYPE)
+    namespace = image_topic.rsplit("/", 1)[0]
+    beside = [name for name in infos if name.rsplit("/", 1)[0] == namespace]
+    return (beside or infos or [None])[0]
+
+
+def _check_encoding(msg, msgtype: str, topic: str) -> None:
+    if msgtype == IMAGE_TYPES[0] and msg.encoding not in RAW_ENCODINGS:
+        raise InvalidInputError(
+            f"{topic} has image encoding {msg.encoding!r}, which is not supported; "
+            f"supported: {', '.join(RAW_ENCODINGS)}")
+    if msgtype == IMAGE_TYPES[1] and "compresseddepth" in msg.format.lower():
+        raise InvalidInputError(f"{topic} holds compressed depth images ({msg.format!r}), not supported")
+
+
+def scan_bag(spec, topic: str | None = None, odometry_topic: str | None = None,
+             imu_topic: str | None = None) -> BagScan:
+    """First pass over a bag: pick the topics, read image stamps, poses and camera_info.
+
+    Parameters
+    ----------
+    spec : str or Path
+        ``.bag`` file, ROS 2 bag folder, or its ``.db3``/``.mcap`` file.
+    topic : str, optional
+        Image topic; needed when the bag has several.
+    odometry_topic, imu_topic : str, optional
+        Default: the first ``nav_msgs/Odometry`` topic (else ``PoseStamped``),
+        and the first ``sensor_msgs/Imu`` topic, in name order.
+
+    Raises
+    ------
+    InvalidInputError
+        No image topic (the message lists the bag's topics), an ambiguous or
+        unknown topic, an unsupported image encoding, an empty image topic.
+    """
+    with _reader(spec) as (reader, kind):
+        image_topic = _pick_topic(reader, IMAGE_TYPES, topic, "image", required=True)
+        pose_topic = _pick_topic(reader, POSE_TYPES, odometry_topic, "odometry", required=False)
+        imu = _pick_topic(reader, (IMU_TYPE,), imu_topic, "IMU", required=False)
+        info_topic = _camera_info_topic(reader, image_topic)
+        wanted = {t for t in (image_topic, pose_topic, imu, info_topic) if t}
+        conns = [c for c in reader.connections if c.topic in wanted]
+        image_type = reader.topics[image_topic].msgtype
+        collectors = {t: _PoseCollector(t, reader.topics[t].msgtype) for t in (pose_topic, imu) if t}
+        stamps, logtimes, info_msgs, shape = [], [], [], None
+        for conn, logtime, raw in reader.messages(connections=conns):
+            if conn.topic == info_topic and info_msgs:
+                continue
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == image_topic:
+                _check_encoding(msg, image_type, image_topic)
+                if shape is None and image_type == IMAGE_TYPES[0]:
+                    shape = (int(msg.height), int(msg.width))
+                stamps.append(_stamp_ns(msg, logtime))
+                logtimes.append(int(logtime))
+            elif conn.topic == info_topic:
+                info_msgs.append(msg)
+            else:
+                collectors[conn.topic].add(msg, logtime)
+    if not stamps:
+        raise InvalidInputError(f"the image topic {image_topic} of {spec} holds no message")
+    notes = [f"images from {image_topic} ({image_type.rsplit('/', 1)[-1]}, {len(stamps)} messages)"]
+    tracks = {t: c.track() for t, c in collectors.items()}
+    for t, c in collectors.items():
+        if tracks[t] is None:
+            notes.append(f"{t} gives no orientation; it is not used")
+    calibration = _bag_calibration(info_msgs, info_topic, notes)
+    return BagScan(
+        spec=str(spec), kind=kind, image_topic=image_topic, image_type=image_type,
+        stamps_ns=np.array(stamps, dtype=np.int64), logtimes_ns=np.array(logtimes, dtype=np.int64),
+        odometry=tracks.get(pose_topic), attitude=tracks.get(imu), calibration=calibration,
+        image_shape=shape, notes=notes,
+    )
+
+
+def _bag_calibration(info_msgs, info_topic, notes) -> CameraCalibration | None:
+    if not info_msgs:
+        return None
+    try:
+        return calibration_from_camera_info(info_msgs[0], source=f"{info_topic} in the bag")
+    except InvalidInputError as exc:
+        notes.append(f"{exc}; it is not used")
+        return None
+
+
+def plan_bag_frames(scan: BagScan, selection: FrameSelection,
+                    max_offset_s: float = MAX_MATCH_OFFSET_S) -> list[int]:
+    """Indices of the image messages that `selection` keeps, checked against the recorded poses.
+
+    Raises
+    ------
+    InvalidInputError
+        Selection past the end, or odometry / IMU that does not overlap the
+        selected images in time.
+    """
+    origin = scan.origin_ns
+    times = (scan.stamps_ns - origin) / 1e9
+    candidates = ((i, float(times[i]), i) for i in range(times.size))
+    indices = list(select(selection, candidates, f"the topic {scan.image_topic}"))
+    for track in (scan.odometry, scan.attitude):
+        if track is not None:
+            track.check_overlap(scan.stamps_ns[indices], origin, max_offset_s)
+    return indices
+
+
+def _decode_image(msg, msgtype: str) -> np.ndarray:
+    if msgtype == IMAGE_TYPES[1]:
+        return decode_compressed_image(msg.format, msg.data)
+    return decode_raw_image(msg.encoding, int(msg.height), int(msg.width), int(msg.step), msg.data,
+                            bool(msg.is_bigendian))
+
+
+def read_bag_frames(scan: BagScan, indices: list[int],
+                    max_offset_s: float = MAX_MATCH_OFFSET_S) -> Iterator[Frame]:
+    """Second pass: decode the image messages at `indices` (increasing) into frames.
+
+    Each frame carries the odometry and IMU attitude nearest in time (None
+    when more than `max_offset_s` away), with the offset.
+    """
+    if not indices:
+        return
+    wanted = set(indices)
+    first, last = indices[0], indices[-1]
+    origin = scan.origin_ns
+    with _reader(scan.spec) as (reader, _kind):
+        conns = [c for c in reader.connections if c.topic == scan.image_topic]
+        # The reader yields messages in receive-time order, as in the first pass, so
+        # restart at the first selected one; equal receive times are counted from the first.
+        start = int(scan.logtimes_ns[first])
+        index = int(np.searchsorted(scan.logtimes_ns, start, side="left")) - 1
+        for _conn, _logtime, raw in reader.messages(connections=conns, start=start):
+            index += 1
+            if index not in wanted:
+                continue
+            msg = reader.deserialize(raw, scan.image_type)
+            stamp = int(scan.stamps_ns[index])
+            yield Frame(
+                index=index, time_s=(stamp - origin) / 1e9, image=_decode_image(msg, scan.image_type),
+                odometry=None if scan.odometry is None else scan.odometry.nearest(stamp, origin, max_offset_s),
+                attitude=None if scan.attitude is None else scan.attitude.nearest(stamp, origin, max_offset_s),
+                stamp_ns=stamp, name=f"{scan.image_topic}#{index}",
+            )
+            if index >= last:
+                return
+

@@ -1,0 +1,97 @@
+"""Cost of reading frames: decoding plus selection per frame, for a video and for bags.
+
+It is compared with the detection time per frame (issue 11 asks for at most
+15 %); the CLI's ``bench`` prints it, the numbers belong in BENCHMARKS.md.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from gapflyt._shared.validation import check_integer
+from gapflyt.sources.bagwrite import write_bag
+from gapflyt.sources.frame import Frame, PoseEstimate
+from gapflyt.sources.selection import FrameSelection
+from gapflyt.sources.source import open_source
+from gapflyt.sources.video import default_video_codec, write_video
+
+__all__ = ["synthetic_frames", "bench_reading"]
+
+
+def synthetic_frames(count: int, width: int = 640, height: int = 480, seed: int = 0) -> list[np.ndarray]:
+    """`count` RGB uint8 images of a smooth random texture panning 2 px per frame.
+
+    Smooth, so a video codec keeps them at a realistic bit rate, and moving,
+    so inter-frame coding does real work.
+    """
+    rng = np.random.default_rng(seed)
+    coarse = rng.random((height // 8 + 2, (width + 2 * count) // 8 + 2, 3)).astype(np.float32)
+    texture = cv2.resize(coarse, (coarse.shape[1] * 8, coarse.shape[0] * 8), interpolation=cv2.INTER_CUBIC)
+    texture = np.clip(texture * 255.0, 0, 255).astype(np.uint8)
+    return [np.ascontiguousarray(texture[:height, 2 * i: 2 * i + width]) for i in range(count)]
+
+
+def _per_frame_ms(source, repeats: int) -> tuple[float, int]:
+    best = float("inf")
+    count = 0
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        count = sum(1 for _frame in source)
+        best = min(best, (time.perf_counter() - t0) / max(count, 1))
+    return best * 1e3, count
+
+
+def bench_reading(frames: int = 60, width: int = 640, height: int = 480, step: int = 2,
+                  repeats: int = 3, workdir=None) -> list[dict]:
+    """Time reading a video and bags of `frames` synthetic frames, with a selection.
+
+    Each recording is read with ``FrameSelection(start=frames // 4, step=step)``
+    (so skipping and stopping are part of the cost), `repeats` times; the best
+    time is reported per yielded frame, opening (probe, bag scan) included.
+
+    Returns
+    -------
+    list of dict
+        One row per recording: ``{"source", "frames_read", "ms_per_frame",
+        "megabytes"}``.
+    """
+    frames = check_integer(frames, "frames", 4)
+    images = synthetic_frames(frames, width, height)
+    selection = FrameSelection(start=frames // 4, step=check_integer(step, "step", 1))
+    identity = np.eye(3)
+    records = [
+        Frame(index=i, time_s=i / 30.0, image=img,
+              odometry=PoseEstimate(time_s=i / 30.0, offset_s=0.0, rotation=identity,
+                                    position=[0.0, 0.1 * i, 1.0], velocity=[0.0, 3.0, 0.0]))
+        for i, img in enumerate(images)
+    ]
+    rows = []
+    with tempfile.TemporaryDirectory(dir=workdir) as tmp:
+        codec = default_video_codec()
+        recordings = {
+            f"video {width}x{height} {codec}": write_video(Path(tmp) / "clip.mp4", images, 30.0),
+            "ROS 2 mcap, raw rgb8": write_bag(Path(tmp) / "raw.mcap", records),
+            "ROS 2 mcap, jpeg": write_bag(Path(tmp) / "jpeg.mcap", records, compressed="jpeg"),
+            "ROS 1 bag, raw rgb8": write_bag(Path(tmp) / "raw.bag", records),
+        }
+        for name, path in recordings.items():
+            ms, count = _per_frame_ms(_Reopen(path, selection), repeats)
+            size = sum(p.stat().st_size for p in ([path] if path.is_file() else path.iterdir()))
+            rows.append({"source": name, "frames_read": count, "ms_per_frame": ms,
+                         "megabytes": size / 1e6})
+    return rows
+
+
+class _Reopen:
+    """Opens the source on each iteration, so the bag scan and video probe are timed too."""
+
+    def __init__(self, path, selection):
+        self.path, self.selection = path, selection
+
+    def __iter__(self):
+        return iter(open_source(self.path, selection=self.selection))
