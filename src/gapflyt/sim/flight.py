@@ -165,14 +165,18 @@ class FlightSceneParams:
         put("camera_pitch_deg", check_real(self.camera_pitch_deg, "FlightSceneParams.camera_pitch_deg", -90.0, 90.0,
                                            low_open=True, high_open=True))
         if isinstance(self.shapes, str) or isinstance(self.textures, str):
-            raise InvalidInputError("FlightSceneParams.shapes and .textures must be sequences of names, not one string")
-        put("shapes", tuple(normalise_shape_name(s) for s in self.shapes))
-        put("textures", tuple(dict.fromkeys(self.textures)))
-        for name in self.textures:
-            normalise_texture_name(name)
+            raise InvalidInputError("FlightSceneParams.shapes and .textures must be sequences of names, "
+                                    "not one string")
+        try:
+            put("shapes", tuple(normalise_shape_name(s) for s in self.shapes))
+            put("textures", tuple(dict.fromkeys(self.textures)))
+            for name in self.textures:
+                normalise_texture_name(name)
+        except (InvalidInputError, TypeError) as exc:
+            raise InvalidInputError(f"FlightSceneParams.shapes / .textures: {exc}") from exc
         if not self.shapes or len(self.textures) < 2:
-            raise InvalidInputError("FlightSceneParams needs at least one shape and two different textures, "
-                                    f"got shapes={self.shapes}, textures={self.textures}")
+            raise InvalidInputError("FlightSceneParams.shapes / .textures need at least one shape and two "
+                                    f"different textures, got shapes={self.shapes}, textures={self.textures}")
         for name in ("z_foreground_range_m", "z_background_range_m"):
             put(name, check_range(getattr(self, name), f"FlightSceneParams.{name}", 0.0, low_open=True))
         put("tolerance_range_m", check_range(self.tolerance_range_m, "FlightSceneParams.tolerance_range_m", 0.0))
