@@ -216,8 +216,10 @@ def load_calibration(path) -> CameraCalibration:
         raise InvalidInputError(f"calibration file not found: {path}")
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except cv2.error as exc:
-        raise InvalidInputError(f"cannot parse the calibration file {path}: {exc.err}") from exc
+    except (cv2.error, SystemError) as exc:  # OpenCV's parse errors arrive wrapped in a SystemError
+        cause = exc.__cause__ or exc
+        raise InvalidInputError(
+            f"cannot parse the calibration file {path} as YAML or JSON: {getattr(cause, 'err', cause)}") from exc
     try:
         if not fs.isOpened():
             raise InvalidInputError(f"cannot parse the calibration file {path} as YAML or JSON")
