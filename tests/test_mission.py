@@ -10,6 +10,8 @@ from gapflyt.mission import ExitStatus, MissionConfig
 from gapflyt.sim.flight import FlightScene
 from gapflyt.sim.harness import fly_mission
 from gapflyt.sim.scene import Scene, Wall, make_scene
+from gapflyt.vehicle.airframe import BEBOP2_TX2_BODY
+from gapflyt.vehicle.interface import VehicleInterface
 
 
 def flight(scene, start=(0.0, 0.0, 0.0)):
@@ -97,3 +99,97 @@ def test_run_up_and_camera_settings_are_checked(field, value):
 
     with pytest.raises(InvalidInputError, match=field):
         MissionConfig(**{field: value})
+
+
+@pytest.mark.parametrize("field, value", [
+    ("forward_speed_mps", 10.5), ("control_abstraction", "cmd_motor_speeds"), ("hover_s", -1.0),
+    ("scan_frames", 0), ("scan_frames", 2.0), ("scan_settle_s", float("nan")), ("max_scans", 0),
+    ("min_confidence", 1.5), ("fit_margin_m", -0.01), ("align_tolerance_m", 0.0), ("align_frames", 0),
+    ("align_timeout_s", -1.0), ("run_up", "yes"), ("commit_distance_m", 0.0), ("lost_frames", 0),
+    ("max_redetections", -1), ("hold_s", float("inf")), ("time_limit_s", 0.0), ("max_tilt_deg", 80.0),
+    ("physics_rate_hz", 20.0), ("detection", "dis-medium"), ("noise_sigma", -2.0),
+])
+def test_every_mission_setting_is_checked(field, value):
+    from gapflyt.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match=field):
+        MissionConfig(**{field: value})
+
+
+class _FakeVehicle(VehicleInterface):
+    """A vehicle interface without any simulator behind it; the autopilot slews in 0.5 s."""
+
+    def __init__(self, control_abstraction="cmd_vel"):
+        self._abstraction = control_abstraction
+
+    control_abstraction = property(lambda self: self._abstraction)
+    mass_kg = property(lambda self: 0.68)
+    body = property(lambda self: BEBOP2_TX2_BODY)
+
+    def speed_up_distance_m(self, speed_mps, from_speed_mps=0.0):
+        return 0.25 * (speed_mps + from_speed_mps)
+
+
+def _estimate(time_s):
+    from gapflyt.vehicle.state import VehicleState
+
+    facing_walls = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    return VehicleState(time_s, np.zeros(3), np.zeros(3), facing_walls, np.zeros(3))
+
+
+def test_onboard_mission_runs_on_injected_parts_without_a_simulator():
+    from gapflyt.control.visual_servo import VisualServoVelocityPID
+    from gapflyt.mission import GapFlytMission, MissionPhase
+    from gapflyt.vehicle.camera_mount import CameraMount
+
+    config = MissionConfig(hover_s=0.3, scan_settle_s=0.4, forward_speed_mps=2.0)
+    mission = GapFlytMission(config, _FakeVehicle(), CameraMount(), VisualServoVelocityPID())
+    assert mission.run_up_distance_m == pytest.approx(0.5 + 0.4 - 0.25)  # from the vehicle interface
+    mission.update(_estimate(0.0))
+    np.testing.assert_array_equal(mission.command["cmd_v"], np.zeros(3))
+    assert mission.phase is MissionPhase.HOVER and not mission.wants_frame and mission.status is None
+    mission.update(_estimate(0.3))
+    assert mission.phase is MissionPhase.SCAN and mission.scans == 1
+    np.testing.assert_allclose(mission.command["cmd_v"], [0.3 / np.sqrt(2), 0.0, 0.3 / np.sqrt(2)])
+    assert not mission.wants_frame  # the attitude settles first
+    mission.update(_estimate(0.75))
+    assert mission.wants_frame
+
+
+def test_onboard_mission_refuses_mismatched_parts():
+    from gapflyt.control.visual_servo import VisualServoVelocityPID
+    from gapflyt.errors import InvalidInputError
+    from gapflyt.mission import GapFlytMission
+    from gapflyt.vehicle.camera_mount import CameraMount
+
+    with pytest.raises(InvalidInputError, match="cmd_ctatt"):
+        GapFlytMission(MissionConfig(), _FakeVehicle("cmd_ctatt"), CameraMount(), VisualServoVelocityPID())
+    with pytest.raises(InvalidInputError, match="vehicle"):
+        GapFlytMission(MissionConfig(), object(), CameraMount(), VisualServoVelocityPID())
+
+
+def test_onboard_code_loads_without_the_simulator():
+    import subprocess
+    import sys
+
+    code = ("import sys, gapflyt.mission, gapflyt.control, gapflyt.vehicle; "
+            "bad = [m for m in sys.modules if m.split('.')[:2] in (['gapflyt', 'sim'], ['gapflyt', 'bench'])]; "
+            "assert not bad, bad")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_derotation_undoes_a_pure_rotation():
+    from gapflyt.geometry.camera import PinholeCamera, rotation_about_axis
+    from gapflyt.geometry.derotation import derotate, derotation_homography
+
+    camera = PinholeCamera.from_hfov(96, 64, 70.0)
+    level = np.eye(3)
+    image = np.random.default_rng(0).integers(0, 255, (64, 96), dtype=np.uint8)
+    same, h = derotate(image, camera, level, level)
+    np.testing.assert_allclose(h, np.eye(3), atol=1e-12)
+    np.testing.assert_array_equal(same, image)
+    # A yaw of the camera (about its y axis) moves the principal point by f tan(angle).
+    yawed = rotation_about_axis((0.0, 1.0, 0.0), 5.0)
+    h = derotation_homography(camera, yawed, level)
+    centre = h @ np.array([camera.cx, camera.cy, 1.0])
+    assert abs(centre[0] / centre[2] - camera.cx) == pytest.approx(camera.fx * np.tan(np.radians(5.0)), rel=1e-9)

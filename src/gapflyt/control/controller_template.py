@@ -11,6 +11,12 @@ vehicle's control abstraction, in the world frame, with rotorpy's keys:
 
 A controller must hover (zero velocity, level attitude) when the observation
 has no target: the vehicle never flies on blind.
+
+References
+----------
+.. [1] N. J. Sanket, C. D. Singh, K. Ganguly, C. Fermüller, Y. Aloimonos,
+   "GapFlyt: Active Vision Based Minimalist Structure-less Gap Detection
+   For Quadrotor Flight", IEEE RA-L 2018, Sec. III-C.
 """
 
 from __future__ import annotations
@@ -66,7 +72,8 @@ class Observation:
     ----------
     time_s : float
     frame : CameraFrame or None
-        None when no frame could be taken (camera at the wall).
+        The onboard frame (index, time, image; no ground truth), None when
+        no frame could be taken (camera at the wall).
     odometry : VehicleState
         The vehicle's state estimate, world frame.
     target : ServoTarget or None

@@ -11,6 +11,12 @@ Two controllers share the PID pair:
 
 ``VisualServoVelocityPID``  cmd_vel: lateral and vertical velocity, forward speed along the heading
 ``VisualServoAttitudePID``  cmd_ctatt: roll and collective thrust as in the paper, pitch from the forward speed
+
+References
+----------
+.. [1] N. J. Sanket, C. D. Singh, K. Ganguly, C. Fermüller, Y. Aloimonos,
+   "GapFlyt: Active Vision Based Minimalist Structure-less Gap Detection
+   For Quadrotor Flight", IEEE RA-L 2018, Sec. III-C.
 """
 
 from __future__ import annotations
