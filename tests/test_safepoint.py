@@ -32,7 +32,10 @@ def test_medians():
     assert geometric_median(m) == pytest.approx((150.0, 90.0), abs=0.05)
     pts = np.array([[0.0, 0.0], [10.0, 0.0], [0.0, 12.0], [3.0, 2.0], [100.0, 80.0]])
     gm = np.array(geometric_median(pts))
-    d = lambda x: np.hypot(*(pts - x).T).sum()
+
+    def d(x):
+        return np.hypot(*(pts - x).T).sum()
+
     # A minimum of the summed distances, and robust: the far point barely pulls it.
     assert d(gm) <= min(d(gm + e) for e in np.vstack([np.eye(2), -np.eye(2)]) * 0.05) + 1e-9
     assert np.hypot(*(gm - [3.0, 2.0])) < 3.0

@@ -1,15 +1,15 @@
 """High-speed gap tracking by label-set propagation (GapFlyt Sec. III-B).
 
-``labelsets``  F (wall ring) and B (inside) from a detected opening
-``expansion``  the FOE expansion model of Algorithm 1: fit and propagate
-``klt``        Shi–Tomasi corners and forward–backward-checked pyramidal KLT
-``params``     :class:`TrackerParams`, the tracker's options
+``labelsets``   F (wall ring) and B (inside) from a detected opening
+``expansion``   the FOE expansion model of Algorithm 1: fit and propagate
+``klt``         Shi–Tomasi corners and forward–backward-checked pyramidal KLT
+``params``      :class:`TrackerParams`, the tracker's options
 ``propagation`` label sets propagated by similarities; visible areas and medians
-``corners``    KLT correspondences of both sets and re-seeding
-``step``       :class:`TrackState` and :class:`TrackStep`, what a step reports
-``safepoint``  safe-point estimates and the Kalman filter
-``tracker``    :class:`GapTracker`, the per-frame loop with resets and the safe point
-``matching``   :class:`FeatureMatchTracker`, the feature-matching baselines (FAST, ORB, SIFT, GMS)
+``corners``     KLT correspondences of both sets and re-seeding
+``step``        :class:`TrackState` and :class:`TrackStep`, what a step reports
+``safepoint``   safe-point estimates and the Kalman filter
+``tracker``     :class:`GapTracker`, the per-frame loop with resets and the safe point
+``matching``    :class:`FeatureMatchTracker`, the feature-matching baselines (FAST, ORB, SIFT, GMS)
 """
 
 from gapflyt.track.expansion import (
