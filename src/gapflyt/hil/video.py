@@ -1,0 +1,51 @@
+"""H.264 encoding of the peer's camera frames and their split into datagrams, as a Tello streams them."""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import numpy as np
+
+__all__ = ["TELLO_VIDEO_CHUNK_BYTES", "H264Encoder", "datagrams"]
+
+#: Payload of one video datagram of a Tello, bytes.
+TELLO_VIDEO_CHUNK_BYTES = 1460
+
+
+class H264Encoder:
+    """Encode RGB frames into an H.264 Annex B byte stream (libx264, low latency).
+
+    Parameters
+    ----------
+    width, height : int
+        Frame size, pixels (even).
+    rate_hz : float
+        Frame rate, Hz.
+    key_frame_interval : int
+        Frames between key frames (a receiver that lost data recovers at the next).
+    """
+
+    def __init__(self, width: int, height: int, rate_hz: float, key_frame_interval: int = 15):
+        import av
+
+        self._codec = av.CodecContext.create("libx264", "w")
+        self._codec.width, self._codec.height = int(width), int(height)
+        self._codec.pix_fmt = "yuv420p"
+        self._codec.time_base = Fraction(1, max(1, int(round(rate_hz))))
+        self._codec.gop_size = int(key_frame_interval)
+        self._codec.options = {"preset": "ultrafast", "tune": "zerolatency"}
+        self._index = 0
+
+    def encode(self, image: np.ndarray) -> bytes:
+        """The bytes of one RGB uint8 (H, W, 3) frame (may be empty while the encoder buffers)."""
+        import av
+
+        frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="rgb24").reformat(format="yuv420p")
+        frame.pts = self._index
+        self._index += 1
+        return b"".join(bytes(packet) for packet in self._codec.encode(frame))
+
+
+def datagrams(data: bytes, size: int = TELLO_VIDEO_CHUNK_BYTES) -> list[bytes]:
+    """`data` cut into pieces of at most `size` bytes."""
+    return [data[i:i + size] for i in range(0, len(data), size)]

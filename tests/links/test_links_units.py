@@ -1,0 +1,272 @@
+"""Link layer without processes: configuration checks, protocol conversions, failsafe logic, dry run, netem."""
+
+from __future__ import annotations
+
+import math
+import os
+import random
+import signal
+import socket
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from gapflyt.errors import InvalidInputError
+from gapflyt.hil.peer_base import PeerConfig
+from gapflyt.hil.tello_peer import TelloPeerConfig, state_fields
+from gapflyt.links import (
+    FailsafeConfig, FailsafeReason, Geofence, MavlinkConfig, MavlinkVehicle, MissingExtraError, NetemConfig,
+    NetemSocket, StreamConfig, TelloConfig, TelloVehicle, VelocityCommand, land_on_interrupt,
+)
+from gapflyt.links.failsafe import FailsafeLatch, limit_command, watchdog_reason
+from gapflyt.links.linked_vehicle import first_order_speed_up_distance_m
+from gapflyt.links.mavlink_protocol import command_from_setpoint, load_mavutil, setpoint_fields
+from gapflyt.links.messages import StateEstimate, yaw_rotation
+from gapflyt.links.tello import DjitellopyTransport, TelloOdometry
+from gapflyt.links.tello_protocol import (
+    format_state, parse_rc, parse_state, sticks_to_velocity, tello_rotation, velocity_to_sticks,
+)
+from gapflyt.vehicle.state import VehicleState
+
+SDK_STATE = "pitch:1;roll:-2;yaw:90;vgx:5;vgy:-3;vgz:0;templ:60;temph:62;tof:80;h:75;bat:87;baro:10.25;time:12;" \
+            "agx:1.00;agy:-2.00;agz:-999.00;\r\n"
+
+
+@pytest.mark.parametrize("build, field", [
+    (lambda: VelocityCommand(math.nan, 0, 0), "vx_mps"),
+    (lambda: FailsafeConfig(stale_state_s=0.5, link_lost_s=0.4), "link_lost_s"),
+    (lambda: FailsafeConfig(max_speed_mps=0.0), "max_speed_mps"),
+    (lambda: Geofence((0, 0, 0), (1, -1, 1)), "low_m"),
+    (lambda: TelloConfig(stick_limit_pct=101), "stick_limit_pct"),
+    (lambda: TelloConfig(address="tello"), "address"),
+    (lambda: TelloConfig(state_port=70000), "state_port"),
+    (lambda: TelloConfig(backend="serial"), "backend"),
+    (lambda: MavlinkConfig(url="udp:1.2.3.4"), "url"),
+    (lambda: MavlinkConfig(autopilot="betaflight"), "autopilot"),
+    (lambda: StreamConfig(command_rate_hz=10.0), "command_rate_hz"),
+    (lambda: NetemConfig(loss=1.0), "loss"),
+    (lambda: NetemConfig(latency_ms=-1.0), "latency_ms"),
+    (lambda: PeerConfig(video_rate_hz=-1.0), "video_rate_hz"),
+    (lambda: TelloPeerConfig(full_stick_speed_mps=0.0), "full_stick_speed_mps"),
+])
+def test_bad_configuration_names_the_field(build, field):
+    with pytest.raises(InvalidInputError, match=field):
+        build()
+
+
+def test_state_string_parses_and_round_trips():
+    fields = parse_state(SDK_STATE)
+    assert fields["yaw"] == 90 and fields["vgx"] == 5 and fields["baro"] == pytest.approx(10.25)
+    assert parse_state(format_state(fields)) == pytest.approx(fields)
+    assert "mpry" not in parse_state("mid:-2;mpry:0,0,0;yaw:3;")
+
+
+def test_tello_odometry_uses_z_up_frames():
+    odometry = TelloOdometry()
+    first = odometry.update(parse_state(SDK_STATE), 10.0)
+    # yaw 90° clockwise is -90° in the z-up frame; vgy -3 dm/s (to the left) is +0.3 m/s along y.
+    assert first.yaw_rad == pytest.approx(-math.pi / 2, abs=0.05)
+    assert first.velocity == pytest.approx([0.5, 0.3, 0.0])
+    assert first.position[2] == pytest.approx(0.75) and first.battery_pct == 87
+    second = odometry.update(parse_state(SDK_STATE), 11.0)
+    assert second.position[:2] == pytest.approx([0.5, 0.3])
+
+
+def test_peer_state_fields_invert_the_client_conventions():
+    rotation = tello_rotation(2.0, -3.0, 40.0)
+    state = VehicleState(0.0, np.array([0.0, 0.0, 1.2]), np.array([0.4, -0.2, 0.1]), rotation, np.zeros(3))
+    estimate = TelloOdometry().update(parse_state(format_state(state_fields(state, 3.0))), 0.0)
+    assert estimate.velocity == pytest.approx([0.4, -0.2, 0.1])
+    assert estimate.rotation == pytest.approx(rotation, abs=0.02)
+    assert estimate.position[2] == pytest.approx(1.2)
+
+
+def test_sticks_map_body_velocities_with_gain_and_limit():
+    command = VelocityCommand(0.3, -0.3, 0.15, 0.2)
+    assert velocity_to_sticks(command, 100 / 3, 100 / math.radians(100), 100) == (10, 10, 5, -11)
+    assert velocity_to_sticks(VelocityCommand(5.0, 0, 0), 100 / 3, 50, 60) == (0, 60, 0, 0)
+    back = sticks_to_velocity((10, 10, 5, -11), 3.0, math.radians(100))
+    assert back.linear == pytest.approx([0.3, -0.3, 0.15]) and back.yaw_rate_radps == pytest.approx(0.192, abs=0.01)
+    assert parse_rc("rc 1 -2 3 -4") == (1, -2, 3, -4) and parse_rc("rc 1 2") is None
+
+
+@pytest.mark.parametrize("frame", ["body_offset_ned", "local_ned"])
+def test_mavlink_setpoint_round_trips(frame):
+    command, yaw = VelocityCommand(0.5, 0.2, -0.1, 0.3), 0.7
+    frame_id, vx, vy, vz, yaw_rate = setpoint_fields(command, frame, yaw)
+    assert frame_id == {"body_offset_ned": 9, "local_ned": 1}[frame] and yaw_rate == -0.3
+    back = command_from_setpoint(frame_id, (vx, vy, vz), yaw_rate, yaw)
+    assert back.linear == pytest.approx(command.linear) and back.yaw_rate_radps == pytest.approx(0.3)
+
+
+def _estimate(position, yaw=0.0):
+    return StateEstimate(0.0, np.asarray(position, float), np.zeros(3), yaw_rotation(yaw))
+
+
+def test_speed_limit_and_geofence_limit_commands():
+    config = FailsafeConfig(max_speed_mps=1.0, max_yaw_rate_radps=0.5,
+                            geofence=Geofence((-1, -1, 0), (1, 5, 2), lookahead_s=0.5))
+    limited, reasons = limit_command(config, VelocityCommand(3.0, 4.0, 0.0, -2.0), None)
+    assert limited.speed_mps == pytest.approx(1.0) and limited.yaw_rate_radps == -0.5
+    assert reasons == [FailsafeReason.SPEED_LIMITED]
+    # At x = 0.9 facing +y (yaw 90°): body -y is world +x, which would leave the box; forward stays.
+    limited, reasons = limit_command(config, VelocityCommand(0.5, -0.5, 0.0), _estimate([0.9, 0, 1], math.pi / 2))
+    assert reasons == [FailsafeReason.GEOFENCE_LIMITED]
+    assert limited.linear == pytest.approx([0.5, 0.0, 0.0], abs=1e-12)
+    assert limit_command(config, VelocityCommand(0.5), _estimate([0, 0, 1]))[1] == []
+
+
+def test_watchdogs_and_latch_escalate():
+    config = FailsafeConfig(interrupt_hover_s=0.5)
+    assert watchdog_reason(config, 10.0, 9.8, 9.8) is None
+    assert watchdog_reason(config, 10.0, 9.6, 9.9) is FailsafeReason.STALE_STATE
+    assert watchdog_reason(config, 10.0, 8.5, 8.9) is FailsafeReason.LINK_LOST
+    latch = FailsafeLatch(config)
+    assert latch.trigger(FailsafeReason.STALE_STATE, 1.0) is not None and not latch.land_due(5.0)
+    assert latch.trigger(FailsafeReason.STALE_STATE, 1.1) is None
+    latch.trigger(FailsafeReason.INTERRUPTED, 2.0)
+    assert not latch.land_due(2.4) and latch.land_due(2.5)
+    assert [e.reason for e in latch.events] == [FailsafeReason.STALE_STATE, FailsafeReason.INTERRUPTED]
+    assert FailsafeReason.LINK_LOST.ends_flight and not FailsafeReason.SPEED_LIMITED.ends_flight
+
+
+def test_first_order_speed_up_distance():
+    # From rest to 2 m/s with tau 0.3 s: 2 (t98 - 0.98 tau).
+    expected = 2.0 * (-0.3 * math.log(0.02) - 0.98 * 0.3)
+    assert first_order_speed_up_distance_m(0.3, 2.0) == pytest.approx(expected)
+    assert TelloVehicle().speed_up_distance_m(2.0) == pytest.approx(expected)
+
+
+def test_dry_run_prints_commands_and_sends_nothing():
+    lines = []
+    vehicle = TelloVehicle(TelloConfig(address="127.0.0.1"), dry_run=True, echo=lines.append)
+    with vehicle:
+        vehicle.connect()
+        vehicle.launch()
+        sent = vehicle.send_velocity(0.3, 0.0, 0.0)
+        time.sleep(0.3)
+        assert vehicle.state().velocity[0] > 0.1 and vehicle.active_failsafe is None
+        vehicle.land()
+    assert sent == VelocityCommand(0.3) and vehicle._transport is None
+    actions = [line for line in lines if " rc " not in line]
+    assert actions == ["tello: connect", "tello: arm", "tello: takeoff height_m=1.0", "tello: enter_velocity_mode",
+                       "tello: land"]
+    assert "tello: rc 0 10 0 0" in lines
+
+
+def test_dry_run_mavlink_needs_no_link():
+    lines = []
+    with MavlinkVehicle(MavlinkConfig(autopilot="ardupilot"), dry_run=True, echo=lines.append) as vehicle:
+        vehicle.connect()
+        vehicle.launch(1.5)
+        vehicle.send_velocity(1.0, 0.0, 0.0)
+    actions = [line for line in lines if "SET_POSITION_TARGET" not in line]
+    assert actions == ["mavlink: connect", "mavlink: enter_velocity_mode", "mavlink: arm",
+                       "mavlink: takeoff height_m=1.5"]
+    assert any("v=(1.000, 0.000, 0.000) yaw_rate=0.000" in line for line in lines)
+
+
+def test_ctrl_c_hovers_then_lands():
+    lines = []
+    vehicle = TelloVehicle(failsafe=FailsafeConfig(interrupt_hover_s=0.1), dry_run=True, echo=lines.append)
+    with vehicle:
+        vehicle.connect()
+        vehicle.send_velocity(0.5, 0.0, 0.0)
+        with pytest.raises(KeyboardInterrupt), land_on_interrupt(vehicle, wait_s=2.0):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(2.0)
+        assert vehicle.send_velocity(0.5, 0.0, 0.0).is_zero()
+    assert vehicle.active_failsafe.reason is FailsafeReason.INTERRUPTED
+    assert "tello: rc 0 0 0 0" in lines and lines[-1] == "tello: land failsafe=interrupted"
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_missing_extras_name_the_extra(monkeypatch):
+    monkeypatch.setitem(sys.modules, "djitellopy", None)
+    with pytest.raises(MissingExtraError, match="--no-deps"):
+        DjitellopyTransport(TelloConfig())
+    monkeypatch.setitem(sys.modules, "pymavlink", None)
+    with pytest.raises(MissingExtraError, match=r"gapflyt\[mavlink\]"):
+        load_mavutil()
+
+
+class FakeTello:
+    """The part of djitellopy's Tello that the transport uses."""
+
+    def __init__(self):
+        self.sent, self.state = [], {}
+
+    def send_command_with_return(self, command, timeout):
+        self.sent.append(command)
+        if command == "command":
+            self.state = parse_state(SDK_STATE)
+        return "ok"
+
+    def send_command_without_return(self, command):
+        self.sent.append(command)
+
+    def get_current_state(self):
+        return self.state
+
+    def end(self):
+        self.sent.append("<end>")
+
+
+def test_djitellopy_transport_carries_the_protocol():
+    fake, config = FakeTello(), TelloConfig(video_port=None, backend="djitellopy")
+    with TelloVehicle(config, transport=DjitellopyTransport(config, tello=fake)) as vehicle:
+        vehicle.connect()
+        vehicle.send_velocity(0.0, 0.3, 0.0)
+        assert vehicle.state().battery_pct == 87
+    assert fake.sent[0] == "command" and "rc -10 0 0 0" in fake.sent and fake.sent[-1] == "<end>"
+
+
+def _pair(config):
+    a = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    a.bind(("127.0.0.1", 0))
+    b = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    b.bind(("127.0.0.1", 0))
+    b.settimeout(0.5)
+    return NetemSocket(a, config), b
+
+
+def test_netem_delays_and_drops_with_a_seed():
+    impaired, plain = _pair(NetemConfig(latency_ms=30.0, jitter_ms=2.0, loss=0.3, seed=4))
+    arrivals = {}
+
+    def receive():
+        while True:
+            try:
+                data, _ = plain.recvfrom(64)
+            except OSError:
+                return
+            arrivals[int(data)] = time.monotonic()
+
+    receiver = threading.Thread(target=receive, daemon=True)
+    receiver.start()
+    try:
+        sent = []
+        for i in range(100):
+            sent.append(time.monotonic())
+            impaired.sendto(b"%d" % i, plain.getsockname())
+            time.sleep(0.002)
+        time.sleep(0.2)
+        assert 55 <= len(arrivals) <= 85 and impaired.dropped["out"] == 100 - len(arrivals)
+        delays = [arrivals[i] - sent[i] for i in arrivals]
+        assert np.median(delays) == pytest.approx(0.030, abs=0.008)
+        for _ in range(20):  # the other direction is impaired too
+            plain.sendto(b"in", impaired.getsockname())
+        time.sleep(0.1)
+        received = [impaired.recvfrom(0.2) for _ in range(20 - impaired.dropped["in"])]
+        assert all(r is not None and r[0] == b"in" for r in received) and 2 <= impaired.dropped["in"] <= 12
+    finally:
+        impaired.close()
+        plain.close()
+        receiver.join(timeout=1.0)
+    # The same seed drops and delays the same datagrams.
+    config = NetemConfig(latency_ms=5.0, jitter_ms=3.0, loss=0.3, seed=4)
+    draws = [[config.delay_s(rng) for _ in range(50)] for rng in (random.Random(8), random.Random(8))]
+    assert draws[0] == draws[1] and None in draws[0]
