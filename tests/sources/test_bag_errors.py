@@ -2,10 +2,11 @@
 
 import numpy as np
 import pytest
-from recordings import recorded_frames
 
 from gapflyt.errors import InvalidInputError
 from gapflyt.sources import BagWriter, FrameSelection, open_source, write_bag
+
+from .recordings import recorded_frames
 
 
 def test_no_image_topic_lists_the_topics(tmp_path):

@@ -2,10 +2,11 @@
 
 import numpy as np
 import pytest
-from recordings import recorded_frames
 
 from gapflyt.sources import BagWriter, FrameSelection, bag_info, open_source, write_bag
 from gapflyt.sources.imagemsg import decode_raw_image, encode_raw_image, mosaic_bayer
+
+from .recordings import recorded_frames
 
 KINDS = ["bag", "mcap", "db3"]
 

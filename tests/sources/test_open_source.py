@@ -3,13 +3,14 @@
 import cv2
 import numpy as np
 import pytest
-from recordings import recorded_frames
 
 from gapflyt.errors import InvalidInputError
 from gapflyt.geometry.camera import PinholeCamera
 from gapflyt.sources import BagWriter, CameraCalibration, FrameSelection, open_source, write_bag
 from gapflyt.sources.bench import bench_reading
 from gapflyt.sources.video import write_video
+
+from .recordings import recorded_frames
 
 
 @pytest.fixture
