@@ -178,3 +178,35 @@ def test_real_bebop_frames_find_the_window():
     assert inside.mean() >= 0.9, "the opening must lie on the window and nowhere else"
     cx, cy = det.centroid
     assert 360 <= cx <= 500 and 230 <= cy <= 400
+
+
+@pytest.mark.parametrize("name, bad", [
+    ("flow", "flownet9"), ("flow", 3), ("fallback_flow", "nope"), ("fallback_flow", object()),
+    ("refine", "magic"), ("refine", 1), ("smoothing_fraction", -0.1), ("canny_low", 0.0), ("canny_high", 1.5),
+    ("close_radius_fraction", float("nan")), ("open_radius_fraction", -1.0), ("min_area_fraction", 2.0),
+    ("max_area_fraction", -0.1), ("min_solidity", 1.5), ("min_depth_contrast", -1.0), ("border_margin_px", 1.5),
+    ("min_motion_px", -1.0), ("min_texture", "x"), ("analysis_short_side_px", 8), ("parallax_model", "affine"),
+    ("level_fractions", [0.5]), ("upsampled_level_fractions", (1.5,)), ("refine_at_analysis_size", 1),
+    ("flow_at_analysis_size", "yes"), ("refine_max_frames", 0), ("photometric_weighting", None),
+    ("min_relative_frame_quality", 1.1),
+])
+def test_every_detection_parameter_is_checked(name, bad):
+    with pytest.raises(InvalidInputError, match=name):
+        DetectionParams(**{name: bad})
+
+
+def test_detection_parameter_bounds_are_ordered():
+    with pytest.raises(InvalidInputError, match="canny_low must be <= canny_high"):
+        DetectionParams(canny_low=0.5, canny_high=0.4)
+    with pytest.raises(InvalidInputError, match="min_area_fraction must be <= max_area_fraction"):
+        DetectionParams(min_area_fraction=0.5, max_area_fraction=0.4)
+
+
+def test_presets_are_read_only_detection_params():
+    from gapflyt.perception.detect import DETECTION_PRESETS
+
+    assert set(DETECTION_PRESETS) == {"default", "accurate", "fast"}
+    assert all(isinstance(p, DetectionParams) for p in DETECTION_PRESETS.values())
+    assert DETECTION_PRESETS["default"] == DetectionParams()
+    with pytest.raises(TypeError):
+        DETECTION_PRESETS["mine"] = DetectionParams()

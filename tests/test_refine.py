@@ -7,7 +7,8 @@ from conftest import render_scan_frames
 from gapflyt import sim
 from gapflyt._shared.validation import as_gray_uint8
 from gapflyt.errors import InvalidInputError
-from gapflyt.perception.detect import DetectionParams, detect_gap, scan_flows
+from gapflyt.perception.detect import DetectionParams, detect_gap
+from gapflyt.perception.flows import scan_flows
 from gapflyt.perception.metrics import score_detection
 from gapflyt.perception.refine import (
     REFINE_METHODS,

@@ -216,6 +216,34 @@ def check_choice(value, name: str, choices: Sequence[str]) -> str:
     return value
 
 
+def check_bool(value, name: str) -> bool:
+    """Return `value` when it is a ``bool`` (Python or NumPy).
+
+    Raises
+    ------
+    InvalidInputError
+        Otherwise (numbers and strings are refused: ``"false"`` would be true).
+    """
+    if not isinstance(value, (bool, np.bool_)):
+        raise InvalidInputError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def check_instance(value, name: str, expected: type | tuple[type, ...]):
+    """Return `value` when it is an instance of `expected`.
+
+    Raises
+    ------
+    InvalidInputError
+        Otherwise, naming the field, the expected type(s) and the type given.
+    """
+    if not isinstance(value, expected):
+        types = expected if isinstance(expected, tuple) else (expected,)
+        names = " or ".join(t.__name__ for t in types)
+        raise InvalidInputError(f"{name} must be a {names}, got {type(value).__name__}")
+    return value
+
+
 def check_pair(value, name: str) -> tuple[float, float]:
     """Return `value` as two finite floats, e.g. a ``(low, high)`` range or a ``(width, height)`` size.
 
@@ -263,3 +291,36 @@ def check_range(value, name: str, low: float | None = None, *, low_open: bool = 
         bound = "" if low is None else f"{low:g} {'<' if low_open else '<='} "
         raise InvalidInputError(f"{name} must be {bound}low <= high, got {value!r}")
     return lo, hi
+
+
+def check_real_tuple(
+    value,
+    name: str,
+    low: float | None = None,
+    high: float | None = None,
+    *,
+    low_open: bool = False,
+    high_open: bool = False,
+) -> tuple[float, ...]:
+    """Return `value` when it is a tuple of finite numbers, each inside the interval of :func:`check_real`.
+
+    Parameters
+    ----------
+    value : tuple of float
+        A tuple (not a list: frozen configurations stay hashable); it may be empty.
+    name : str
+        Name of the field, used in error messages (an element as ``name[k]``).
+    low, high, low_open, high_open
+        The interval, as in :func:`check_real`.
+
+    Raises
+    ------
+    InvalidInputError
+        If `value` is not a tuple, or one of its elements is not a finite
+        number inside the interval.
+    """
+    if not isinstance(value, tuple):
+        raise InvalidInputError(f"{name} must be a tuple of numbers, got {value!r}")
+    for k, element in enumerate(value):
+        check_real(element, f"{name}[{k}]", low, high, low_open=low_open, high_open=high_open)
+    return value

@@ -6,7 +6,7 @@ frames and scores the opening against the exact ground truth G of the
 reference frame with the paper's DR, AFN and AFP.
 
 The flow name :data:`ORACLE_FLOW` runs the same pipeline on the renderer's
-exact flow (:func:`gapflyt.given_flow.ground_truth_flows`): the upper bound
+exact flow (:func:`gapflyt.sim.oracle.ground_truth_flows`): the upper bound
 of TS²P with a perfect flow estimator.
 """
 

@@ -4,7 +4,7 @@ Main entry points
 -----------------
 compute_flow(image0, image1, method="dis-balanced")
     Flow from one frame to the next, (H, W, 2) float32 pixels.
-available_methods(), FLOW_METHODS, DEFAULT_FLOW_METHOD
+available_methods(), FLOW_METHODS, DEFAULT_FLOW_METHOD, check_flow_method(value)
     What can be passed as ``method``.
 FlowBackend, register_backend(name, factory)
     Template and registry for plugging in other flow estimators.
@@ -26,6 +26,7 @@ from gapflyt.flow.backends import (
     RLOFBackend,
     TVL1Backend,
     available_methods,
+    check_flow_method,
     compute_flow,
     get_backend,
     register_backend,
@@ -36,6 +37,7 @@ from gapflyt.flow.io import read_flo, write_flo
 __all__ = [
     "compute_flow",
     "available_methods",
+    "check_flow_method",
     "FLOW_METHODS",
     "DEFAULT_FLOW_METHOD",
     "FlowBackend",

@@ -119,8 +119,8 @@ def flyingchairs_epe(
     methods : sequence of str or backend objects, optional
         Methods to evaluate, as accepted by
         :func:`~gapflyt.flow.compute_flow`. Default: every method in
-        :func:`~gapflyt.flow.available_methods` (``tvl1`` alone takes seconds
-        per pair).
+        :func:`~gapflyt.flow.available_methods` (``tvl1`` is by far the
+        slowest).
 
     Returns
     -------

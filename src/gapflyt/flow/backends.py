@@ -48,6 +48,7 @@ __all__ = [
     "FLOW_METHODS",
     "DEFAULT_FLOW_METHOD",
     "available_methods",
+    "check_flow_method",
     "register_backend",
     "unregister_backend",
     "get_backend",
@@ -137,15 +138,16 @@ class DISBackend(_OpenCVDenseBackend):
     Parameters
     ----------
     preset : {"ultrafast", "quick", "fast", "balanced", "medium"}
-        OpenCV preset: trades accuracy for speed (ultrafast ≈ 4x faster than
-        medium on 512x384 frames, with roughly twice the endpoint error).
+        OpenCV preset: trades accuracy for speed (ultrafast stops at a
+        coarser pyramid level and skips the variational refinement that
+        medium runs, with roughly twice the endpoint error).
         ``"balanced"`` is gapflyt's own: OpenCV's "fast" with patches every
         3 px instead of 4 (as "medium" has), and its finest pyramid level
         chosen by image size so that it has a short side of about
         ``BALANCED_FINEST_SIDE_PX`` (a quarter of 384×576, half of 192×288):
         the same flow detail whatever the resolution. On the TS²P benchmark
-        it detects nearly as well as "medium" (DR 0.98 against 0.99) at half
-        its cost (see BENCHMARKS.md). ``"quick"`` is OpenCV's "ultrafast"
+        it detects nearly as well as "medium" at a fraction of its cost
+        (BENCHMARKS.md has the figures). ``"quick"`` is OpenCV's "ultrafast"
         with the finest level chosen the same way: identical to it at
         384×576, but on frames reduced to 192×288 (the fast preset of
         TS²P) it keeps computing a 96 px short side instead of 48.
@@ -205,7 +207,7 @@ class DeepFlowBackend(_OpenCVDenseBackend):
     """DeepFlow variational refinement (Weinzaepfel et al., ICCV 2013).
 
     Uses ``cv2.optflow.createOptFlow_DeepFlow`` (opencv-contrib). Accurate
-    but about 5x slower than DIS medium.
+    but much slower than DIS (BENCHMARKS.md).
     """
 
     name = "deepflow"
@@ -218,8 +220,8 @@ class DeepFlowBackend(_OpenCVDenseBackend):
 class TVL1Backend(_OpenCVDenseBackend):
     """Dual TV-L1 flow (Zach et al., 2007), ``cv2.optflow.DualTVL1OpticalFlow``.
 
-    By far the slowest built-in backend (seconds per 512x384 pair); meant for
-    offline reference runs.
+    By far the slowest built-in backend (BENCHMARKS.md); meant for offline
+    reference runs.
     """
 
     name = "tvl1"
@@ -355,7 +357,7 @@ _BUILTIN_FACTORIES: dict[str, tuple[Callable[[], Any], type[FlowBackend]]] = {
 FLOW_METHODS: tuple[str, ...] = tuple(_BUILTIN_FACTORIES)
 
 #: Method used when none is given: the best detection within TS²P's time
-#: budget on a 2-core CPU (BENCHMARKS.md).
+#: budget (BENCHMARKS.md).
 DEFAULT_FLOW_METHOD = "dis-balanced"
 
 # User backends added with register_backend; guarded by a lock because
@@ -502,8 +504,92 @@ def get_backend(method: str = DEFAULT_FLOW_METHOD):
     return backend
 
 
+def check_flow_method(value, name: str = "flow", *, allow_object: bool = True):
+    """Return `value` when it selects a flow backend.
+
+    Parameters
+    ----------
+    value : str or object
+        A name of :func:`available_methods` (built-in or registered), or, with
+        `allow_object`, an object with a ``calc(gray0, gray1)`` method.
+    name : str
+        Name of the field, used in error messages.
+    allow_object : bool
+        Accept backend objects besides names.
+
+    Raises
+    ------
+    UnknownBackendError
+        For an unknown name or a built-in this OpenCV build lacks (the message
+        lists the valid names), or a value that is neither a name nor, when
+        allowed, a backend object.
+    """
+    if allow_object and not isinstance(value, str) and callable(getattr(value, "calc", None)):
+        return value
+    if not isinstance(value, str):
+        accepted = "a flow method name" + (" or an object with a calc(gray0, gray1) method" if allow_object else "")
+        raise UnknownBackendError(
+            f"{name} must be {accepted}, got {type(value).__name__}; valid methods are: "
+            + ", ".join(available_methods())
+        )
+    try:
+        _factory_for(value)
+    except UnknownBackendError as exc:
+        raise UnknownBackendError(f"{name}: {exc}") from None
+    return value
+
+
 def _backend_label(backend) -> str:
     return str(getattr(backend, "name", type(backend).__name__))
+
+
+def _resolve_backend(method):
+    """The backend `method` names (this thread's instance) or `method` itself when it has ``calc``."""
+    if not isinstance(method, str) and callable(getattr(method, "calc", None)):
+        return method
+    return get_backend(method)  # raises UnknownBackendError listing valid names
+
+
+def _check_frame_size(backend, shape: tuple[int, int]) -> None:
+    """Refuse frames smaller than the backend's ``min_side_px``."""
+    h, w = shape
+    min_side = int(getattr(backend, "min_side_px", 0))
+    if min(h, w) < min_side:
+        raise InvalidInputError(
+            f"frames are {h}x{w} pixels but flow method {_backend_label(backend)!r} needs at least "
+            f"{min_side} px per side"
+        )
+
+
+def _run_backend(backend, gray0: np.ndarray, gray1: np.ndarray) -> np.ndarray:
+    """``backend.calc`` on the two frames, its OpenCV errors as :class:`InvalidInputError`."""
+    try:
+        if isinstance(backend, cv2.DenseOpticalFlow):
+            return backend.calc(gray0, gray1, None)
+        return backend.calc(gray0, gray1)
+    except cv2.error as exc:
+        # Keep the assertion text, not the C++ source location lines around it.
+        detail = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
+        h, w = gray0.shape
+        raise InvalidInputError(
+            f"flow method {_backend_label(backend)!r} failed on {h}x{w} frames: {detail}"
+        ) from exc
+
+
+def _finite_flow(flow, shape: tuple[int, int], label: str) -> np.ndarray:
+    """`flow` as float32 (H, W, 2) with non-finite values set to 0; a wrong shape raises."""
+    flow = np.asarray(flow)
+    h, w = shape
+    if flow.shape != (h, w, 2):
+        raise InvalidInputError(
+            f"flow method {label!r} returned an array of shape {flow.shape}, "
+            f"expected {(h, w, 2)} for {h}x{w} frames"
+        )
+    flow = flow.astype(np.float32, copy=False)
+    finite = np.isfinite(flow)
+    if not finite.all():
+        flow = np.where(finite, flow, np.float32(0.0))
+    return flow
 
 
 def compute_flow(image0, image1, method=DEFAULT_FLOW_METHOD) -> np.ndarray:
@@ -513,14 +599,16 @@ def compute_flow(image0, image1, method=DEFAULT_FLOW_METHOD) -> np.ndarray:
     ----------
     image0, image1 : array_like, shape (H, W) or (H, W, 3)
         Consecutive frames of the same size: gray or RGB, ``uint8`` or
-        floating point in [0, 1] (see :func:`gapflyt._validation.as_gray_uint8`).
-        Colour frames are converted to gray (BT.601 luma).
+        floating point in [0, 1] (see
+        :func:`gapflyt._shared.validation.as_gray_uint8`). Colour frames are
+        converted to gray (BT.601 luma).
     method : str or object, optional
         Name of a method from :func:`available_methods` (default
-        ``"dis-medium"``), or a backend object with a
-        ``calc(gray0, gray1) -> flow`` method such as a :class:`FlowBackend`
-        instance or an OpenCV ``cv2.DenseOpticalFlow``. An object passed in is
-        used as is: sharing it between threads is the caller's responsibility.
+        :data:`DEFAULT_FLOW_METHOD`, ``"dis-balanced"``), or a backend object
+        with a ``calc(gray0, gray1) -> flow`` method such as a
+        :class:`FlowBackend` instance or an OpenCV ``cv2.DenseOpticalFlow``.
+        An object passed in is used as is: sharing it between threads is the
+        caller's responsibility.
 
     Returns
     -------
@@ -550,43 +638,6 @@ def compute_flow(image0, image1, method=DEFAULT_FLOW_METHOD) -> np.ndarray:
     gray0 = as_gray_uint8(image0, "image0")
     gray1 = as_gray_uint8(image1, "image1")
     check_same_shape([gray0, gray1], ["image0", "image1"])
-
-    if isinstance(method, str):
-        backend = get_backend(method)
-    elif callable(getattr(method, "calc", None)):
-        backend = method
-    else:
-        backend = get_backend(method)  # raises UnknownBackendError listing valid names
-    label = _backend_label(backend)
-
-    h, w = gray0.shape
-    min_side = int(getattr(backend, "min_side_px", 0))
-    if min(h, w) < min_side:
-        raise InvalidInputError(
-            f"frames are {h}x{w} pixels but flow method {label!r} needs at least "
-            f"{min_side} px per side"
-        )
-
-    try:
-        if isinstance(backend, cv2.DenseOpticalFlow):
-            flow = backend.calc(gray0, gray1, None)
-        else:
-            flow = backend.calc(gray0, gray1)
-    except cv2.error as exc:
-        # Keep the assertion text, not the C++ source location lines around it.
-        detail = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
-        raise InvalidInputError(
-            f"flow method {label!r} failed on {h}x{w} frames: {detail}"
-        ) from exc
-
-    flow = np.asarray(flow)
-    if flow.shape != (h, w, 2):
-        raise InvalidInputError(
-            f"flow method {label!r} returned an array of shape {flow.shape}, "
-            f"expected {(h, w, 2)} for {h}x{w} frames"
-        )
-    flow = flow.astype(np.float32, copy=False)
-    finite = np.isfinite(flow)
-    if not finite.all():
-        flow = np.where(finite, flow, np.float32(0.0))
-    return flow
+    backend = _resolve_backend(method)
+    _check_frame_size(backend, gray0.shape)
+    return _finite_flow(_run_backend(backend, gray0, gray1), gray0.shape, _backend_label(backend))

@@ -1,13 +1,13 @@
 """TS²P on flows computed elsewhere: an exact ground-truth flow, a FlowNet2 ``.flo`` file.
 
-:func:`detect_gap_from_flows` runs the unchanged :func:`gapflyt.detect.detect_gap`
-pipeline with a flow "backend" that returns the given fields instead of
+:func:`detect_gap_from_flows` runs the unchanged
+:func:`gapflyt.perception.detect.detect_gap` pipeline with a flow "backend" that returns the given fields instead of
 estimating them, so every later stage (stacking, photometric weights, Ξ,
 Canny, candidates, refinement) is the one the estimated flows go through.
 
-:func:`ground_truth_flows` gives the renderer's exact flow of a simulated
-scan (:func:`gapflyt.sim.true_flow`); fed to TS²P it is the oracle, the upper
-bound any flow estimator can reach with this pipeline.
+:func:`gapflyt.sim.oracle.ground_truth_flows` gives the renderer's exact flow
+of a simulated scan; fed to TS²P it is the oracle, the upper bound any flow
+estimator can reach with this pipeline.
 """
 
 from __future__ import annotations
@@ -27,9 +27,9 @@ __all__ = ["GivenFlows", "detect_gap_from_flows"]
 class GivenFlows:
     """Flow backend that looks up precomputed flows by the target frame.
 
-    :func:`gapflyt.detect.detect_gap` calls ``calc(reference, frame_k)`` for
-    each scan frame, possibly on copies upsampled to its working size (see
-    ``DetectionParams.min_working_side_px``). The frame is recognised by its
+    :func:`gapflyt.perception.detect.detect_gap` calls ``calc(reference, frame_k)``
+    for each scan frame, possibly on copies resized to the flow's size (see
+    ``DetectionParams.analysis_short_side_px``). The frame is recognised by its
     pixels (after the same gray conversion and resizing), and its flow is
     returned resized to that size, displacements scaled with it.
 

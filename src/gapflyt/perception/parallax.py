@@ -13,6 +13,17 @@ shows a false "far" blob at the FOE. Estimating a(x) from the flow itself
 (its direction V up to scale, by least squares on the epipolar constraint
 ṗ × a(x) = 0) and dividing it out gives ρ for any translation; for a purely
 lateral scan it is exactly the paper's flow magnitude.
+
+From the stacked inverse depth, :func:`depth_proxy_from_flow` gives an image
+proportional to depth and :func:`xi_from_depth_proxy` its gradient magnitude
+Ξ, large exactly on the contour of the gap.
+
+References
+----------
+.. [1] N. J. Sanket, C. D. Singh, K. Ganguly, C. Fermüller, Y. Aloimonos,
+   "GapFlyt: Active Vision Based Minimalist Structure-less Gap Detection
+   For Quadrotor Flight", IEEE RA-L 2018, Sec. II "Gap Detection using
+   TS²P" (the stack of flow magnitudes, its inverse and Ξ).
 """
 
 from __future__ import annotations
@@ -29,7 +40,14 @@ from gapflyt._shared.imaging import STATS_STRIDE, image_median, pixel_grid
 #: (near a FOE) for the flow to measure depth.
 RELIABLE_FIELD_SHARE = 0.25
 
-__all__ = ["TranslationEstimate", "estimate_translation", "photometric_weights", "inverse_depth_from_flows"]
+#: Values of ``DetectionParams.parallax_model`` (see :func:`relative_inverse_depth`).
+PARALLAX_MODELS = ("translation", "lateral")
+
+__all__ = [
+    "PARALLAX_MODELS", "TranslationEstimate", "estimate_translation", "photometric_weights",
+    "inverse_depth_from_flows", "stacked_flow_magnitude", "relative_inverse_depth", "depth_proxy_from_flow",
+    "xi_from_depth_proxy",
+]
 
 
 @dataclass(frozen=True)
@@ -207,3 +225,85 @@ def inverse_depth_from_flows(
     # ρ·|a| has units of pixels: bring ρ back to "flow pixels at a typical field".
     inverse_depth *= np.sqrt(typical / len(flows))
     return inverse_depth.astype(np.float32), (den / typical).astype(np.float32), estimates
+
+
+def stacked_flow_magnitude(
+    flows: Sequence[np.ndarray], weights: Sequence[np.ndarray] | None = None
+) -> tuple[np.ndarray, list[float]]:
+    """Mean flow magnitude over the scan frames (the "temporal stack").
+
+    Parameters
+    ----------
+    flows : sequence of ndarray of float32, shape (H, W, 2)
+        Flow from the reference frame to each scan frame, pixels.
+    weights : sequence of ndarray of float32, shape (H, W), optional
+        Per-pixel weight of each frame; the plain mean when omitted.
+
+    Returns
+    -------
+    mean_magnitude : ndarray of float32, shape (H, W)
+        Pixels, averaged over the frames.
+    median_magnitudes : list of float
+        Median flow magnitude of each frame, pixels (a motion check).
+    """
+    mags = [cv2.magnitude(f[..., 0], f[..., 1]) for f in flows]
+    if weights is None:
+        stack = np.mean(mags, axis=0, dtype=np.float32)
+    else:
+        stack = (sum(w * m for w, m in zip(weights, mags)) / np.maximum(sum(weights), 1e-6)).astype(np.float32)
+    return stack, [image_median(m) for m in mags]
+
+
+def relative_inverse_depth(
+    flows: Sequence[np.ndarray], weights: Sequence[np.ndarray] | None, model: str
+) -> np.ndarray:
+    """Stacked relative inverse depth by the parallax `model`, float32 (H, W).
+
+    ``"translation"``: :func:`inverse_depth_from_flows` (forward drift does not
+    read as depth); ``"lateral"``: the paper's :func:`stacked_flow_magnitude`
+    (a purely sideways scan).
+    """
+    if model == "translation":
+        return inverse_depth_from_flows(flows, weights)[0]
+    return stacked_flow_magnitude(flows, weights)[0]
+
+
+def depth_proxy_from_flow(mean_magnitude: np.ndarray, smoothing_px: float = 0.0) -> np.ndarray:
+    """Inverse stacked flow magnitude, normalised so the dominant (near) wall is 1.
+
+    Under the scan's pure translation, flow magnitude is ∝ 1/Z, so its inverse
+    is ∝ Z. Normalising by the median keeps thresholds independent of the
+    scan's baseline and the scene's scale.
+
+    Parameters
+    ----------
+    mean_magnitude : ndarray of float32, shape (H, W)
+        Stacked flow magnitude, pixels.
+    smoothing_px : float
+        Gaussian sigma applied before inversion, pixels (0 for none).
+
+    Returns
+    -------
+    depth_proxy : ndarray of float32, shape (H, W)
+    """
+    mag = mean_magnitude.astype(np.float32)
+    if smoothing_px > 0:
+        mag = cv2.GaussianBlur(mag, (0, 0), smoothing_px)
+    median = image_median(mag)
+    # Floor at a small share of the median so that flow dropouts do not
+    # become infinitely far points.
+    floor = max(0.05 * median, 1e-3)
+    proxy = median / np.maximum(mag, floor)
+    return proxy.astype(np.float32)
+
+
+def xi_from_depth_proxy(depth_proxy: np.ndarray) -> np.ndarray:
+    """Ξ = |∇ depth_proxy| with Sobel derivatives, float32 (H, W), per pixel.
+
+    References
+    ----------
+    .. [1] GapFlyt (RA-L 2018), Sec. II: Ξ = ∇·‖ṗ‖⁻¹ of the stacked flow.
+    """
+    gx = cv2.Sobel(depth_proxy, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+    gy = cv2.Sobel(depth_proxy, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+    return cv2.magnitude(gx, gy)

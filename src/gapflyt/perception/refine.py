@@ -41,12 +41,27 @@ from gapflyt.errors import InvalidInputError
 from gapflyt.geometry.morphology import bounding_slices, fill_holes, signed_distance
 
 __all__ = [
-    "REFINE_METHODS", "DEFAULT_REFINE_METHOD", "refine_opening", "choose_refinement",
+    "REFINE_METHODS", "DEFAULT_REFINE_METHOD", "check_refinement", "refine_opening", "choose_refinement",
     "band_radius_px", "appearance_separation",
 ]
 
 REFINE_METHODS = ("auto", "layers", "layers+grabcut", "grabcut")
 DEFAULT_REFINE_METHOD = "auto"
+
+
+def check_refinement(value, name: str = "refine") -> bool | str:
+    """Return `value` when it selects a refinement: a bool or a name of :data:`REFINE_METHODS`.
+
+    True selects :data:`DEFAULT_REFINE_METHOD`, False no refinement.
+
+    Raises
+    ------
+    InvalidInputError
+        Otherwise, naming the field and the valid values.
+    """
+    if isinstance(value, (bool, np.bool_)) or (isinstance(value, str) and value in REFINE_METHODS):
+        return value
+    raise InvalidInputError(f"{name} must be True, False or one of {', '.join(REFINE_METHODS)}; got {value!r}")
 
 #: ``"auto"`` lets colour decide the contour only when the two walls look this
 #: different: Bhattacharyya distance of their colour histograms (0 alike, 1 disjoint).
@@ -342,7 +357,7 @@ def refine_opening(
     -------
     refined : ndarray of bool, shape (H, W)
     """
-    if method not in REFINE_METHODS:
+    if not isinstance(method, str) or method not in REFINE_METHODS:
         raise InvalidInputError(f"unknown refinement {method!r}; valid: {', '.join(REFINE_METHODS)}")
     opening = as_mask(opening, "opening")
     image = np.asarray(image)

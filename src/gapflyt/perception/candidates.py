@@ -1,0 +1,264 @@
+"""TS²P's candidate stage: from the depth proxy and Ξ to the opening O.
+
+Candidates are the blobs enclosed by Canny edges of the depth proxy (whose
+gradient is Ξ), closed with a circular kernel, holes filled and thin edge
+remnants removed by an opening, and the blobs of the depth proxy above a few
+levels between the wall and the far side. A candidate is rejected when it
+touches the image border (the whole gap must be in view), is too small or
+too large, not solid enough, or not farther than the ring of wall around it;
+the best of the others becomes O.
+
+References
+----------
+.. [1] N. J. Sanket, C. D. Singh, K. Ganguly, C. Fermüller, Y. Aloimonos,
+   "GapFlyt: Active Vision Based Minimalist Structure-less Gap Detection
+   For Quadrotor Flight", IEEE RA-L 2018, Sec. II "Gap Detection using
+   TS²P" (edges of Ξ, morphology, the opening O and its contour C).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+
+from gapflyt._shared.imaging import image_percentile
+from gapflyt.geometry.morphology import disk, fill_holes, radius_from_fraction, signed_distance
+from gapflyt.perception.params import DetectionParams
+
+__all__ = [
+    "CandidateBlobs", "CandidateChoice", "far_side_span", "edge_candidates", "level_candidates",
+    "score_candidate", "choose_opening", "contour_of",
+]
+
+
+class CandidateBlobs(NamedTuple):
+    """Labelled candidate blobs of one source (edges or one level).
+
+    Attributes
+    ----------
+    labels : ndarray of int32, shape (h, w)
+        0 is background, 1 .. n_labels - 1 the blobs.
+    n_labels : int
+    stats : ndarray of int32, shape (n_labels, 5)
+        x, y, width, height, area of each label (OpenCV's connected-component stats).
+    grow_px : int
+        Dilation radius that brings a blob back to the depth step's middle.
+    """
+
+    labels: np.ndarray
+    n_labels: int
+    stats: np.ndarray
+    grow_px: int
+
+
+@dataclass
+class CandidateChoice:
+    """Outcome of the candidate search.
+
+    Attributes
+    ----------
+    opening : ndarray of bool, shape (h, w), or None
+        The chosen opening at the analysis size; None when every candidate failed.
+    depth_contrast : float
+        Its depth contrast with its rim (0 when none was chosen).
+    rejections : dict of str to int
+        How many candidates failed each check.
+    """
+
+    opening: np.ndarray | None
+    depth_contrast: float
+    rejections: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def reason(self) -> str:
+        """Why no opening was chosen (empty when one was)."""
+        if self.opening is not None:
+            return ""
+        if not self.rejections:
+            return "no closed depth discontinuity found in Ξ"
+        detail = ", ".join(f"{n} {k}" for k, n in sorted(self.rejections.items(), key=lambda kv: -kv[1]))
+        return f"no candidate opening passed the checks: {detail}"
+
+
+def far_side_span(depth_proxy: np.ndarray) -> float:
+    """How far the farthest depth level (99.5th percentile) lies above the wall's 1."""
+    return max(image_percentile(depth_proxy, 99.5) - 1.0, 1e-3)
+
+
+def edge_candidates(
+    depth_proxy: np.ndarray, xi: np.ndarray, span: float, params: DetectionParams, diag: float
+) -> CandidateBlobs:
+    """Edges of the depth proxy → closed → filled → opened → labelled blobs.
+
+    Parameters
+    ----------
+    depth_proxy, xi : ndarray of float32, shape (h, w)
+        The depth proxy and its gradient magnitude Ξ.
+    span : float
+        :func:`far_side_span` of the depth proxy.
+    params : DetectionParams
+        Canny thresholds and kernel radii.
+    diag : float
+        Image diagonal, pixels.
+    """
+    # Canny works on 8-bit images: map [1 - span/4, 1 + span] to [0, 255] so the
+    # thresholds are fractions of the fore/background contrast.
+    lo = 1.0 - 0.25 * span
+    img8 = np.clip((depth_proxy - lo) / (1.25 * span) * 255.0, 0, 255).astype(np.uint8)
+    # Canny's thresholds are on the Sobel gradient of that image. The smear of
+    # the flow across the discontinuity sets how steep the step is, so the
+    # thresholds are shares of the steepest gradients actually present.
+    # Ξ is the depth proxy's Sobel gradient scaled by 1/8; Canny's Sobel on the
+    # 8-bit image sees it multiplied by 8 and by the mapping's gain.
+    strongest = image_percentile(xi, 99.7) * 8.0 * 255.0 / (1.25 * span)
+    edges = cv2.Canny(
+        img8,
+        max(params.canny_low * strongest, 4.0),
+        max(params.canny_high * strongest, 8.0),
+        apertureSize=3,
+        L2gradient=True,
+    )
+    close_r = radius_from_fraction(params.close_radius_fraction, diag)
+    closed = cv2.morphologyEx(edges, cv2.MORPH_CLOSE, disk(close_r))
+    filled = fill_holes(closed > 0)
+    # The filled region includes the edge band itself; only keep what is
+    # enclosed, then remove the thin band that Canny/closing drew.
+    interior = filled & ~(closed > 0)
+    open_r = radius_from_fraction(params.open_radius_fraction, diag)
+    interior = cv2.morphologyEx(interior.astype(np.uint8), cv2.MORPH_OPEN, disk(open_r))
+    n_labels, labels, stats, _ = cv2.connectedComponentsWithStats(interior, connectivity=8)
+    # The edge interior lies inside the edge band: grow it back to the band's middle.
+    grow = close_r // 2 + 1
+    return CandidateBlobs(labels, n_labels, stats, grow)
+
+
+def level_candidates(
+    depth_proxy: np.ndarray, fraction: float, span: float, params: DetectionParams, diag: float
+) -> CandidateBlobs:
+    """Blobs of the depth proxy above 1 + `fraction` of its far-side span.
+
+    Thresholding the depth proxy is the region-based dual of the edge
+    pipeline: where Ξ's edges break up (small images, low texture behind the
+    gap), the level set at the middle of the depth step still closes around
+    the opening, and it lies on the step's midpoint, the contour itself.
+    """
+    level = 1.0 + fraction * span
+    above = (depth_proxy > level).astype(np.uint8)
+    open_r = radius_from_fraction(params.open_radius_fraction, diag)
+    above = cv2.morphologyEx(above, cv2.MORPH_OPEN, disk(open_r))
+    n_labels, labels, stats, _ = cv2.connectedComponentsWithStats(above, connectivity=8)
+    return CandidateBlobs(labels, n_labels, stats, 0)
+
+
+def _rejected_by_size_or_border(stats_row: np.ndarray, shape: tuple[int, int], params: DetectionParams) -> str:
+    """The size or border check a blob fails, '' when it passes both."""
+    h, w = shape
+    x, y, bw, bh, area = (int(v) for v in stats_row)
+    if area < params.min_area_fraction * h * w:
+        return "too small"
+    if area > params.max_area_fraction * h * w:
+        return "too large"
+    m = params.border_margin_px
+    if x < m or y < m or x + bw > w - m or y + bh > h - m:
+        return "touches the image border (gap not fully in view)"
+    return ""
+
+
+def score_candidate(
+    labels: np.ndarray,
+    label: int,
+    stats_row: np.ndarray,
+    depth_proxy: np.ndarray,
+    params: DetectionParams,
+    diag: float,
+) -> tuple[float, float, str]:
+    """Check one candidate blob and score it.
+
+    Returns
+    -------
+    score : float
+        Larger for large, solid, clearly farther blobs (0 when rejected).
+    depth_contrast : float
+        Median depth proxy inside the blob over that of its rim, minus one.
+    reason : str
+        Why the blob is rejected, '' when it is accepted.
+    """
+    h, w = labels.shape
+    why = _rejected_by_size_or_border(stats_row, (h, w), params)
+    if why:
+        return 0.0, 0.0, why
+    x, y, bw, bh, area = (int(v) for v in stats_row)
+    eq_radius = np.sqrt(area / np.pi)
+    ring_r = int(max(2, round(0.02 * diag), round(0.25 * eq_radius)))
+    rows = slice(max(0, y - ring_r - 3), min(h, y + bh + ring_r + 3))
+    cols = slice(max(0, x - ring_r - 3), min(w, x + bw + ring_r + 3))
+    blob = labels[rows, cols] == label
+    contours, _ = cv2.findContours(blob.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    hull_area = cv2.contourArea(cv2.convexHull(np.vstack(contours)))
+    solidity = area / max(hull_area, 1.0)
+    if solidity < params.min_solidity:
+        return 0.0, 0.0, f"not solid enough ({solidity:.2f})"
+    sd = signed_distance(blob)
+    ring = (sd <= -2) & (sd > -(ring_r + 2))
+    core = sd > 0.3 * eq_radius
+    inside = core if core.sum() >= 0.1 * area else blob
+    proxy = depth_proxy[rows, cols]
+    inside_level = float(np.median(proxy[inside]))
+    rim_level = float(np.median(proxy[ring]))
+    contrast = inside_level / max(rim_level, 1e-6) - 1.0
+    if contrast < params.min_depth_contrast:
+        return 0.0, contrast, f"not farther than its rim (contrast {contrast:.2f})"
+    score = contrast * solidity * np.sqrt(area / (h * w))
+    return float(score), float(contrast), ""
+
+
+def choose_opening(
+    depth_proxy: np.ndarray, xi: np.ndarray, params: DetectionParams, diag: float, upsampled: bool
+) -> CandidateChoice:
+    """The best candidate of the edge and level sources, grown and filled into O.
+
+    Parameters
+    ----------
+    depth_proxy, xi : ndarray of float32, shape (h, w)
+    params : DetectionParams
+    diag : float
+        Image diagonal, pixels.
+    upsampled : bool
+        The frames were upsampled for the flow: add ``params.upsampled_level_fractions``.
+
+    Returns
+    -------
+    CandidateChoice
+    """
+    span = far_side_span(depth_proxy)
+    levels = params.level_fractions + (params.upsampled_level_fractions if upsampled else ())
+    sources = [edge_candidates(depth_proxy, xi, span, params, diag)]
+    sources += [level_candidates(depth_proxy, f, span, params, diag) for f in levels]
+    best, best_score, best_contrast = None, 0.0, 0.0
+    rejections: dict[str, int] = {}
+    for blobs in sources:
+        for lab in range(1, blobs.n_labels):
+            score, contrast, why = score_candidate(blobs.labels, lab, blobs.stats[lab], depth_proxy, params, diag)
+            if why:
+                key = why.split(" (")[0]
+                rejections[key] = rejections.get(key, 0) + 1
+                continue
+            if score > best_score:
+                best, best_score, best_contrast = (blobs, lab), score, contrast
+    if best is None:
+        return CandidateChoice(None, best_contrast, rejections)
+    blobs, lab = best
+    opening = fill_holes(cv2.dilate((blobs.labels == lab).astype(np.uint8), disk(blobs.grow_px)) > 0)
+    return CandidateChoice(opening, best_contrast, rejections)
+
+
+def contour_of(mask: np.ndarray) -> np.ndarray:
+    """Outer contour of the largest blob of `mask`, float (K, 2) (x, y) pixels."""
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return np.zeros((0, 2), np.float64)
+    biggest = max(contours, key=cv2.contourArea)
+    return biggest[:, 0, :].astype(np.float64)

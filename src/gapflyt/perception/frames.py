@@ -1,0 +1,224 @@
+"""TS²P's input stage: checked scan frames at the flow's size, resizing, frame selection.
+
+The flow runs at the input size, or upsampled to the analysis size for small
+inputs (a flow's patch size is fixed in pixels, and at 32×48 one patch would
+span the whole gap), or reduced to it on request (the fast preset). Results
+are brought back to the input size with :func:`resize_image` and
+:func:`resize_mask`.
+
+References
+----------
+.. [1] N. J. Sanket, C. D. Singh, K. Ganguly, C. Fermüller, Y. Aloimonos,
+   "GapFlyt: Active Vision Based Minimalist Structure-less Gap Detection
+   For Quadrotor Flight", IEEE RA-L 2018, Sec. II "Gap Detection using
+   TS²P" (a reference frame in which the whole gap is visible and N scan
+   frames).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from gapflyt._shared.validation import as_gray_uint8, check_same_shape
+from gapflyt.errors import InvalidInputError, NoTextureError
+from gapflyt.perception.parallax import photometric_weights
+
+__all__ = [
+    "ScanImages", "frame_list", "check_texture", "flow_scale", "prepare_scan", "resize_image", "resize_mask",
+    "select_frames",
+]
+
+
+@dataclass(frozen=True)
+class ScanImages:
+    """The checked scan, at the size its flow runs at.
+
+    Attributes
+    ----------
+    reference : ndarray of uint8, shape (h, w)
+        Gray reference frame.
+    frames : list of ndarray of uint8, shape (h, w)
+        Gray scan frames, in the order given.
+    reference_image : ndarray of uint8, shape (h, w) or (h, w, 3)
+        The reference in colour when it came in colour (for GrabCut), else gray.
+    input_shape : (int, int)
+        (H, W) of the frames given, pixels.
+    scale : float
+        Flow size over input size: > 1 for upsampled small inputs, < 1 when
+        the flow runs at the analysis size, else 1.
+    """
+
+    reference: np.ndarray
+    frames: list[np.ndarray]
+    reference_image: np.ndarray
+    input_shape: tuple[int, int]
+    scale: float
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(h, w) of the flow's frames, pixels."""
+        return self.reference.shape
+
+
+def frame_list(frames) -> list:
+    """`frames` as a list; a single image array counts as one frame.
+
+    Raises
+    ------
+    InvalidInputError
+        For no frame at all.
+    """
+    if isinstance(frames, np.ndarray) and frames.ndim in (2, 3) and frames.dtype != object:
+        if frames.ndim == 2 or (frames.ndim == 3 and frames.shape[2] in (3, 4)):
+            frames = [frames]
+    frames = list(frames)
+    if len(frames) < 1:
+        raise InvalidInputError(
+            "TS²P needs at least two images: a reference frame and one or more scan frames"
+        )
+    return frames
+
+
+def check_texture(gray: np.ndarray, min_texture: float, name: str) -> None:
+    """Refuse a frame whose Laplacian varies less than `min_texture` gray levels (std).
+
+    Raises
+    ------
+    NoTextureError
+        Naming the frame: flow cannot measure parallax on a blank surface.
+    """
+    lap = cv2.Laplacian(gray, cv2.CV_32F)
+    if float(lap.std()) < min_texture:
+        raise NoTextureError(
+            f"{name} has almost no texture (Laplacian std {lap.std():.2f} < {min_texture}); "
+            "optical flow cannot measure parallax on a blank surface"
+        )
+
+
+def flow_scale(shape: tuple[int, int], analysis_short_side_px: int, flow_at_analysis_size: bool) -> float:
+    """Scale from the input size to the flow's size.
+
+    Parameters
+    ----------
+    shape : (int, int)
+        (H, W) of the input frames, pixels.
+    analysis_short_side_px : int
+        Short side of the analysis, pixels: smaller inputs are upsampled to it.
+    flow_at_analysis_size : bool
+        Reduce larger inputs to it too (else they keep their size).
+
+    Returns
+    -------
+    scale : float
+        > 1 upsampled, < 1 reduced, 1 unchanged.
+    """
+    short_side = min(shape)
+    if flow_at_analysis_size and short_side > analysis_short_side_px:
+        return analysis_short_side_px / short_side
+    return max(1.0, analysis_short_side_px / short_side)
+
+
+def prepare_scan(
+    reference, frames: Sequence, *, min_texture: float, analysis_short_side_px: int, flow_at_analysis_size: bool
+) -> ScanImages:
+    """Check the scan's images and bring them to the flow's size (see :func:`flow_scale`).
+
+    Parameters
+    ----------
+    reference : array_like, shape (H, W) or (H, W, 3)
+        Reference frame, gray or RGB.
+    frames : sequence of array_like, shape (H, W) or (H, W, 3)
+        The N ≥ 1 scan frames (one array counts as one frame).
+    min_texture : float
+        Smallest accepted std of the reference's Laplacian, gray levels.
+    analysis_short_side_px : int
+    flow_at_analysis_size : bool
+
+    Returns
+    -------
+    ScanImages
+
+    Raises
+    ------
+    InvalidInputError
+        No scan frame, unreadable images, frames of different sizes, or a
+        textureless reference (:class:`~gapflyt.errors.NoTextureError`).
+    """
+    frames = frame_list(frames)
+    ref_gray = as_gray_uint8(reference, "reference frame")
+    grays = [as_gray_uint8(f, f"scan frame {i + 1}") for i, f in enumerate(frames)]
+    check_same_shape([ref_gray, *grays], ["reference frame"] + [f"scan frame {i + 1}" for i in range(len(grays))])
+    check_texture(ref_gray, min_texture, "reference frame")
+    ref_arr = np.asarray(reference)
+    # GrabCut uses colour when there is any; the other stages work on gray.
+    ref_image = ref_arr[..., :3] if ref_arr.ndim == 3 and ref_arr.dtype == np.uint8 else ref_gray
+    h, w = ref_gray.shape
+    scale = flow_scale((h, w), analysis_short_side_px, flow_at_analysis_size)
+    if scale != 1.0:
+        size = (int(round(w * scale)), int(round(h * scale)))
+        interpolation = cv2.INTER_LINEAR if scale > 1.0 else cv2.INTER_AREA
+        ref_gray = resize_image(ref_gray, size, interpolation)
+        grays = [resize_image(g, size, interpolation) for g in grays]
+        ref_image = resize_image(ref_image, size, interpolation)
+    return ScanImages(ref_gray, grays, ref_image, (h, w), scale)
+
+
+def resize_image(img: np.ndarray, size: tuple[int, int], interpolation: int) -> np.ndarray:
+    """`img` at `size` (width, height) with OpenCV's `interpolation`; the same array when it already is."""
+    if img.shape[1] == size[0] and img.shape[0] == size[1]:
+        return img
+    return cv2.resize(np.ascontiguousarray(img), size, interpolation=interpolation)
+
+
+def resize_mask(mask: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """A bool mask at `size` (width, height), by area/linear resampling and a 0.5 threshold."""
+    if mask.shape[1] == size[0] and mask.shape[0] == size[1]:
+        return mask
+    shrinking = size[0] < mask.shape[1]
+    resampled = cv2.resize(mask.astype(np.float32), size, interpolation=cv2.INTER_AREA if shrinking else cv2.INTER_LINEAR)
+    return resampled >= 0.5
+
+
+def select_frames(
+    reference: np.ndarray,
+    frames: Sequence[np.ndarray],
+    flows: Sequence[np.ndarray],
+    *,
+    min_relative_quality: float,
+    weighting: bool,
+) -> tuple[list[int], list[np.ndarray] | None]:
+    """The scan frames that go into the stack, and their per-pixel weights.
+
+    A frame whose flow fails over much of the image (too large a
+    displacement, motion blur) would only add noise to the stack: frames whose
+    mean photometric weight (:func:`gapflyt.perception.parallax.photometric_weights`)
+    is below `min_relative_quality` times the best frame's are left out.
+
+    Parameters
+    ----------
+    reference : ndarray of uint8, shape (h, w)
+    frames : sequence of ndarray of uint8, shape (h, w)
+    flows : sequence of ndarray of float32, shape (h, w, 2)
+        Flow from `reference` to each of `frames`, pixels.
+    min_relative_quality : float
+        In [0, 1]; 0 keeps every frame.
+    weighting : bool
+        Return the photometric weights of the kept frames (else None).
+
+    Returns
+    -------
+    used : list of int
+        Indices of the kept frames, ascending.
+    weights : list of ndarray of float32, shape (h, w), or None
+    """
+    if not weighting and min_relative_quality <= 0:
+        return list(range(len(frames))), None
+    weights = [photometric_weights(reference, g, f) for g, f in zip(frames, flows)]
+    quality = [float(wk.mean()) for wk in weights]
+    best_quality = max(quality)
+    used = [k for k, q in enumerate(quality) if q >= min_relative_quality * best_quality]
+    return used, ([weights[k] for k in used] if weighting else None)
