@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pytest
+
+from gapflyt.constants import IMAGE_HEIGHT_PX, IMAGE_WIDTH_PX, SCAN_STEP_M
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 SHARED = PROJECT_ROOT / ".." / "shared"
@@ -19,13 +20,11 @@ def shared_path(*parts: str) -> Path:
     return path
 
 
-def render_scan_frames(scene, n_frames=4, step_m=0.03, width=576, height=384, noise_sigma=2.0, seed=0):
+def render_scan_frames(scene, n_frames=4, step_m=SCAN_STEP_M, width=IMAGE_WIDTH_PX, height=IMAGE_HEIGHT_PX,
+                       noise_sigma=2.0, seed=0):
     """(reference frame, list of other images) of a scan in front of `scene`."""
     from gapflyt import sim
 
-    camera = sim.PinholeCamera.from_hfov(width=576, height=384).scaled(width, height)
-    poses = sim.scan_poses(sim.Pose.looking_forward(np.zeros(3)), n_frames=n_frames, step_m=step_m)
-    frames = sim.render_scan(scene, camera, poses, effects=sim.Effects(noise_sigma=noise_sigma), seed=seed,
-                             require_gap_in_view=scene.gap_polygon is not None)
-    ref_i = sim.reference_index(n_frames)
+    frames, ref_i = sim.simulate_scan(scene, n_frames=n_frames, step_m=step_m, width=width, height=height,
+                                      noise_sigma=noise_sigma, seed=seed)
     return frames[ref_i], [f.image for i, f in enumerate(frames) if i != ref_i]

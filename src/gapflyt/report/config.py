@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 from gapflyt.bench.detect import DetectionBenchConfig
+from gapflyt.constants import IMAGE_HEIGHT_PX, IMAGE_WIDTH_PX, SCAN_STEP_M
 
 __all__ = ["ReportConfig", "TEXTURE_SCENARIOS", "TextureScenario", "PRESETS"]
 
@@ -108,7 +109,7 @@ class ReportConfig:
     n_values: tuple = (1, 2, 4, 8)
     z_foreground_values_m: tuple = (1.5, 2.6, 3.0)
     z_background_sweep_m: float = 5.7
-    image_sizes: tuple = ((384, 576), (192, 288), (96, 144), (48, 72), (32, 48))
+    image_sizes: tuple = ((IMAGE_HEIGHT_PX, IMAGE_WIDTH_PX), (192, 288), (96, 144), (48, 72), (32, 48))
     scan_steps_m: tuple = (0.01, 0.02, 0.03, 0.05)
     track_sequences: int = 8
     track_frames: int = 60
@@ -141,7 +142,7 @@ PRESETS = {
         name="tiny", base=DetectionBenchConfig(image_height=96, image_width=144),
         table_trials=2, backend_trials={}, backends=("dis-ultrafast",), sweep_trials=2, scenario_trials=1,
         n_values=(1, 2), z_foreground_values_m=(1.5, 3.0), image_sizes=((96, 144), (32, 48)),
-        scan_steps_m=(0.03,), track_sequences=1, track_frames=4, flight_trials=0,
+        scan_steps_m=(SCAN_STEP_M,), track_sequences=1, track_frames=4, flight_trials=0,
         real_backends=("dis-ultrafast",), scenarios=(1, 8),
     ),
 }
