@@ -18,8 +18,19 @@ from gapflyt.errors import InvalidInputError
 from gapflyt.hil.peer_base import PeerConfig
 from gapflyt.hil.tello_peer import TelloPeerConfig, state_fields
 from gapflyt.links import (
-    FailsafeConfig, FailsafeReason, Geofence, MavlinkConfig, MavlinkVehicle, MissingExtraError, NetemConfig,
-    NetemSocket, StreamConfig, TelloConfig, TelloVehicle, VelocityCommand, land_on_interrupt,
+    FailsafeConfig,
+    FailsafeReason,
+    Geofence,
+    MavlinkConfig,
+    MavlinkVehicle,
+    MissingExtraError,
+    NetemConfig,
+    NetemSocket,
+    StreamConfig,
+    TelloConfig,
+    TelloVehicle,
+    VelocityCommand,
+    land_on_interrupt,
 )
 from gapflyt.links.failsafe import FailsafeLatch, limit_command, watchdog_reason
 from gapflyt.links.linked_vehicle import first_order_speed_up_distance_m
@@ -27,7 +38,12 @@ from gapflyt.links.mavlink_protocol import command_from_setpoint, load_mavutil, 
 from gapflyt.links.messages import StateEstimate, yaw_rotation
 from gapflyt.links.tello import DjitellopyTransport, TelloOdometry
 from gapflyt.links.tello_protocol import (
-    format_state, parse_rc, parse_state, sticks_to_velocity, tello_rotation, velocity_to_sticks,
+    format_state,
+    parse_rc,
+    parse_state,
+    sticks_to_velocity,
+    tello_rotation,
+    velocity_to_sticks,
 )
 from gapflyt.vehicle.state import VehicleState
 
@@ -155,6 +171,15 @@ def test_dry_run_prints_commands_and_sends_nothing():
     assert actions == ["tello: connect", "tello: arm", "tello: takeoff height_m=1.0", "tello: enter_velocity_mode",
                        "tello: land"]
     assert "tello: rc 0 10 0 0" in lines
+
+
+def test_world_velocities_turn_into_the_body_frame():
+    vehicle = TelloVehicle(dry_run=True, echo=lambda line: None)
+    vehicle._dry_model.yaw_rad = math.pi / 2  # facing +y
+    with vehicle:
+        vehicle.connect()
+        sent = vehicle.send_world_velocity((0.0, 1.0, 0.2), 0.1)
+    assert sent.linear == pytest.approx([1.0, 0.0, 0.2], abs=0.01) and sent.yaw_rate_radps == 0.1
 
 
 def test_dry_run_mavlink_needs_no_link():

@@ -9,9 +9,24 @@ harness plugs in the rotorpy model (:class:`gapflyt.sim.dynamics.Quadrotor`,
 turning the body command into its world ``cmd_v``) and the scene renderer
 (:class:`gapflyt.sim.sensors.OnboardCamera`).
 
-Peers run in their own process, started with ``spawn``, so the hooks travel
-as picklable factories (module-level functions, classes or
-:func:`functools.partial` of them) that the peer calls once.
+Peers run in their own process, so the hooks travel as picklable factories
+(module-level functions, classes or :func:`functools.partial` of them) that
+the peer calls once. The peer calls the dynamics once with ``dt = 0`` to
+read the initial state. A rotorpy hook, for example::
+
+    def rotorpy_dynamics(start=(0.0, 0.0, 0.0)):
+        quadrotor = Quadrotor()
+        state = quadrotor.reset(start)
+
+        def step(command, dt):
+            nonlocal state
+            heading = math.atan2(state.rotation[1, 0], state.rotation[0, 0])
+            world = yaw_rotation(heading) @ command.linear
+            for _ in range(round(dt / quadrotor.dt)):
+                state = quadrotor.step({"cmd_v": world})
+            return state
+
+        return step
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ physics thread (the flight modes: idle, take-off, hold, velocity following,
 landing) through the dynamics hook, streams state and video at their rates,
 keeps a record of every command it receives (arrival time on the shared
 monotonic clock, kind, values) and takes control requests from the harness
-(pause the state stream, mute the link, read the records). Subclasses speak
+(pause the state stream, mute the link, change its impairment, read the records). Subclasses speak
 the protocol.
 """
 
@@ -101,6 +101,7 @@ class LoopbackPeer:
         self._setpoint, self._setpoint_s = HOVER, -float("inf")
         self._records: list[tuple[float, str, tuple]] = []
         self.state_paused = self.muted = False
+        self._sockets: list[NetemSocket] = []
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
 
@@ -109,7 +110,9 @@ class LoopbackPeer:
         """A UDP socket on the peer's host, behind the configured impairment."""
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.bind((self.peer_config.host, port))
-        return NetemSocket(sock, self.peer_config.netem)
+        wrapped = NetemSocket(sock, self.peer_config.netem)
+        self._sockets.append(wrapped)
+        return wrapped
 
     def send(self, sock: NetemSocket, data: bytes, address) -> None:
         """Send unless the link is muted."""
@@ -153,6 +156,13 @@ class LoopbackPeer:
                 return time.monotonic()
             if name in ("mute", "unmute"):
                 self.muted = name == "mute"
+                return time.monotonic()
+            if name == "netem":
+                config = arguments["config"]
+                if not isinstance(config, NetemConfig):
+                    raise InvalidInputError(f"config must be a NetemConfig, got {type(config).__name__}")
+                for sock in self._sockets:
+                    sock.reconfigure(config)
                 return time.monotonic()
             if name == "vehicle":
                 s = self.state

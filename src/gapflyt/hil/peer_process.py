@@ -1,7 +1,9 @@
 """Run a loopback peer in its own process and talk to it: start, control, records, stop.
 
-The peer runs in a ``spawn``-ed process (nothing of the client's threads or
-sockets is inherited), binds 127.0.0.1 only, and reports its ports when it is
+The peer runs in a fresh process (``forkserver`` where the platform has it,
+else ``spawn``: nothing of the client's threads or sockets is inherited; the
+fork server has the peer modules imported already, so a peer starts in a
+fraction of the import time), binds 127.0.0.1 only, and reports its ports when it is
 ready. The harness then asks it over a pipe for its records or to pause its
 state stream or mute the link. :meth:`PeerProcess.stop` stops it and, if it
 does not exit in time, terminates and then kills it; the peer also exits when
@@ -28,6 +30,16 @@ __all__ = ["PEER_KINDS", "PeerProcess"]
 
 #: Kinds of peers.
 PEER_KINDS = ("tello", "mavlink")
+#: Modules the fork server imports once for all the peers it starts.
+PEER_MODULES = ["gapflyt.hil.tello_peer", "gapflyt.hil.mavlink_peer"]
+
+
+def _context():
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload(PEER_MODULES)
+        return context
+    return multiprocessing.get_context("spawn")
 
 
 def _build_peer(kind: str, config, dynamics_factory, renderer_factory):
@@ -87,7 +99,7 @@ class PeerProcess:
         self._pipe = None
 
     def start(self) -> "PeerProcess":
-        context = multiprocessing.get_context("spawn")
+        context = _context()
         self._pipe, child = context.Pipe()
         self._process = context.Process(target=_peer_main, args=(self.kind, self.config, *self._factories, child),
                                         daemon=True, name=f"gapflyt-{self.kind}-peer")
@@ -100,7 +112,7 @@ class PeerProcess:
         return self
 
     def request(self, name: str, timeout_s: float = 5.0, **arguments):
-        """Ask the peer (``records``, ``pause_state``, ``resume_state``, ``mute``, ``unmute``, ``vehicle``)."""
+        """Ask the peer: ``records``, ``pause_state``, ``resume_state``, ``mute``, ``unmute``, ``netem`` (``config=``), ``vehicle``."""
         if self._pipe is None:
             raise InvalidInputError("the peer is not running: call start() first")
         self._pipe.send((name, arguments))

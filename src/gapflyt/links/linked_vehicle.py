@@ -239,9 +239,11 @@ class LinkedVehicle(VehicleInterface):
         self.enter_velocity_mode()
 
     def land(self) -> None:
-        """Stop streaming set-points and land."""
+        """Stop streaming set-points and land (nothing more once a land has gone out, by a failsafe for one)."""
         with self._lock:
             self._streaming = False
+        if self._landing_sent.is_set():
+            return
         self._action("land")
         self._landing_sent.set()
 

@@ -100,6 +100,12 @@ class NetemSocket:
         self._thread = threading.Thread(target=self._run, name="netem", daemon=True)
         self._thread.start()
 
+    def reconfigure(self, config: NetemConfig) -> None:
+        """Impair the datagrams from now on with `config` (its seed restarts both streams)."""
+        with self._lock:
+            self.config = config
+            self._rng = {"out": random.Random(2 * config.seed), "in": random.Random(2 * config.seed + 1)}
+
     def getsockname(self):
         return self._socket.getsockname()
 
