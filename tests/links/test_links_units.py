@@ -209,6 +209,18 @@ def test_ctrl_c_hovers_then_lands():
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
+def test_leaving_the_geofence_lands():
+    lines = []
+    fence = Geofence((-1.0, -1.0, -1.0), (0.1, 1.0, 1.0), lookahead_s=0.0)
+    with TelloVehicle(failsafe=FailsafeConfig(geofence=fence), dry_run=True, echo=lines.append) as vehicle:
+        vehicle.connect()
+        vehicle.send_velocity(1.0, 0.0, 0.0)
+        assert vehicle.wait_landed(2.0)
+    assert vehicle.active_failsafe.reason is FailsafeReason.GEOFENCE_BREACH
+    assert "outside the geofence" in vehicle.active_failsafe.detail
+    assert lines[-1] == "tello: land failsafe=geofence_breach"
+
+
 def test_missing_extras_name_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "djitellopy", None)
     with pytest.raises(MissingExtraError, match="--no-deps"):

@@ -34,7 +34,7 @@ from gapflyt.links.messages import StateEstimate, VelocityCommand, yaw_rotation
 
 __all__ = [
     "FailsafeAction", "FailsafeConfig", "FailsafeEvent", "FailsafeLatch", "FailsafeReason", "Geofence",
-    "limit_command", "land_on_interrupt", "watchdog_reason",
+    "geofence_breach", "limit_command", "land_on_interrupt", "watchdog_reason",
 ]
 
 LOGGER = logging.getLogger("gapflyt.links.failsafe")
@@ -198,6 +198,15 @@ def watchdog_reason(config: FailsafeConfig, now_s: float, last_state_s: float,
     if now_s - last_state_s > config.stale_state_s:
         return FailsafeReason.STALE_STATE
     return None
+
+
+def geofence_breach(config: FailsafeConfig, estimate: StateEstimate | None) -> str | None:
+    """Why the vehicle is outside the geofence (for the event's detail), or None when it is inside or has no fence."""
+    fence = config.geofence
+    if fence is None or estimate is None or fence.contains(estimate.position):
+        return None
+    position = ", ".join(f"{v:.2f}" for v in estimate.position)
+    return f"position ({position}) m outside the geofence {fence.low_m} .. {fence.high_m}"
 
 
 def limit_command(config: FailsafeConfig, command: VelocityCommand,

@@ -45,6 +45,7 @@ from gapflyt.links.failsafe import (
     FailsafeEvent,
     FailsafeLatch,
     FailsafeReason,
+    geofence_breach,
     limit_command,
     watchdog_reason,
 )
@@ -366,6 +367,9 @@ class LinkedVehicle(VehicleInterface):
             if reason is not None:
                 self._latch.trigger(reason, now, f"last state {now - self._last_state_s:.3f} s ago, "
                                                  f"last datagram {now - self._last_received_s:.3f} s ago")
+            outside = geofence_breach(self.failsafe_config, self._estimate)
+            if outside is not None:
+                self._latch.trigger(FailsafeReason.GEOFENCE_BREACH, now, outside)
             if self._latch.land_due(now) and not self._landing_sent.is_set():
                 self._streaming, land = False, True
             command = HOVER if self._latch.overriding else self._latest_command
