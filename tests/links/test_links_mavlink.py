@@ -13,6 +13,9 @@ from gapflyt.links.mavlink_protocol import VELOCITY_TYPE_MASK
 
 from .conftest import wait_for
 
+#: Real peer processes on loopback with timed waits: end-to-end, so marked slow.
+pytestmark = pytest.mark.slow
+
 ARM, TAKEOFF, LAND, SET_MODE = 400, 22, 21, 176
 
 

@@ -12,6 +12,9 @@ from gapflyt.links.tello_protocol import velocity_to_sticks
 
 from .conftest import wait_for
 
+#: Real peer processes on loopback with timed waits: end-to-end, so marked slow.
+pytestmark = pytest.mark.slow
+
 
 def test_handshake_takeoff_and_state(tello_link):
     peer, vehicle = tello_link()

@@ -9,6 +9,7 @@ from gapflyt.sources import BagWriter, FrameSelection, open_source, write_bag
 from .recordings import recorded_frames
 
 
+@pytest.mark.slow
 def test_no_image_topic_lists_the_topics(tmp_path):
     with BagWriter(tmp_path / "odo.bag") as bag:
         bag.write_odometry("/odom", 0.0, [0, 0, 0], np.eye(3))

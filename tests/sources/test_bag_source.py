@@ -20,6 +20,7 @@ def bags(tmp_path_factory, textures, calibration):
             for kind in KINDS}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", KINDS)
 def test_bag_info(bags, kind):
     info = bag_info(bags[kind])
@@ -32,6 +33,7 @@ def test_bag_info(bags, kind):
     assert info.duration_s == pytest.approx(0.91)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", KINDS)
 def test_frames_poses_and_camera_info(bags, textures, calibration, kind):
     source = open_source(bags[kind], selection=FrameSelection(start=2, frames=3, step=3), undistort=False)
@@ -57,6 +59,7 @@ def test_frames_poses_and_camera_info(bags, textures, calibration, kind):
         assert state.is_finite() and state.time_s == pytest.approx(truth.time_s + 0.01)
 
 
+@pytest.mark.slow
 def test_storage_file_and_folder_name_the_same_bag(bags):
     folder = bags["mcap"]
     assert folder.is_dir() and (folder / "metadata.yaml").is_file()
@@ -64,6 +67,7 @@ def test_storage_file_and_folder_name_the_same_bag(bags):
     assert by_file == [0, 1]
 
 
+@pytest.mark.slow
 def test_start_time_and_undistortion_from_camera_info(bags, calibration):
     source = open_source(bags["bag"], selection=FrameSelection(start_time_s=0.35, frames=1))
     (frame,) = list(source)
@@ -77,6 +81,7 @@ ENCODINGS = ["rgb8", "bgr8", "mono8", "mono16", "16UC1",
              "bayer_rggb8", "bayer_bggr8", "bayer_gbrg8", "bayer_grbg8"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["bag", "mcap"])
 @pytest.mark.parametrize("encoding", ENCODINGS)
 def test_raw_encodings(tmp_path, textures, kind, encoding):
@@ -116,6 +121,7 @@ def test_big_endian_and_padded_rows():
     np.testing.assert_array_equal(out[1, 1], [10, 11, 12])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fmt", ["jpeg", "png"])
 def test_compressed_images(tmp_path, textures, fmt):
     frames = recorded_frames(textures[:4])

@@ -22,6 +22,7 @@ def folder(tmp_path, textures):
     return images
 
 
+@pytest.mark.slow
 def test_kinds(tmp_path, folder, textures):
     clip = write_video(tmp_path / "clip.mkv", textures[:3], 10.0)
     bag = write_bag(tmp_path / "b.db3", recorded_frames(textures[:3]))
@@ -94,6 +95,7 @@ def test_empty_spec_and_folder_without_metadata(tmp_path):
         open_source(tmp_path / "x.mcap")
 
 
+@pytest.mark.slow
 def test_bench_reading_runs(tmp_path):
     rows = bench_reading(frames=4, width=64, height=48, step=1, repeats=1, workdir=tmp_path)
     assert [r["frames_read"] for r in rows] == [3, 3, 3, 3]

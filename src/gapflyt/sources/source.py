@@ -116,6 +116,20 @@ def _open_bag(spec, selection, topic, odometry_topic, imu_topic, max_offset_s):
     return scan.kind, (lambda: read_bag_frames(scan, indices, max_offset_s)), notes, scan
 
 
+def _source_calibration(calibration, scan, size, undistort: bool, notes: list, what: str) -> CameraCalibration | None:
+    """The calibration a source uses (given, else a bag's ``camera_info``, else none), noted in `notes`."""
+    camera = _as_calibration(calibration)
+    if camera is None and scan is not None and scan.calibration is not None:
+        camera = scan.calibration
+    if camera is None:
+        notes.append(PINHOLE_NOTE)
+        return None
+    notes.append(camera.describe() + (", images undistorted" if undistort and camera.has_distortion else ""))
+    if size is not None:
+        camera.check_image_shape(size, what)
+    return camera
+
+
 def open_source(
     spec: str | Path | Sequence[str | Path],
     *,
@@ -189,14 +203,6 @@ def open_source(
         kind, read, notes, _ = _open_images([single], selection)
     if topic is not None and scan is None:
         raise InvalidInputError(f"topic={topic!r} applies to bags only, but {specs[0]} is {kind}")
-    camera = _as_calibration(calibration)
-    if camera is None and scan is not None and scan.calibration is not None:
-        camera = scan.calibration
-    if camera is None:
-        notes.append(PINHOLE_NOTE)
-    else:
-        notes.append(camera.describe() + (", images undistorted" if undistort and camera.has_distortion else ""))
-        if size is not None:
-            camera.check_image_shape(size, f"the frames of {specs[0]}")
+    camera = _source_calibration(calibration, scan, size, undistort, notes, f"the frames of {specs[0]}")
     return FrameSource(str(specs[0]) if len(specs) == 1 else f"{len(specs)} images", kind, read,
                        selection, camera, undistort, notes)

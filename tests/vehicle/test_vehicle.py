@@ -101,6 +101,7 @@ def test_speed_up_distance_matches_the_flown_distance():
         vehicle.speed_up_distance_m(1.0, reached_fraction=1.0)
 
 
+@pytest.mark.slow
 def test_autopilot_holds_the_commanded_speed_against_drag():
     # rotorpy's velocity loop alone is proportional and lags by ~0.2 m/s at 4 m/s.
     for gain, tolerance in ((2.0, 0.03), (0.0, None)):

@@ -5,7 +5,6 @@ import json
 
 import numpy as np
 import pytest
-from conftest import render_scan_frames, shared_path
 
 from gapflyt import sim
 from gapflyt.errors import InvalidInputError, NoMotionError, NoTextureError
@@ -17,10 +16,11 @@ MIN_COVERAGE = 0.75
 MAX_FALSE_POSITIVE = 0.05
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("shape", sim.GAP_SHAPES)
-def test_every_shape_is_detected(shape):
+def test_every_shape_is_detected(scan_frames, shape):
     scene = sim.make_scene(shape=shape, gap_size_m=(0.9, 0.75), seed=3)
-    ref, others = render_scan_frames(scene, seed=3)
+    ref, others = scan_frames(scene, seed=3)
     det = detect_gap(ref.image, others)
     assert det.found, det.reason
     s = score_detection(ref.gap_mask, det.opening)
@@ -28,9 +28,10 @@ def test_every_shape_is_detected(shape):
     assert s.false_positive <= MAX_FALSE_POSITIVE, s
 
 
-def test_refinement_recovers_the_erosion():
+@pytest.mark.slow
+def test_refinement_recovers_the_erosion(scan_frames):
     scene = sim.make_scene(shape="triangle", z_foreground_m=2.2, seed=1)
-    ref, others = render_scan_frames(scene, seed=1)
+    ref, others = scan_frames(scene, seed=1)
     raw = detect_gap(ref.image, others, DetectionParams(refine=False))
     refined = detect_gap(ref.image, others)
     s_raw = score_detection(ref.gap_mask, raw.opening)
@@ -42,6 +43,7 @@ def test_refinement_recovers_the_erosion():
     assert s_ref.false_positive <= 0.03
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size, min_detected", [((96, 144), 5), ((48, 72), 4)])
 def test_small_images_use_the_same_defaults(size, min_detected):
     """The benchmark's first six scenes, rendered small, with the same defaults (paper Fig. 9)."""
@@ -57,10 +59,11 @@ def test_small_images_use_the_same_defaults(size, min_detected):
     assert np.mean([t["false_positive"] for t, d in zip(trials, detected) if d]) <= 0.15
 
 
-def test_tiny_32x48_frames_still_see_a_close_gap():
+@pytest.mark.slow
+def test_tiny_32x48_frames_still_see_a_close_gap(scan_frames):
     scene = sim.make_scene(shape="rectangle", gap_size_m=(1.0, 0.8), z_foreground_m=1.6,
                            foreground_texture="newsprint", background_texture="coffee", seed=5)
-    ref, others = render_scan_frames(scene, width=48, height=32, seed=5)
+    ref, others = scan_frames(scene, width=48, height=32, seed=5)
     det = detect_gap(ref.image, others)
     assert det.found, det.reason
     assert det.opening.shape == (32, 48)
@@ -68,21 +71,23 @@ def test_tiny_32x48_frames_still_see_a_close_gap():
     assert s.coverage >= 0.5 and s.false_positive <= 0.25, s
 
 
-def test_no_gap_is_reported_not_invented():
+@pytest.mark.slow
+def test_no_gap_is_reported_not_invented(scan_frames):
     tex_f = sim.load_texture("newsprint", rng=np.random.default_rng(0))
     tex_b = sim.load_texture("brick")
     scene = sim.Scene(foreground=sim.Wall.facing_camera(2.6, tex_f, hole=None),
                       background=sim.Wall.facing_camera(5.7, tex_b))
-    ref, others = render_scan_frames(scene)
+    ref, others = scan_frames(scene)
     det = detect_gap(ref.image, others)
     assert not det.found
     assert det.reason
     assert not det.opening.any()
 
 
-def test_detection_result_is_complete():
+@pytest.mark.slow
+def test_detection_result_is_complete(scan_frames):
     scene = sim.make_scene(seed=2)
-    ref, others = render_scan_frames(scene, seed=2)
+    ref, others = scan_frames(scene, seed=2)
     # The most accurate backend: the centroid check below is tight.
     det = detect_gap(ref.image, others, DetectionParams(flow="dis-medium"))
     assert isinstance(det, Detection)
@@ -99,9 +104,10 @@ def test_detection_result_is_complete():
     assert summary["params"]["flow"] == "dis-medium" and summary["found"]
 
 
-def test_xi_peaks_on_the_contour():
+@pytest.mark.slow
+def test_xi_peaks_on_the_contour(scan_frames):
     scene = sim.make_scene(seed=4)
-    ref, others = render_scan_frames(scene, seed=4)
+    ref, others = scan_frames(scene, seed=4)
     det = detect_gap(ref.image, others, DetectionParams(refine=False))
     from gapflyt.geometry.morphology import signed_distance
 
@@ -112,11 +118,12 @@ def test_xi_peaks_on_the_contour():
 # The fast preset trades boundary accuracy for speed: DR 0.93, AFN 0.084 on the
 # 150-trial benchmark (BENCHMARKS.md); on this scene its raw opening covers a
 # third of the gap and the layers refinement brings it to about two thirds.
+@pytest.mark.slow
 @pytest.mark.parametrize("preset, min_coverage", [("fast", 0.6), ("accurate", 0.9)])
-def test_presets_detect_the_default_scene(preset, min_coverage):
+def test_presets_detect_the_default_scene(scan_frames, preset, min_coverage):
     from gapflyt.perception.detect import detection_preset
 
-    ref, others = render_scan_frames(sim.make_scene(seed=6), seed=6)
+    ref, others = scan_frames(sim.make_scene(seed=6), seed=6)
     det = detect_gap(ref.image, others, detection_preset(preset))
     s = score_detection(ref.gap_mask, det.opening)
     assert det.found and s.coverage >= min_coverage and s.false_positive <= 0.05, s
@@ -124,9 +131,10 @@ def test_presets_detect_the_default_scene(preset, min_coverage):
         detection_preset("warp-speed")
 
 
-def test_bad_inputs_are_named():
+@pytest.mark.slow
+def test_bad_inputs_are_named(scan_frames):
     scene = sim.make_scene()
-    ref, others = render_scan_frames(scene)
+    ref, others = scan_frames(scene)
     with pytest.raises(InvalidInputError, match="at least two images"):
         detect_gap(ref.image, [])
     with pytest.raises(InvalidInputError, match="frame sizes differ"):
@@ -146,11 +154,12 @@ def test_bad_inputs_are_named():
         detect_gap(ref.image, others, {"flow": "dis-medium"})
 
 
-def test_flow_at_analysis_size_reports_at_the_input_size():
+@pytest.mark.slow
+def test_flow_at_analysis_size_reports_at_the_input_size(scan_frames):
     # The flow runs on frames reduced to the 192 px analysis size; the result
     # (mask, Ξ, flow magnitude in input pixels) comes back at 384x576.
     scene = sim.make_scene(shape="ellipse", gap_size_m=(0.9, 0.75), seed=3)
-    ref, others = render_scan_frames(scene, seed=3)
+    ref, others = scan_frames(scene, seed=3)
     quick = DetectionParams(flow="dis-quick", fallback_flow=None, refine=False)
     full = detect_gap(ref.image, others, quick)
     small = detect_gap(ref.image, others, dataclasses.replace(quick, flow_at_analysis_size=True))
@@ -163,11 +172,12 @@ def test_flow_at_analysis_size_reports_at_the_input_size():
     assert ratio == pytest.approx(1.0, abs=0.1)
 
 
-def test_real_bebop_frames_find_the_window():
+@pytest.mark.slow
+def test_real_bebop_frames_find_the_window(shared_data):
     """Frames 13..17 of the authors' scene B: the window lies at x 360..500, y 230..400."""
     from gapflyt._shared.imagefiles import read_image
 
-    folder = shared_path("data", "gapflyt-real", "scene-b")
+    folder = shared_data("data", "gapflyt-real", "scene-b")
     files = sorted(folder.glob("*.png")) + sorted(folder.glob("*.jpg"))
     assert len(files) >= 2
     ref = read_image(files[0])

@@ -34,6 +34,7 @@ def approach():
     return render_approach(sim.random_scene(4), camera, poses, seed=4, effects=sim.Effects(noise_sigma=2.0))
 
 
+@pytest.mark.slow
 def test_propagated_masks_stay_on_the_true_opening(approach):
     tracker = GapTracker(approach.images[0], approach.gap_masks[0])
     for k in range(1, 31):
@@ -59,6 +60,7 @@ def test_predicted_klt_recovers_from_a_jolt(approach):
     assert step.safe_point_raw[0] - before[0] == pytest.approx(12, abs=2.5)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", MATCHING_METHODS)
 def test_each_matching_baseline_tracks_a_short_approach(approach, method):
     tracker = FeatureMatchTracker(approach.images[0], approach.gap_masks[0], method=method)
@@ -96,6 +98,7 @@ def test_track_losses_are_runs_of_lost_frames():
     assert bench_track.count_track_losses(records, 35.0) == (2, 3)
 
 
+@pytest.mark.slow
 def test_track_cli_writes_csv_video_and_summary(tmp_path):
     result = _invoke("track", "--seed", 3, "--out", tmp_path, "--frames", 12)
     assert result.exit_code == 0, result.output
@@ -123,6 +126,7 @@ def test_track_cli_reports_a_failed_detection_with_exit_3(tmp_path, monkeypatch)
     assert "no gap found" in result.output
 
 
+@pytest.mark.slow
 def test_bench_track_json_has_the_table_rows(tmp_path):
     out = tmp_path / "t.json"
     result = _invoke("bench", "track", "--sequences", 1, "--frames", 6, "--first-seed", 3, "--json", out)

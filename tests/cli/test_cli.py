@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from conftest import render_scan_frames, shared_path
 from gapflyt import sim
 from gapflyt.cli import EXIT_BAD_INPUT, EXIT_NO_GAP, app
 
@@ -61,12 +60,13 @@ def test_detect_writes_mask_json_and_xi(scene_dir, tmp_path):
     assert (tmp_path / "ov.png").exists()
 
 
-def test_detect_no_gap_exits_3(tmp_path):
+@pytest.mark.slow
+def test_detect_no_gap_exits_3(scan_frames, tmp_path):
     scene = sim.Scene(
         foreground=sim.Wall.facing_camera(2.6, sim.load_texture("newsprint", rng=np.random.default_rng(1))),
         background=sim.Wall.facing_camera(5.7, sim.load_texture("brick")),
     )
-    ref, others = render_scan_frames(scene)
+    ref, others = scan_frames(scene)
     paths = []
     for i, img in enumerate([ref.image, *others]):
         p = tmp_path / f"f{i}.png"
@@ -102,8 +102,8 @@ def test_detect_bad_inputs_exit_2(scene_dir, tmp_path):
     assert result.exit_code == EXIT_BAD_INPUT and "layers" in result.output
 
 
-def test_detect_on_real_bebop_frames(tmp_path):
-    folder = shared_path("data", "gapflyt-real", "scene-b")
+def test_detect_on_real_bebop_frames(shared_data, tmp_path):
+    folder = shared_data("data", "gapflyt-real", "scene-b")
     files = sorted(folder.glob("frame_*.png"))
     result = _invoke("detect", *files, "--out-json", tmp_path / "r.json")
     assert result.exit_code == 0, result.output
@@ -111,6 +111,7 @@ def test_detect_on_real_bebop_frames(tmp_path):
     assert 360 <= cx <= 500 and 230 <= cy <= 400
 
 
+@pytest.mark.slow
 def test_demo_runs_without_arguments(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     result = _invoke("demo")
@@ -124,6 +125,7 @@ def test_demo_runs_without_arguments(tmp_path, monkeypatch):
         assert (tmp_path / "gapflyt-demo" / name).stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_bench_detect_json(tmp_path):
     out = tmp_path / "b.json"
     result = _invoke("bench", "detect", "--trials", 2, "--width", 144, "--height", 96, "--json", out)
@@ -147,8 +149,8 @@ def test_bench_rejects_bad_options():
     assert _invoke("bench", "detect", "--flow", "nope").exit_code == EXIT_BAD_INPUT
 
 
-def test_bench_flow_on_flyingchairs(tmp_path):
-    data = shared_path("data", "flyingchairs-samples")
+def test_bench_flow_on_flyingchairs(shared_data, tmp_path):
+    data = shared_data("data", "flyingchairs-samples")
     result = _invoke("bench", "flow", "--data-dir", data, "--method", "dis-fast", "--json", tmp_path / "f.json")
     assert result.exit_code == 0, result.output
     rows = json.loads((tmp_path / "f.json").read_text())["rows"]

@@ -124,6 +124,7 @@ def test_malformed_scene_json_names_the_problem(tmp_path):
         load_labelled_scene(folder)
 
 
+@pytest.mark.slow
 def test_end_to_end_on_rendered_scenes(tmp_path):
     """A rendered gap scene passes and a wall without a gap gives 'no gap'."""
     camera = sim.PinholeCamera.from_hfov(width=288, height=192)

@@ -30,6 +30,7 @@ def test_scan_camera_defaults_to_the_default_image_size():
     assert camera == sim.PinholeCamera.from_hfov()
 
 
+@pytest.mark.slow
 def test_random_flight_scene_is_reproducible_and_honours_params():
     params = FlightSceneParams(tolerance_range_m=(0.1, 0.1), max_wind_mps=0.0)
     a = random_flight_scene(5, SECTION_M, params=params)

@@ -29,6 +29,7 @@ def measure(scene, step_m=0.03):
     return depth, metric_gap_size(det.opening, depth, camera, BEBOP2_TX2_BODY)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("shape, z_fg, size", [("rectangle", 2.6, (0.6, 0.45)), ("circle", 2.0, (0.6, 0.6))])
 def test_estimated_gap_size_is_within_15_percent(shape, z_fg, size):
     scene = sim.make_scene(shape, z_fg, 5.5, gap_size_m=size, seed=3)
@@ -40,6 +41,7 @@ def test_estimated_gap_size_is_within_15_percent(shape, z_fg, size):
     assert gap.fits
 
 
+@pytest.mark.slow
 def test_a_gap_narrower_than_the_vehicle_does_not_fit():
     scene = sim.make_scene("rectangle", 2.0, 5.0, gap_size_m=(0.30, 0.30), seed=2)
     _, gap = measure(scene)

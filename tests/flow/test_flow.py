@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import threading
 from concurrent.futures import ThreadPoolExecutor
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -28,9 +27,6 @@ from gapflyt.flow.backends import (
 from gapflyt.flow.io import read_flo, write_flo
 from gapflyt.viz.flow import flow_to_color, middlebury_color_wheel
 
-FLYINGCHAIRS_DIR = (
-    Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "flyingchairs-samples"
-)
 BUILTIN_AVAILABLE = [m for m in FLOW_METHODS if m in available_methods()]
 SHIFT_PX = (1.3, -0.7)  # (dx, dy)
 
@@ -141,6 +137,7 @@ def test_method_lists():
     assert set(BUILTIN_AVAILABLE) <= set(FLOW_METHODS)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", BUILTIN_AVAILABLE)
 def test_backend_recovers_subpixel_translation(textured_pair, method):
     image0, image1 = textured_pair
@@ -376,10 +373,8 @@ def test_flyingchairs_without_pairs_raises(tmp_path):
         flyingchairs_epe(tmp_path / "missing")
 
 
-def test_flyingchairs_epe_dis_medium():
-    if not FLYINGCHAIRS_DIR.is_dir():
-        pytest.skip(f"FlyingChairs samples not found at {FLYINGCHAIRS_DIR} (needs ../shared)")
-    rows = flyingchairs_epe(FLYINGCHAIRS_DIR, methods=["dis-medium"])
+def test_flyingchairs_epe_dis_medium(shared_data):
+    rows = flyingchairs_epe(shared_data("data", "flyingchairs-samples"), methods=["dis-medium"])
     assert [row["pair"] for row in rows] == ["pair0", "pair1"]
     for row in rows:
         assert set(row) == {"method", "pair", "epe_px", "ms"}

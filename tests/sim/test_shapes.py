@@ -15,6 +15,7 @@ from gapflyt.sim.textures import TEXTURES, load_texture
 sizes = st.floats(min_value=0.05, max_value=3.0, allow_nan=False)
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None)
 @given(name=st.sampled_from(GAP_SHAPES), width=sizes, height=sizes, seed=st.integers(0, 2**31 - 1))
 def test_every_shape_is_valid_and_fits_its_box(name, width, height, seed):
@@ -75,6 +76,7 @@ def test_bad_shape_size(width, height):
         make_gap_shape("rectangle", width, height)
 
 
+@pytest.mark.slow
 def test_every_texture_loads():
     for name in TEXTURES:
         tex = load_texture(name, rng=1)
@@ -86,6 +88,7 @@ def test_every_texture_loads():
         assert contrast < 0.06 if name == "low-texture" else contrast > 0.04, name
 
 
+@pytest.mark.slow
 def test_procedural_textures_are_seeded():
     a, b, c = load_texture("newsprint", 1), load_texture("newsprint", 1), load_texture("newsprint", 2)
     assert np.array_equal(a.image, b.image)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from typer.testing import CliRunner
 
 from gapflyt.cli.app import app
@@ -11,6 +12,7 @@ from gapflyt.cli.app import app
 runner = CliRunner()
 
 
+@pytest.mark.slow
 def test_fly_writes_video_figure_and_report(tmp_path):
     out = tmp_path / "fly"
     result = runner.invoke(app, ["fly", "--seed", "2", "--out", str(out)])
@@ -22,6 +24,7 @@ def test_fly_writes_video_figure_and_report(tmp_path):
     assert report["status"] == "PASSED_THROUGH_GAP" and report["min_clearance_m"] > 0
 
 
+@pytest.mark.slow
 def test_bench_fly_json_has_the_promised_keys(tmp_path):
     path = tmp_path / "fly.json"
     result = runner.invoke(app, ["bench", "fly", "--trials", "1", "--first-seed", "2", "--json", str(path)])

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from conftest import render_scan_frames
 
 from gapflyt import sim
 from gapflyt._shared.validation import as_gray_uint8
@@ -18,15 +17,16 @@ from gapflyt.perception.refine import (
 
 
 @pytest.fixture(scope="module")
-def scan():
+def scan(scan_frames):
     scene = sim.make_scene(shape="hexagon", foreground_texture="camera", background_texture="coffee", seed=2)
-    ref, others = render_scan_frames(scene, seed=2)
+    ref, others = scan_frames(scene, seed=2)
     raw = detect_gap(ref.image, others, DetectionParams(refine=False))
     grays = [as_gray_uint8(o) for o in others]
     flows = scan_flows(as_gray_uint8(ref.image), grays)
     return ref, grays, flows, raw
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", REFINE_METHODS)
 def test_each_method_keeps_or_improves_the_raw_opening(scan, method):
     ref, grays, flows, raw = scan
@@ -38,9 +38,10 @@ def test_each_method_keeps_or_improves_the_raw_opening(scan, method):
     assert after.false_positive <= 0.05
 
 
-def test_same_texture_on_both_walls_keeps_grabcut_out():
+@pytest.mark.slow
+def test_same_texture_on_both_walls_keeps_grabcut_out(scan_frames):
     scene = sim.make_scene(shape="star", foreground_texture="newsprint", background_texture="newsprint", seed=3)
-    ref, others = render_scan_frames(scene, seed=3)
+    ref, others = scan_frames(scene, seed=3)
     det = detect_gap(ref.image, others)  # default "auto"
     assert appearance_separation(ref.image, ref.gap_mask, 6) < 0.4
     s = score_detection(ref.gap_mask, det.opening)

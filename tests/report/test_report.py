@@ -32,6 +32,7 @@ def tiny_report(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_report_writes_every_section_and_its_images(tiny_report):
     html = (tiny_report / "report.html").read_text()
     md = (tiny_report / "report.md").read_text()
@@ -47,6 +48,7 @@ def test_report_writes_every_section_and_its_images(tiny_report):
     assert "trials per cell" in html and "seeds 0" in html and "gapflyt 0." in html and "logical cores" in html
 
 
+@pytest.mark.slow
 def test_report_numbers_equal_the_bench_command(tiny_report):
     results = json.loads((tiny_report / "results.json").read_text())
     cell = results["table_ii"][0]
@@ -75,6 +77,7 @@ def test_bad_input_exits_2(tmp_path, args, message):
     assert message in result.output
 
 
+@pytest.mark.slow
 def test_executors_give_identical_results():
     pytest.importorskip("ray", reason="Ray is not installed (pip install 'gapflyt[ray]')")
     import ray

@@ -18,6 +18,7 @@ def flight(scene, start=(0.0, 0.0, 0.0)):
     return FlightScene(scene, np.asarray(start, float), 0.0, np.zeros(3))
 
 
+@pytest.mark.slow
 def test_easy_scene_is_flown_through():
     scene = make_scene("rectangle", 2.2, 5.0, gap_size_m=(0.7, 0.5), gap_center_m=(0.15, 0.2), seed=1)
     result = fly_mission(flight(scene), MissionConfig(forward_speed_mps=2.0), seed=1)
@@ -30,6 +31,7 @@ def test_easy_scene_is_flown_through():
     assert result.summary()["reason"] == "passed through the gap"
 
 
+@pytest.mark.slow
 def test_no_gap_ends_in_a_safe_abort():
     base = make_scene(seed=2)
     scene = Scene(Wall.facing_camera(2.0, "newsprint"), base.background)
@@ -41,6 +43,7 @@ def test_no_gap_ends_in_a_safe_abort():
     assert result.min_clearance_m is None
 
 
+@pytest.mark.slow
 def test_gap_smaller_than_the_vehicle_is_refused():
     scene = make_scene("rectangle", 2.0, 5.0, gap_size_m=(0.30, 0.30), seed=3)
     result = fly_mission(flight(scene), seed=3)
@@ -57,6 +60,7 @@ def test_wilson_interval():
     assert lo < 142 / 150 < hi and hi - lo < 0.1
 
 
+@pytest.mark.slow
 def test_default_flight_scene_tolerance():
     from gapflyt.sim.flight import (
         default_flight_scene,
@@ -70,6 +74,7 @@ def test_default_flight_scene_tolerance():
     assert gap_tolerance(tight, (0.191, 0.060)) == pytest.approx(0.05, abs=1e-3)
 
 
+@pytest.mark.slow
 def test_thrust_and_attitude_policy_flies_through_too():
     scene = make_scene("rectangle", 2.2, 5.0, gap_size_m=(0.7, 0.5), gap_center_m=(-0.1, 0.1), seed=4)
     config = MissionConfig(forward_speed_mps=2.0, control_abstraction="cmd_ctatt")
@@ -77,6 +82,7 @@ def test_thrust_and_attitude_policy_flies_through_too():
     assert result.status is ExitStatus.PASSED_THROUGH_GAP, result.summary()
 
 
+@pytest.mark.slow
 def test_fast_mission_backs_off_for_its_run_up():
     # Detected from 2.2 m, 4 m/s needs ~3.8 m of acceleration at the 12° tilt
     # limit: the vehicle backs away, still tracking, then crosses at speed.
@@ -168,6 +174,7 @@ def test_onboard_mission_refuses_mismatched_parts():
         GapFlytMission(MissionConfig(), object(), CameraMount(), VisualServoVelocityPID())
 
 
+@pytest.mark.slow
 def test_onboard_code_loads_without_the_simulator():
     import subprocess
     import sys

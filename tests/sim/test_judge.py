@@ -53,6 +53,7 @@ def test_rolled_body_collides_where_the_level_one_fits():
     assert fly_straight(scene, 0.0, 0.0, LEVEL @ roll)[1] is Crossing.COLLIDED
 
 
+@pytest.mark.slow
 def test_solid_wall_and_background_wall():
     solid = make_scene()
     solid = Scene(Wall.facing_camera(2.0, "newsprint"), solid.background)

@@ -109,6 +109,7 @@ def test_true_flow_of_lateral_translation_is_f_t_over_z(translation):
         np.testing.assert_allclose(flow[..., 1][sel], CAM.fy * tz / z, atol=1e-3)
 
 
+@pytest.mark.slow
 def test_true_flow_agrees_with_backprojection_for_general_motion():
     scene = make_scene("hexagon", tilt_deg=(20, 10), background_tilt_deg=(-10, 5), seed=4)
     pose0 = Pose.looking_forward((0.0, 0.1, 0.0), roll_deg=2, yaw_deg=-3)
@@ -135,6 +136,7 @@ def test_scan_poses_and_reference():
     assert len(scan_poses(center, n_frames=3)) == 4 and reference_index(3) == 1
 
 
+@pytest.mark.slow
 def test_render_is_deterministic_given_a_seed():
     scene = random_scene(11)
     poses = scan_poses(Pose.looking_forward(), n_frames=2)
@@ -150,6 +152,7 @@ def test_render_is_deterministic_given_a_seed():
     assert not np.array_equal(a[0].image, a[1].image)  # noise differs per frame
 
 
+@pytest.mark.slow
 def test_random_scenes_keep_the_gap_in_view():
     poses = scan_poses(Pose.looking_forward())
     for seed in range(12):
@@ -162,6 +165,7 @@ def test_random_scenes_keep_the_gap_in_view():
             assert pix.min() >= 7.5 and pix[:, 0].max() <= 576 - 8.5 and pix[:, 1].max() <= 384 - 8.5
 
 
+@pytest.mark.slow
 def test_scene_json_round_trip_renders_identically(tmp_path):
     scene = make_scene("blob", tilt_deg=(5, 0), foreground_texture="noise", background_texture="newsprint",
                        seed=7)

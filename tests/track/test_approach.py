@@ -21,6 +21,7 @@ def test_approach_poses_move_forward_with_sway():
         approach_poses(start, 0, 1.0)
 
 
+@pytest.mark.slow
 def test_tracker_follows_a_rendered_approach():
     camera = sim.PinholeCamera.from_hfov()
     scene = sim.random_scene(2)
@@ -38,6 +39,7 @@ def test_tracker_follows_a_rendered_approach():
     assert (step.opening & m).sum() / (step.opening | m).sum() > 0.9
 
 
+@pytest.mark.slow
 def test_tracker_follows_a_rendered_back_off():
     # An approach played backwards: the vehicle backs away from 0.8 m to 2.6 m.
     # The foreground wall then occludes the outer part of B (the background

@@ -16,7 +16,6 @@ import json
 import numpy as np
 import pytest
 
-from conftest import shared_path
 from gapflyt.bench.dataset import load_labelled_scene, run_dataset_benchmark
 from gapflyt.perception.detect import detect_gap
 
@@ -44,8 +43,8 @@ def _halves(root) -> dict[str, str]:
 
 
 @pytest.mark.slow
-def test_independent_scenes_pass_and_stay_inside_the_gaps():
-    root = shared_path(*INDEPENDENT)
+def test_independent_scenes_pass_and_stay_inside_the_gaps(shared_data):
+    root = shared_data(*INDEPENDENT)
     result = run_dataset_benchmark(root, workers=2)
     assert result["scenes"] == 24
     failed = [r["name"] for r in result["rows"] if not r["passed"]]
@@ -62,8 +61,8 @@ def test_independent_scenes_pass_and_stay_inside_the_gaps():
 
 
 @pytest.mark.slow
-def test_scene_b_window_matches_the_hand_drawn_label():
-    result = run_dataset_benchmark(shared_path(*SCENE_B), workers=1)
+def test_scene_b_window_matches_the_hand_drawn_label(shared_data):
+    result = run_dataset_benchmark(shared_data(*SCENE_B), workers=1)
     row = result["rows"][0]
     assert row["exit_class"] == 0, row["reason"]
     assert row["iou"] >= MIN_SCENE_B_IOU
@@ -76,28 +75,31 @@ def _main_opening(reference, scan):
     return det.opening
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["cross_text_over_grass", "two_gaps_text_over_brick"])
-def test_scan_order_does_not_change_the_main_gap(name):
-    scene = load_labelled_scene(shared_path(*INDEPENDENT, name))
+def test_scan_order_does_not_change_the_main_gap(shared_data, name):
+    scene = load_labelled_scene(shared_data(*INDEPENDENT, name))
     forward = _main_opening(scene.reference, scene.scan)
     backward = _main_opening(scene.reference, scene.scan[::-1])
     assert _iou(forward, backward) >= MIN_INVARIANCE_IOU
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["cross_text_over_grass", "two_gaps_text_over_brick"])
-def test_gray_input_gives_the_colour_main_gap(name):
-    scene = load_labelled_scene(shared_path(*INDEPENDENT, name))
+def test_gray_input_gives_the_colour_main_gap(shared_data, name):
+    scene = load_labelled_scene(shared_data(*INDEPENDENT, name))
     colour = _main_opening(scene.reference, scene.scan)
     gray = _main_opening(scene.reference.mean(axis=2).astype(np.uint8),
                          [f.mean(axis=2).astype(np.uint8) for f in scene.scan])
     assert _iou(colour, gray) >= MIN_INVARIANCE_IOU
 
 
+@pytest.mark.slow
 @pytest.mark.xfail(reason="the gray conversion weights R and B differently (issue 10, point 5): "
                           "RGB and BGR give IoU 0.88 on this scene until detection uses a channel-symmetric gray",
                    strict=False)
-def test_channel_order_does_not_change_the_main_gap():
-    scene = load_labelled_scene(shared_path(*INDEPENDENT, "star_astronaut_over_coffee"))
+def test_channel_order_does_not_change_the_main_gap(shared_data):
+    scene = load_labelled_scene(shared_data(*INDEPENDENT, "star_astronaut_over_coffee"))
     rgb = _main_opening(scene.reference, scene.scan)
     bgr = _main_opening(scene.reference[..., ::-1], [f[..., ::-1] for f in scene.scan])
     assert _iou(rgb, bgr) >= MIN_INVARIANCE_IOU
