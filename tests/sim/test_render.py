@@ -1,7 +1,6 @@
 """Renderer of gapflyt.sim: ground truth against pinhole geometry, speed, bad input."""
 
 import json
-import time
 
 import numpy as np
 import pytest
@@ -193,19 +192,6 @@ def test_tiny_camera_for_size_sweeps():
     small = render(scene, CAM.scaled(48, 32), Pose.looking_forward())
     assert small.image.shape == (32, 48, 3)
     assert small.gap_coverage.sum() * 144 == pytest.approx(big.gap_coverage.sum(), rel=0.01)
-
-
-def test_render_time_384x576(capsys):
-    scene = make_scene()
-    pose = Pose.looking_forward()
-    render(scene, CAM, pose)  # builds the texture pyramids once
-    times = []
-    for _ in range(15):
-        t0 = time.perf_counter()
-        render(scene, CAM, pose)
-        times.append(time.perf_counter() - t0)
-    with capsys.disabled():
-        print(f"\n[sim] render 384x576: median {1e3 * np.median(times):.1f} ms, min {1e3 * min(times):.1f} ms")
 
 
 # ----------------------------------------------------------------------------- bad input
