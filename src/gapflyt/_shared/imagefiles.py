@@ -7,6 +7,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from gapflyt._shared.limits import check_image_size
+from gapflyt._shared.outputs import write_png
 from gapflyt.errors import InvalidInputError
 
 __all__ = ["read_image", "write_mask_png"]
@@ -20,13 +22,19 @@ def read_image(path) -> np.ndarray:
     Raises
     ------
     InvalidInputError
-        If the file does not exist, is a folder, or cannot be decoded.
+        If the file does not exist, is a folder or another non-regular file (a
+        named pipe would block the read forever), its header announces a size
+        that :func:`gapflyt._shared.limits.check_image_size` refuses (checked
+        before decoding), or it cannot be decoded.
     """
     path = Path(path)
     if not path.exists():
         raise InvalidInputError(f"image file not found: {path}")
     if path.is_dir():
         raise InvalidInputError(f"expected an image file but {path} is a folder")
+    if not path.is_file():
+        raise InvalidInputError(f"{path} is not a regular file (a named pipe or a device?); give an image file")
+    _check_header_size(path)
     data = np.fromfile(str(path), dtype=np.uint8)
     img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
     if img is None:
@@ -42,9 +50,20 @@ def read_image(path) -> np.ndarray:
     return img
 
 
+def _check_header_size(path: Path) -> None:
+    """Refuse an oversized image from its header alone, before decoding allocates it."""
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as img:
+            width, height = img.size
+    except Image.DecompressionBombError as exc:
+        raise InvalidInputError(f"{path} is too large to read: {exc}") from exc
+    except (UnidentifiedImageError, OSError, ValueError):
+        return  # not a format Pillow reads, or corrupt: OpenCV decides below
+    check_image_size(width, height, str(path))
+
+
 def write_mask_png(path, mask: np.ndarray) -> None:
-    """Write a bool mask as an 8-bit PNG: 255 inside, 0 outside."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(path), np.where(np.asarray(mask, bool), 255, 0).astype(np.uint8)):
-        raise OSError(f"could not write {path}")
+    """Write a bool mask as an 8-bit PNG, atomically: 255 inside, 0 outside."""
+    write_png(path, np.asarray(mask, bool))

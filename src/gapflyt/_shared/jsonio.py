@@ -3,18 +3,22 @@
 Every JSON file the package writes (benchmark results, reports, flight and
 tracking summaries) goes through :func:`write_json`, so they all convert the
 same value types the same way and a reader never sees a half-written file.
+The JSON is strict: a missing number (NaN) and an infinite one are written
+as ``null``, never as the ``NaN``/``Infinity`` tokens that JSON does not have.
 """
 
 from __future__ import annotations
 
 import json
-import os
+import math
 from collections.abc import Mapping
 from pathlib import Path, PurePath
 
 import numpy as np
 
-__all__ = ["to_jsonable", "write_json"]
+from gapflyt._shared.outputs import atomic_write_bytes
+
+__all__ = ["to_jsonable", "write_json", "dumps"]
 
 
 def to_jsonable(obj):
@@ -31,8 +35,9 @@ def to_jsonable(obj):
     object
         The same structure built from ``dict``, ``list``, ``str``, ``int``,
         ``float``, ``bool`` and ``None``: NumPy scalars become their Python
-        value, arrays nested lists, paths strings and tuples lists. Mapping
-        keys keep their value (``json`` turns numbers into strings).
+        value, arrays nested lists, paths strings and tuples lists; NaN and
+        infinite floats become None (strict JSON has no such numbers).
+        Mapping keys keep their value (``json`` turns numbers into strings).
 
     Raises
     ------
@@ -40,12 +45,14 @@ def to_jsonable(obj):
         For any other type (a set, a dataclass, an arbitrary object): the
         value is never written as its ``repr`` by accident.
     """
-    if obj is None or isinstance(obj, (bool, int, float, str)):
+    if isinstance(obj, float) or isinstance(obj, np.floating):
+        return float(obj) if math.isfinite(obj) else None
+    if obj is None or isinstance(obj, (bool, int, str)):
         return obj
     if isinstance(obj, np.generic):
         return obj.item()
     if isinstance(obj, np.ndarray):
-        return obj.tolist()
+        return to_jsonable(obj.tolist()) if np.issubdtype(obj.dtype, np.floating) else obj.tolist()
     if isinstance(obj, PurePath):
         return str(obj)
     if isinstance(obj, Mapping):
@@ -82,16 +89,9 @@ def write_json(path, obj, indent: int = 2) -> Path:
         If `obj` holds a value :func:`to_jsonable` cannot convert (nothing is
         written then).
     """
-    path = Path(path)
-    text = json.dumps(to_jsonable(obj), indent=indent)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # Same folder, so the rename cannot cross file systems; the process id keeps
-    # parallel workers writing the same name apart.
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write_bytes(path, dumps(obj, indent).encode("utf-8"))
+
+
+def dumps(obj, indent: int = 2) -> str:
+    """`obj` as strict JSON text (see :func:`to_jsonable`; ``allow_nan=False`` guards it)."""
+    return json.dumps(to_jsonable(obj), indent=indent, allow_nan=False, ensure_ascii=False)

@@ -14,10 +14,8 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
+from gapflyt._shared.limits import MIN_IMAGE_SIDE_PX, check_image_size  # noqa: F401 - re-exported, its home is limits
 from gapflyt.errors import InvalidInputError
-
-#: Smallest image side that any stage of the pipeline accepts, in pixels.
-MIN_IMAGE_SIDE_PX = 16
 
 
 def as_gray_uint8(image, name: str = "image") -> np.ndarray:
@@ -39,8 +37,9 @@ def as_gray_uint8(image, name: str = "image") -> np.ndarray:
     ------
     InvalidInputError
         If `image` is not an array, is empty, has the wrong number of
-        dimensions or channels, contains NaN/inf, or is smaller than
-        ``MIN_IMAGE_SIDE_PX`` on a side.
+        dimensions or channels, is complex, contains NaN/inf, or its size
+        fails :func:`gapflyt._shared.limits.check_image_size` (a side below
+        ``MIN_IMAGE_SIDE_PX``, too many pixels, too elongated).
     """
     if image is None:
         raise InvalidInputError(f"{name} is None, expected an image array")
@@ -50,6 +49,8 @@ def as_gray_uint8(image, name: str = "image") -> np.ndarray:
         raise InvalidInputError(f"{name} cannot be converted to an array: {exc}") from exc
     if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
         raise InvalidInputError(f"{name} has dtype {arr.dtype}, expected a numeric image")
+    if np.issubdtype(arr.dtype, np.complexfloating):
+        raise InvalidInputError(f"{name} has dtype {arr.dtype}, expected a real-valued image")
     if arr.size == 0:
         raise InvalidInputError(f"{name} is empty (shape {arr.shape})")
     if arr.ndim == 3 and arr.shape[2] == 1:
@@ -59,17 +60,15 @@ def as_gray_uint8(image, name: str = "image") -> np.ndarray:
             f"{name} has shape {arr.shape}, expected (H, W), (H, W, 3) or (H, W, 4)"
         )
     h, w = arr.shape[:2]
-    if min(h, w) < MIN_IMAGE_SIDE_PX:
-        raise InvalidInputError(
-            f"{name} is {h}x{w} pixels; at least {MIN_IMAGE_SIDE_PX} px per side are needed"
-        )
+    # Before any conversion: a huge or needle-thin image fails here, not after minutes of work.
+    check_image_size(w, h, name)
     if np.issubdtype(arr.dtype, np.floating):
         if not np.all(np.isfinite(arr)):
             raise InvalidInputError(f"{name} contains NaN or infinite values")
         lo, hi = float(arr.min()), float(arr.max())
         if lo < 0.0 or hi > 1.0:
             raise InvalidInputError(
-                f"{name} is floating point with values in [{lo:.3g}, {hi:.3g}]; expected [0, 1]"
+                f"{name} is floating point with values in [{lo:.6g}, {hi:.6g}]; expected [0, 1]"
             )
         arr = np.round(arr * 255.0).astype(np.uint8)
     elif arr.dtype == bool:

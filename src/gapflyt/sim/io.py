@@ -10,7 +10,6 @@ Layout of a scene directory::
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,6 +17,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from gapflyt._shared.jsonio import write_json
+from gapflyt._shared.outputs import check_output_folder, remove_stale, write_png
 from gapflyt.errors import InvalidInputError
 from gapflyt.geometry.camera import PinholeCamera, Pose
 from gapflyt.sim.render import RenderedFrame, render
@@ -66,10 +67,12 @@ class SceneFiles:
         return self.frames[self.reference_index]
 
 
-def _write_png(path: Path, image: np.ndarray) -> None:
-    img = cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if image.ndim == 3 else image
-    if not cv2.imwrite(str(path), img):
-        raise InvalidInputError(f"could not write {path}")
+def _remove_stale_frames(out: Path, n_frames: int) -> None:
+    """Remove the frames of an earlier, longer scan in `out`, so the folder holds this scan only."""
+    for path in out.glob("frame_*.png"):
+        index = path.stem.removeprefix("frame_")
+        if not index.isdigit() or int(index) >= n_frames:
+            remove_stale(path)
 
 
 def _read_png(path: Path, color: bool) -> np.ndarray:
@@ -101,7 +104,14 @@ def write_scene_files(out_dir, scene: Scene, camera: PinholeCamera, frames: Sequ
     -------
     Path
         `out_dir`.
+
+    Notes
+    -----
+    Every file is written atomically; ``scene.json`` goes last, after the
+    frames of an earlier scan in `out_dir` beyond this one's count have been
+    removed, so the folder never mixes two scans.
     """
+    check_output_folder(out_dir, "scene folder")
     frames, poses = list(frames), list(poses)
     if not frames:
         raise InvalidInputError("frames is empty")
@@ -119,9 +129,12 @@ def write_scene_files(out_dir, scene: Scene, camera: PinholeCamera, frames: Sequ
     gt = ref.gap_mask if isinstance(ref, RenderedFrame) else render(scene, camera, poses[reference_index]).gap_mask
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    # The old description goes first: a folder without scene.json is no scene, never a mixed one.
+    remove_stale(out / SCENE_JSON)
+    _remove_stale_frames(out, len(images))
     for i, img in enumerate(images):
-        _write_png(out / frame_name(i), img)
-    _write_png(out / GT_MASK_PNG, gt.astype(np.uint8) * 255)
+        write_png(out / frame_name(i), img)
+    write_png(out / GT_MASK_PNG, gt.astype(bool))
     ref_pose = poses[reference_index]
     depth_of = lambda wall: float(ref_pose.world_to_camera(wall.center)[0, 2])  # noqa: E731
     meta = {
@@ -143,9 +156,7 @@ def write_scene_files(out_dir, scene: Scene, camera: PinholeCamera, frames: Sequ
         "frames": [frame_name(i) for i in range(len(images))],
         "gt_mask": GT_MASK_PNG,
     }
-    tmp = out / (SCENE_JSON + ".tmp")
-    tmp.write_text(json.dumps(meta, indent=1))
-    os.replace(tmp, out / SCENE_JSON)
+    write_json(out / SCENE_JSON, meta, indent=1)
     return out
 
 

@@ -173,7 +173,7 @@ def overlay_tracking(image, step, true_safe_point=None, alpha: float = 0.4) -> n
 
 
 def save_png(path, rgb: np.ndarray) -> None:
-    """Write an image as PNG, creating parent folders.
+    """Write an image as PNG, atomically, creating parent folders.
 
     Parameters
     ----------
@@ -183,17 +183,14 @@ def save_png(path, rgb: np.ndarray) -> None:
 
     Raises
     ------
+    InvalidInputError
+        If OpenCV cannot encode the array.
     OSError
-        If OpenCV cannot write the file.
+        If the file cannot be written.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    arr = np.asarray(rgb)
-    if arr.dtype == bool:
-        arr = arr.astype(np.uint8) * 255
-    bgr = arr[..., ::-1] if arr.ndim == 3 else arr
-    if not cv2.imwrite(str(path), np.ascontiguousarray(bgr)):
-        raise OSError(f"could not write {path}")
+    from gapflyt._shared.outputs import write_png
+
+    write_png(path, rgb)  # atomically: temporary file, then rename
 
 
 def save_mp4(path, frames, fps: float = CAMERA_FRAME_RATE_HZ) -> None:
