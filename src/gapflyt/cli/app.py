@@ -7,6 +7,7 @@ Each command group lives in its own module, which never imports this one:
 ``gapflyt.cli.report``  ``report``
 ``gapflyt.cli.track``   ``track``, ``bench track``
 ``gapflyt.cli.bench``   ``bench detect``, ``bench table``, ``bench flow``
+``gapflyt.cli.bag``     ``bag info``
 
 Exit status: 0 success, 1 mission failed (``fly``), 2 bad input (with a
 message naming the problem), 3 no gap found (with a one-line reason); see
@@ -17,7 +18,7 @@ from __future__ import annotations
 
 import typer
 
-from gapflyt.cli import bench, detect, fly, report, track
+from gapflyt.cli import bag, bench, detect, fly, report, track
 from gapflyt.cli._common import EXIT_BAD_INPUT, EXIT_NO_GAP, EXIT_OK
 
 __all__ = ["app", "bench_app", "main", "EXIT_OK", "EXIT_BAD_INPUT", "EXIT_NO_GAP"]
@@ -31,6 +32,7 @@ app = typer.Typer(
 )
 bench_app = typer.Typer(help="Benchmarks that reproduce the paper's tables.", no_args_is_help=True)
 app.add_typer(bench_app, name="bench")
+app.add_typer(bag.bag_app, name="bag")
 
 # Registration order is the order of `gapflyt --help`.
 for command in (detect.detect, detect.scene, detect.demo, fly.fly, report.report, track.track):

@@ -1,11 +1,10 @@
-"""``gapflyt detect``, ``gapflyt scene`` and ``gapflyt demo``: TS²P on image files and rendered scenes."""
+"""``gapflyt detect``, ``gapflyt scene`` and ``gapflyt demo``: TS²P on recordings and rendered scenes."""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Annotated, Optional
 
-import numpy as np
 import typer
 from rich.markup import escape
 
@@ -28,41 +27,125 @@ from gapflyt.cli._detection_options import (
     detection_params,
     fallback_name,
 )
+from gapflyt.cli._source_options import (
+    CameraOption,
+    HfovOption,
+    RefIndexOption,
+    SourcesArgument,
+    StartOption,
+    StartTimeOption,
+    StepOption,
+    TopicOption,
+    UptiltOption,
+    camera_for,
+    camera_record,
+    open_frames,
+    parse_vehicle_size,
+    print_notes,
+)
 from gapflyt.constants import IMAGE_HEIGHT_PX, IMAGE_WIDTH_PX
 from gapflyt.errors import InvalidInputError
 from gapflyt.flow.backends import DEFAULT_FLOW_METHOD
+from gapflyt.mission.config import MissionConfig
 from gapflyt.perception.detect import DEFAULT_FALLBACK_FLOW
+from gapflyt.vehicle.camera_mount import DEFAULT_CAMERA_UPTILT_DEG
 
 __all__ = ["detect", "scene", "demo"]
 
 
-def _read_frames(reference: Path, frames: list[Path]) -> tuple[np.ndarray, list[np.ndarray]]:
-    """The reference and scan images; InvalidInputError naming every size when they differ."""
-    from gapflyt._shared.imagefiles import read_image
+#: Frames a video or bag gives ``detect`` without ``--frames``: the reference and the mission's N scan frames.
+DEFAULT_RECORDING_FRAMES = MissionConfig().scan_frames + 1
 
-    ref_img = read_image(reference)
-    frame_imgs = [read_image(p) for p in frames]
-    names = [str(reference)] + [str(p) for p in frames]
-    shapes = {img.shape[:2] for img in [ref_img, *frame_imgs]}
-    if len(shapes) > 1:
-        sizes = ", ".join(f"{n}: {i.shape[0]}x{i.shape[1]}" for n, i in zip(names, [ref_img, *frame_imgs]))
-        raise InvalidInputError(f"frame sizes differ ({sizes})")
-    return ref_img, frame_imgs
+VehicleSizeOption = Annotated[Optional[str], typer.Option(
+    help="The vehicle's width x height, metres (e.g. 0.38x0.12) (default: the Bebop 2's).", show_default=False)]
+MarginOption = Annotated[float, typer.Option(help="Clearance required on every side of the vehicle, metres.")]
+
+
+def _read_scan(opened, ref_index: int, uptilt_deg: float):
+    """The selected frames as a RecordedScan (derotated, with camera poses when the recording has them)."""
+    from gapflyt.sources.scan import check_frame_sizes, recorded_scan
+
+    frames = list(opened.source)
+    if len(frames) < 2:
+        raise InvalidInputError(f"fewer than two images: give the reference frame and at least one scan frame "
+                                f"({len(frames)} selected from {opened.source.spec})")
+    check_frame_sizes(frames)
+    height, width = frames[0].shape
+    camera_for(opened, width, height)
+    return recorded_scan(frames, opened.camera, ref_index=ref_index, uptilt_deg=uptilt_deg)
+
+
+def _measure(det, scan, body, margin_m: float):
+    """The gap's metric size from the recorded translations, or None and why not."""
+    from gapflyt.perception.gapsize import metric_gap_size, scan_translations, wall_depth_from_scan
+
+    if not scan.has_odometry:
+        return None, next(n for n in scan.notes if n.startswith("no metric size"))
+    translations = scan_translations(scan.reference_pose, scan.scan_poses)
+    try:
+        depth = wall_depth_from_scan(det.mean_flow_magnitude, det.opening, translations, scan.camera)
+        return metric_gap_size(det.opening, depth, scan.camera, body, margin_m), None
+    except InvalidInputError as exc:
+        return None, f"no metric size: {exc}"
+
+
+def _detection_record(opened, scan, det, size, why_not: str | None, vehicle: tuple) -> dict:
+    """Everything ``--out-json`` holds: the source, the frames, the camera, the notes, the metric size."""
+    body, vehicle_name = vehicle
+    frames = [scan.reference, *scan.scan]
+    metric = {"available": False, "reason": why_not} if size is None else {
+        "available": True, **size.to_dict(), "vehicle": vehicle_name,
+        "vehicle_width_m": body.width_m, "vehicle_height_m": body.height_m}
+    return {
+        "source": opened.source.spec, "source_kind": opened.source.source_kind,
+        "reference": scan.reference.name, "frames": [f.name for f in scan.scan],
+        "frame_indices": [f.index for f in frames], "frame_times_s": [f.time_s for f in frames],
+        "camera": camera_record(opened), "derotated": scan.derotated,
+        "largest_pose_offset_s": scan.largest_offset_s, "notes": opened.notes + list(scan.notes),
+        "metric": metric, **det.summary(),
+    }
+
+
+def _print_size(size, vehicle: tuple) -> None:
+    body, name = vehicle
+    verdict = (f"fits, {size.slack_m:.2f} m to spare on each side" if size.fits
+               else f"does not fit ({-size.slack_m:.2f} m too narrow on each side)")
+    console.print(escape(f"gap size: {size.width_m:.2f} m wide x {size.height_m:.2f} m high, wall at "
+                         f"{size.depth_m:.2f} m; the {name} ({body.width_m:.2f} x {body.height_m:.2f} m) {verdict}"),
+                  highlight=False)
 
 
 def detect(
-    reference: Annotated[Path, typer.Argument(help="Reference frame (the whole gap in view).", show_default=False)],
-    frames: Annotated[Optional[list[Path]], typer.Argument(help="One or more scan frames.", show_default=False)] = None,
+    sources: SourcesArgument = None,
+    start: StartOption = None,
+    start_time: StartTimeOption = None,
+    frames: Annotated[Optional[int], typer.Option(
+        help=f"Number of frames to read (default: all image files; {DEFAULT_RECORDING_FRAMES} of a video or bag).",
+        show_default=False)] = None,
+    step: StepOption = 1,
+    topic: TopicOption = None,
+    camera: CameraOption = None,
+    ref_index: RefIndexOption = 0,
+    hfov: HfovOption = None,
+    uptilt: UptiltOption = DEFAULT_CAMERA_UPTILT_DEG,
+    vehicle_size: VehicleSizeOption = None,
+    margin: MarginOption = 0.0,
     preset: PresetOption = None,
     flow: Annotated[str, typer.Option(help="Optical flow backend.")] = DEFAULT_FLOW_METHOD,
     fallback_flow: FallbackFlowOption = DEFAULT_FALLBACK_FLOW,
     refine: Annotated[str, typer.Option(help="Boundary refinement: auto, layers, layers+grabcut, grabcut or none.")] = "auto",
     out_mask: Annotated[Optional[Path], typer.Option(help="Write O as an 8-bit PNG (255 inside).")] = None,
-    out_json: Annotated[Optional[Path], typer.Option(help="Write contour, centroid, median, timings, parameters.")] = None,
+    out_json: Annotated[Optional[Path], typer.Option(help="Write contour, centroid, median, metric size, timings, parameters, notes.")] = None,
     out_xi: Annotated[Optional[Path], typer.Option(help="Write Ξ as a colour PNG.")] = None,
     out_overlay: Annotated[Optional[Path], typer.Option(help="Write the opening drawn on the reference frame.")] = None,
 ) -> None:
-    """Detect the gap in REFERENCE from the parallax to FRAME [FRAME ...] (TS²P)."""
+    """Detect the gap from the parallax in a scan (TS²P): images, a folder, a glob, a video or a bag.
+
+    The reference is the first selected frame (or --ref-index); the others are
+    the scan frames. With recorded odometry the scan is derotated with the
+    recorded attitude and the gap is measured in metres from the recorded
+    translations. Exits 0 when a gap is found, 3 when none is, 2 on bad input.
+    """
     from gapflyt._shared.imagefiles import write_mask_png
     from gapflyt.perception.detect import detect_gap
     from gapflyt.viz.detection import overlay_opening, save_png, xi_to_color
@@ -70,22 +153,26 @@ def detect(
     check_flow_name(flow)
     params = detection_params(preset, flow=flow, fallback_flow=fallback_name(fallback_flow),
                               refine=check_refine_name(refine))
-    frames = frames or []
-    if not frames:
-        fail("fewer than two images: give the reference frame and at least one scan frame")
+    if not (margin >= 0):
+        fail(f"--margin must be >= 0 metres, got {margin}")
+    vehicle = parse_vehicle_size(vehicle_size)
+    opened = open_frames(sources, start=start, start_time=start_time, frames=frames, step=step, topic=topic,
+                         camera=camera, hfov=hfov, default_frames=DEFAULT_RECORDING_FRAMES)
     with exit_status_on_error():
-        ref_img, frame_imgs = _read_frames(reference, frames)
-        det = detect_gap(ref_img, frame_imgs, params)
+        scan = _read_scan(opened, ref_index, uptilt)
+        det = detect_gap(scan.reference.image, scan.scan_images, params)
+    size, why_not = _measure(det, scan, vehicle[0], margin) if det.found else (None, "no gap found")
+    print_notes(opened.notes + [n for n in scan.notes if det.found or not n.startswith("no metric size")])
     if out_xi:
         save_png(out_xi, xi_to_color(det.xi))
     if out_json:
-        write_json(out_json, {"reference": str(reference), "frames": [str(p) for p in frames], **det.summary()})
+        write_json(out_json, _detection_record(opened, scan, det, size, why_not, vehicle))
     if not det.found:
         no_gap(f"no gap found: {det.reason}")
     if out_mask:
         write_mask_png(out_mask, det.opening)
     if out_overlay:
-        save_png(out_overlay, overlay_opening(ref_img, det.opening, contour=det.contour))
+        save_png(out_overlay, overlay_opening(scan.reference.image, det.opening, contour=det.contour))
     cx, cy = det.centroid
     mx, my = det.median_point
     console.print(
@@ -93,6 +180,10 @@ def detect(
         f"confidence {det.confidence:.2f}, {det.timings_ms['total']:.1f} ms",
         highlight=False,
     )
+    if size is not None:
+        _print_size(size, vehicle)
+    elif why_not != next((n for n in scan.notes if n.startswith("no metric size")), None):
+        print_notes([why_not])
 
 
 def scene(

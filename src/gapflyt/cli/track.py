@@ -1,4 +1,4 @@
-"""``gapflyt track`` and ``gapflyt bench track``: tracking on rendered approach sequences."""
+"""``gapflyt track`` and ``gapflyt bench track``: tracking in recordings and rendered approach sequences."""
 
 from __future__ import annotations
 
@@ -21,10 +21,24 @@ from gapflyt.cli._common import (
     console,
     exit_status_on_error,
     fail,
+    no_gap,
     output_folder,
     progress_bar,
 )
+from gapflyt.cli._source_options import (
+    CameraOption,
+    HfovOption,
+    RefIndexOption,
+    SourcesArgument,
+    StartOption,
+    StartTimeOption,
+    StepOption,
+    TopicOption,
+    UptiltOption,
+)
 from gapflyt.constants import IMAGE_HEIGHT_PX, IMAGE_WIDTH_PX
+from gapflyt.errors import InvalidInputError
+from gapflyt.vehicle.camera_mount import DEFAULT_CAMERA_UPTILT_DEG
 
 __all__ = ["track", "bench_track"]
 
@@ -49,12 +63,12 @@ def _config(frames: int, width: int, height: int):
     return TrackBenchConfig(scan=DetectionBenchConfig(image_width=width, image_height=height), n_frames=frames)
 
 
-def _write_track_csv(path: Path, records: list[dict]) -> None:
-    """One row per frame, floats with 3 decimals."""
+def _write_track_csv(path: Path, records: list[dict], columns=None) -> None:
+    """One row per frame, floats with 3 decimals; `columns` default: the rendered approach's."""
     from gapflyt.bench.track import FRAME_COLUMNS
 
     with path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=FRAME_COLUMNS, extrasaction="ignore")
+        writer = csv.DictWriter(fh, fieldnames=columns or FRAME_COLUMNS, extrasaction="ignore")
         writer.writeheader()
         for r in records:
             writer.writerow({k: (f"{v:.3f}" if isinstance(v, float) else v) for k, v in r.items()})
@@ -76,27 +90,192 @@ def _print_track_summary(seed: int, method: str, seq, records: list[dict], summa
     )
 
 
+#: Columns of ``track.csv`` for a recording, which has no ground truth.
+RECORDING_COLUMNS = ("frame", "time_s", "x_s", "y_s", "n_foreground_corners", "n_background_corners",
+                     "reset_foreground", "reset_background", "state", "derotated", "ms")
+
+
+def _step_record(frame, step, derotated: bool, ms: float) -> dict:
+    x, y = step.safe_point_filtered
+    return {"frame": frame.index, "time_s": frame.time_s, "x_s": float(x), "y_s": float(y),
+            "n_foreground_corners": step.n_foreground, "n_background_corners": step.n_background,
+            "reset_foreground": bool(step.reset_foreground), "reset_background": bool(step.reset_background),
+            "state": step.state.name, "derotated": derotated, "ms": ms}
+
+
+def _even(picture):
+    """An overlay cropped to even sides, as H.264's 4:2:0 sampling needs."""
+    return picture[: picture.shape[0] // 2 * 2, : picture.shape[1] // 2 * 2]
+
+
+def _start_recording_track(opened, scan_frames: int, ref_index: int, uptilt: float, method: str):
+    """Detect on the first frames of the recording and start the tracker on the reference."""
+    import itertools
+
+    from gapflyt.bench.track import make_tracker
+    from gapflyt.cli._source_options import camera_for
+    from gapflyt.perception.detect import detect_gap
+    from gapflyt.sources.scan import check_frame_sizes, recorded_scan
+
+    frames = iter(opened.source)
+    with exit_status_on_error():
+        head = list(itertools.islice(frames, scan_frames + 1))
+        if len(head) < 2:
+            raise InvalidInputError(f"fewer than two images: tracking needs a scan of at least two frames "
+                                    f"({len(head)} selected from {opened.source.spec})")
+        check_frame_sizes(head)
+        camera_for(opened, head[0].shape[1], head[0].shape[0])
+        scan = recorded_scan(head, opened.camera, ref_index=ref_index, uptilt_deg=uptilt)
+        det = detect_gap(scan.reference.image, scan.scan_images)
+    if not det.found:
+        no_gap(f"no gap found in the scan ({len(head)} frames from frame {head[0].index}): {det.reason}")
+    with exit_status_on_error("cannot start tracking on the detected opening: "):
+        tracker = make_tracker(method, scan.reference.image, det.opening, _frame_rate(head, opened))
+    return scan, det, tracker, itertools.chain(head[ref_index + 1:], frames)
+
+
+def _frame_rate(head, opened) -> float:
+    """Frames per second of the selected frames: from their times, else the camera's nominal rate over --step."""
+    from gapflyt.constants import CAMERA_FRAME_RATE_HZ
+
+    times = [f.time_s for f in head if f.time_s is not None]
+    if len(times) == len(head) and times[-1] > times[0]:
+        return (len(times) - 1) / (times[-1] - times[0])
+    return CAMERA_FRAME_RATE_HZ / opened.source.selection.step
+
+
+def _tracked_pictures(tracker, scan, frames, records: list, video: bool):
+    """Step `tracker` through `frames`, appending a record each; yield the overlays when `video`."""
+    from gapflyt.sources.scan import derotate_frame
+    from gapflyt.viz.detection import overlay_tracking
+
+    records.append(_step_record(scan.reference, tracker.last_step, False, float("nan")))
+    if video:
+        yield _even(overlay_tracking(scan.reference.image, tracker.last_step))
+    previous = scan.reference.time_s
+    for frame in frames:
+        frame, derotated = derotate_frame(frame, scan)
+        dt = frame.time_s - previous if frame.time_s is not None and previous is not None else None
+        t0 = time.perf_counter()
+        step = tracker.step(frame.image, dt=dt if dt is not None and dt > 0 else None)
+        records.append(_step_record(frame, step, derotated, (time.perf_counter() - t0) * 1e3))
+        previous = frame.time_s
+        if video:
+            yield _even(overlay_tracking(frame.image, step))
+
+
+def _write_recording_outputs(out: Path, pictures, records: list, fps: float, video: bool) -> list[Path]:
+    """Run the tracking (through `pictures`) into OUT/track.mp4; then OUT/track.csv; atomically."""
+    import os
+
+    from gapflyt.sources.video import write_video
+
+    written = []
+    partial = out / ".track.partial.mp4"
+    try:
+        with exit_status_on_error("while tracking: "):
+            if video:
+                write_video(partial, pictures, fps)
+            else:
+                for _ in pictures:
+                    pass
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
+    if video:
+        os.replace(partial, out / "track.mp4")
+        written.append(out / "track.mp4")
+    csv_partial = out / ".track.partial.csv"
+    _write_track_csv(csv_partial, records, RECORDING_COLUMNS)
+    os.replace(csv_partial, out / "track.csv")
+    return [out / "track.csv", *written]
+
+
+def _track_recording(opened, out: Path, method: str, video: bool, scan_frames: int, ref_index: int,
+                     uptilt: float) -> None:
+    """``gapflyt track SOURCE``: detect on the first frames of a recording, then track through the rest."""
+    from gapflyt.cli._source_options import camera_record, print_notes
+
+    t0 = time.perf_counter()
+    scan, det, tracker, rest = _start_recording_track(opened, scan_frames, ref_index, uptilt, method)
+    print_notes(opened.notes + list(scan.notes))
+    output_folder(out)
+    records: list[dict] = []
+    written = _write_recording_outputs(out, _tracked_pictures(tracker, scan, rest, records, video), records,
+                                       tracker.fps, video)
+    states = [r["state"] for r in records[1:]]
+    summary = {"source": opened.source.spec, "source_kind": opened.source.source_kind, "method": method,
+               "reference_index": scan.reference.index, "frames_tracked": len(states),
+               "states": {s: states.count(s) for s in sorted(set(states))}, "fps": tracker.fps,
+               "camera": camera_record(opened), "derotated": scan.derotated, "notes": opened.notes + list(scan.notes),
+               "detection": det.summary()}
+    write_json(out / "summary.json", summary)
+    last = records[-1]
+    console.print(escape(
+        f"{method}: gap detected in frame {scan.reference.index} ({det.area_px} px), tracked through "
+        f"{len(states)} frames ({', '.join(f'{k} {v}' for k, v in summary['states'].items()) or 'none'}); "
+        f"last safe point ({last['x_s']:.1f}, {last['y_s']:.1f}) px in frame {last['frame']}; "
+        f"{time.perf_counter() - t0:.1f} s"), highlight=False)
+    console.print(escape(f"wrote {', '.join(str(p) for p in written)}, {out / 'summary.json'}"), highlight=False)
+
+
 def track(
-    seed: Annotated[int, typer.Option(help="Seed of the random scene and approach.")] = 0,
+    sources: SourcesArgument = None,
+    seed: Annotated[int, typer.Option(help="Without SOURCE: seed of the random scene and approach.")] = 0,
     out: Annotated[Path, typer.Option(help="Output folder for track.csv and track.mp4.")] = Path("gapflyt-track"),
-    frames: Annotated[int, typer.Option(help="Frames of the approach, the reference included.")] = 60,
+    frames: Annotated[Optional[int], typer.Option(
+        help="With SOURCE: number of frames to read (default: all). Without: frames of the rendered approach, "
+             "the reference included (default: 60).", show_default=False)] = None,
     method: Annotated[str, typer.Option(help="Tracker: klt (ours), fast, orb, sift or gms.")] = "klt",
     video: Annotated[bool, typer.Option(help="Write the overlay video.")] = True,
+    start: StartOption = None,
+    start_time: StartTimeOption = None,
+    step: StepOption = 1,
+    topic: TopicOption = None,
+    camera: CameraOption = None,
+    scan_frames: Annotated[int, typer.Option(
+        help="With SOURCE: N, the frames after the first that form the scan the gap is detected in.")] = 4,
+    ref_index: RefIndexOption = 0,
+    hfov: HfovOption = None,
+    uptilt: UptiltOption = DEFAULT_CAMERA_UPTILT_DEG,
     width: ImageWidthOption = IMAGE_WIDTH_PX,
     height: ImageHeightOption = IMAGE_HEIGHT_PX,
 ) -> None:
-    """Scan and detect a seeded random gap, then track it while approaching.
+    """Track a gap: in a recording (SOURCE), or in a seeded random scene rendered while approaching.
 
-    Writes OUT/track.csv (one row per frame) and OUT/track.mp4 (F blue, B
-    green, O yellow, corners, x_s as a square, the true x_s as a white cross)
-    and prints the error summary. Exits 3 when detection finds no gap.
+    With SOURCE (images, a folder, a glob, a video or a bag): the gap is
+    detected in the first N+1 selected frames (--scan-frames; the reference is
+    the first, or --ref-index), then tracked from the reference through every
+    later frame, derotated with the recorded attitude when there is one.
+    Without SOURCE: a seeded scene is scanned, detected and approached, and the
+    error to the true safe point is reported.
+
+    Writes OUT/track.csv (one row per frame), OUT/track.mp4 (F blue, B green,
+    O yellow, corners, x_s as a square; the true x_s as a white cross when
+    rendered) and OUT/summary.json. Exits 3 when detection finds no gap.
     """
+    _check_methods([method])
+    if sources:
+        from gapflyt.cli._source_options import open_frames
+
+        if scan_frames < 1:
+            fail(f"--scan-frames must be at least 1, got {scan_frames}")
+        if ref_index > scan_frames:
+            fail(f"--ref-index must be one of the scan's frames, 0..{scan_frames}, got {ref_index}")
+        opened = open_frames(sources, start=start, start_time=start_time, frames=frames, step=step, topic=topic,
+                             camera=camera, hfov=hfov)
+        _track_recording(opened, out, method, video, scan_frames, ref_index, uptilt)
+        return
+    _track_rendered(seed, out, 60 if frames is None else frames, method, video, width, height)
+
+
+def _track_rendered(seed: int, out: Path, frames: int, method: str, video: bool, width: int, height: int) -> None:
+    """``gapflyt track`` without SOURCE: a seeded random scene, scanned, detected and approached."""
     from gapflyt.bench.track import make_tracker, render_track_sequence, run_tracker, summarize_track
     from gapflyt.viz.detection import overlay_tracking, save_mp4
 
     if seed < 0:
         fail(f"--seed must be >= 0, got {seed}")
-    _check_methods([method])
     config = _config(frames, width, height)
     t0 = time.perf_counter()
     with exit_status_on_error():
