@@ -7,7 +7,9 @@ switch: PX4 grants ``OFFBOARD`` only while set-points stream (it rejects the
 switch with ``MAV_RESULT_TEMPORARILY_REJECTED`` otherwise) and holds when
 they stop for ``setpoint_timeout_s``; ArduPilot grants ``GUIDED``. Commands
 whose ids are in ``refuse`` are answered ``MAV_RESULT_DENIED``, those in
-``silent`` not at all. Every message received is recorded.
+``silent`` not at all. Every message received is recorded. The camera's
+H.264 stream goes to the client's ``video_port`` on a UDP channel of its own
+(MAVLink carries no video).
 """
 
 from __future__ import annotations
@@ -58,6 +60,10 @@ class MavlinkPeerConfig:
         The autopilot's MAVLink system id (component 1).
     refuse, silent : tuple of int
         ``MAV_CMD`` ids answered DENIED / not answered.
+    video_port : int or None
+        The client's port for the camera's H.264 stream (a separate UDP
+        channel beside MAVLink, as a companion's camera pipeline streams it);
+        None: no video.
     """
 
     client_port: int
@@ -66,11 +72,13 @@ class MavlinkPeerConfig:
     system_id: int = 1
     refuse: tuple[int, ...] = ()
     silent: tuple[int, ...] = ()
+    video_port: int | None = None
 
     def __post_init__(self):
-        port = check_integer(self.client_port, "client_port", 1)
-        if port > 65535:
-            raise InvalidInputError(f"client_port must be a UDP port in [1, 65535], got {port}")
+        for name in ("client_port", "video_port"):
+            port = check_integer(getattr(self, name), name, 1, allow_none=name == "video_port")
+            if port is not None and port > 65535:
+                raise InvalidInputError(f"{name} must be a UDP port in [1, 65535], got {port}")
         check_choice(self.autopilot, "autopilot", AUTOPILOTS)
         if not isinstance(self.peer, PeerConfig):
             raise InvalidInputError(f"peer must be a PeerConfig, got {type(self.peer).__name__}")
@@ -206,6 +214,10 @@ class MavlinkPeer(LoopbackPeer):
             self._custom_main_mode = _PX4_POSCTL
         elif mode == "landing":
             self.armed = False
+
+    def send_video(self, data: bytes) -> None:
+        if self.config.video_port is not None:
+            self.send(self.sock, data, (self.config.peer.host, self.config.video_port))
 
     def send_state(self, state: VehicleState) -> None:
         m = self.mav

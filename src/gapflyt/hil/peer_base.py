@@ -93,6 +93,8 @@ class LoopbackPeer:
         self.peer_config = config
         self._dynamics = dynamics if dynamics is not None else first_order_dynamics()
         self._renderer = renderer
+        #: ``report() -> dict`` of the simulated world behind the peer (the ``report`` request), or None.
+        self.reporter = None
         self._encoder: H264Encoder | None = None
         self.lock = threading.RLock()
         self.mode = "idle"
@@ -164,6 +166,10 @@ class LoopbackPeer:
                 for sock in self._sockets:
                     sock.reconfigure(config)
                 return time.monotonic()
+            if name == "report":
+                if self.reporter is None:
+                    raise InvalidInputError("this peer flies no simulated world: it has no report")
+                return self.reporter()
             if name == "vehicle":
                 s = self.state
                 return {"mode": self.mode, "time_s": s.time_s, "position": s.position.tolist(),

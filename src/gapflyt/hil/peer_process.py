@@ -31,7 +31,7 @@ __all__ = ["PEER_KINDS", "PeerProcess"]
 #: Kinds of peers.
 PEER_KINDS = ("tello", "mavlink")
 #: Modules the fork server imports once for all the peers it starts.
-PEER_MODULES = ["gapflyt.hil.tello_peer", "gapflyt.hil.mavlink_peer"]
+PEER_MODULES = ["gapflyt.hil.tello_peer", "gapflyt.hil.mavlink_peer", "gapflyt.hil.world"]
 
 
 def _context():
@@ -42,21 +42,28 @@ def _context():
     return multiprocessing.get_context("spawn")
 
 
-def _build_peer(kind: str, config, dynamics_factory, renderer_factory):
-    dynamics = None if dynamics_factory is None else dynamics_factory()
-    renderer = None if renderer_factory is None else renderer_factory()
+def _build_peer(kind: str, config, dynamics_factory, renderer_factory, world_factory=None):
+    world = None if world_factory is None else world_factory()
+    dynamics = world.step if world is not None else None if dynamics_factory is None else dynamics_factory()
+    renderer = world.render if world is not None else None if renderer_factory is None else renderer_factory()
+    peer = _peer_class(kind)(config, dynamics, renderer)
+    peer.reporter = None if world is None else world.report
+    return peer
+
+
+def _peer_class(kind: str):
     if kind == "tello":
         from gapflyt.hil.tello_peer import TelloPeer
 
-        return TelloPeer(config, dynamics, renderer)
+        return TelloPeer
     from gapflyt.hil.mavlink_peer import MavlinkPeer
 
-    return MavlinkPeer(config, dynamics, renderer)
+    return MavlinkPeer
 
 
-def _peer_main(kind, config, dynamics_factory, renderer_factory, pipe) -> None:
+def _peer_main(kind, config, dynamics_factory, renderer_factory, world_factory, pipe) -> None:
     """The peer process: build, start, report the ports, answer requests until told to stop."""
-    peer = _build_peer(kind, config, dynamics_factory, renderer_factory)
+    peer = _build_peer(kind, config, dynamics_factory, renderer_factory, world_factory)
     peer.start()
     pipe.send(("ready", peer.ports))
     try:
@@ -84,15 +91,20 @@ class PeerProcess:
     config : TelloPeerConfig or MavlinkPeerConfig
     dynamics_factory, renderer_factory : callable, optional
         Picklable callables returning the hooks (:mod:`gapflyt.hil.hooks`).
+    world_factory : callable, optional
+        Picklable callable returning an object with ``step`` (the dynamics),
+        ``render`` (the renderer) and ``report()`` (the referee's verdict, the
+        ``report`` request): a :class:`gapflyt.hil.world.SimulatedWorld`. It replaces both hooks.
     start_timeout_s : float
         Longest wait for the peer to be ready, seconds.
     """
 
     def __init__(self, kind: str, config, dynamics_factory: Callable | None = None,
-                 renderer_factory: Callable | None = None, start_timeout_s: float = 30.0):
+                 renderer_factory: Callable | None = None, start_timeout_s: float = 30.0, *,
+                 world_factory: Callable | None = None):
         self.kind = check_choice(kind, "kind", PEER_KINDS)
         self.config = config
-        self._factories = (dynamics_factory, renderer_factory)
+        self._factories = (dynamics_factory, renderer_factory, world_factory)
         self.start_timeout_s = check_real(start_timeout_s, "start_timeout_s", 0.0, low_open=True)
         self.ports: dict[str, int] = {}
         self._process = None
@@ -112,7 +124,8 @@ class PeerProcess:
         return self
 
     def request(self, name: str, timeout_s: float = 5.0, **arguments):
-        """Ask the peer: ``records``, ``pause_state``, ``resume_state``, ``mute``, ``unmute``, ``netem`` (``config=``), ``vehicle``."""
+        """Ask the peer: ``records``, ``pause_state``, ``resume_state``, ``mute``, ``unmute``, ``netem`` (``config=``),
+        ``vehicle``, ``report`` (the world's verdict)."""
         if self._pipe is None:
             raise InvalidInputError("the peer is not running: call start() first")
         self._pipe.send((name, arguments))

@@ -10,6 +10,9 @@ __all__ = ["TELLO_VIDEO_CHUNK_BYTES", "H264Encoder", "datagrams"]
 
 #: Payload of one video datagram of a Tello, bytes.
 TELLO_VIDEO_CHUNK_BYTES = 1460
+#: An access unit delimiter NAL (start code, type 9, any slice type). Sent after each frame, it starts the next
+#: access unit, so a receiver's parser completes the frame at once instead of one frame later.
+ACCESS_UNIT_DELIMITER = b"\x00\x00\x00\x01\x09\xf0"
 
 
 class H264Encoder:
@@ -43,7 +46,8 @@ class H264Encoder:
         frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="rgb24").reformat(format="yuv420p")
         frame.pts = self._index
         self._index += 1
-        return b"".join(bytes(packet) for packet in self._codec.encode(frame))
+        data = b"".join(bytes(packet) for packet in self._codec.encode(frame))
+        return data + ACCESS_UNIT_DELIMITER if data else data
 
 
 def datagrams(data: bytes, size: int = TELLO_VIDEO_CHUNK_BYTES) -> list[bytes]:

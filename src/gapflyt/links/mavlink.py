@@ -44,6 +44,7 @@ from gapflyt.links.mavlink_protocol import (
     setpoint_fields,
 )
 from gapflyt.links.messages import Z_DOWN_TO_Z_UP, StateEstimate, VelocityCommand, aircraft_rotation
+from gapflyt.links.video import H264UdpReceiver
 from gapflyt.vehicle.airframe import BEBOP2_TX2_BODY, BEBOP2_TX2_MASS_KG
 
 __all__ = ["DEFAULT_MAVLINK_SPEC", "MavlinkConfig", "MavlinkOdometry", "MavlinkVehicle"]
@@ -83,6 +84,13 @@ class MavlinkConfig:
         Longest wait for the vehicle to reach the take-off height, seconds (> 0).
     retries : int
         Extra tries of a command that got no ACK (>= 0).
+    video_host : str
+        Local address of the camera's H.264 stream.
+    video_port : int or None
+        Local UDP port of the camera's H.264 stream (Annex B in datagrams, as
+        a companion's pipeline sends it, e.g. GStreamer
+        ``x264enc tune=zerolatency ! h264parse ! udpsink port=5600``; 0: an
+        ephemeral port); None: no camera through the link.
     """
 
     url: str = "udpin:0.0.0.0:14540"
@@ -94,8 +102,13 @@ class MavlinkConfig:
     offboard_preroll_s: float = 0.5
     takeoff_timeout_s: float = 15.0
     retries: int = 1
+    video_host: str = "0.0.0.0"
+    video_port: int | None = None
 
     def __post_init__(self):
+        port = check_integer(self.video_port, "video_port", 0, allow_none=True)
+        if port is not None and port > 65535:
+            raise InvalidInputError(f"video_port must be a UDP port in [0, 65535], got {port}")
         if not isinstance(self.url, str) or not self.url.startswith(URL_PREFIXES) or self.url.count(":") != 2:
             raise InvalidInputError(f"url must look like 'udpin:HOST:PORT' (prefixes {', '.join(URL_PREFIXES)}), "
                                     f"got {self.url!r}")
@@ -197,6 +210,9 @@ class MavlinkVehicle(LinkedVehicle):
         self._last_heartbeat_sent_s = -math.inf
         self._stop_receiving = threading.Event()
         self._receiver: threading.Thread | None = None
+        self._video: H264UdpReceiver | None = None
+        #: The bound port of the camera stream (after :meth:`open_port`), or None.
+        self.video_port: int | None = None
 
     # ----------------------------------------------------------------- link
     def open_port(self) -> tuple[str, int] | None:
@@ -204,6 +220,9 @@ class MavlinkVehicle(LinkedVehicle):
         if self._conn is None:
             self._conn = self._mavutil.mavlink_connection(self.config.url, source_system=self.config.source_system,
                                                           source_component=self.config.source_component)
+        if self.config.video_port is not None and self._video is None:
+            self._video = H264UdpReceiver(self.config.video_host, self.config.video_port, self._deliver_frame).start()
+            self.video_port = self._video.port
         port = getattr(self._conn, "port", None)
         return port.getsockname() if self.config.url.startswith("udpin:") and port is not None else None
 
@@ -224,6 +243,8 @@ class MavlinkVehicle(LinkedVehicle):
             self._receiver.join(timeout=1.0)
         if self._conn is not None:
             self._conn.close()
+        if self._video is not None:
+            self._video.close()
 
     def _receive(self) -> None:
         while not self._stop_receiving.is_set():

@@ -11,8 +11,9 @@ class ExitStatus(enum.Enum):
     """Why a mission ended (after rotorpy's ``ExitStatus``); the value says it in words.
 
     The onboard mission ends itself with the aborts (ABORTED_NO_GAP,
-    GAP_TOO_SMALL, TRACK_LOST); the others are a simulation harness's
-    verdicts (the judge, the clock, the dynamics).
+    GAP_TOO_SMALL, TRACK_LOST); the real-time loop over a vehicle link
+    (:mod:`gapflyt.runtime`) ends with TRAVERSED or a failsafe's status; the
+    others are a simulation harness's verdicts (the judge, the clock, the dynamics).
     """
 
     PASSED_THROUGH_GAP = "passed through the gap"
@@ -23,6 +24,12 @@ class ExitStatus(enum.Enum):
     TRACK_LOST = "aborted: the gap was lost and not found again; hovering"
     TIMEOUT = "timeout: the mission's time limit was reached"
     OUT_OF_CONTROL = "failure: the vehicle's state became invalid"
+    # The real-time loop over a vehicle link (gapflyt.runtime): its own end and the failsafes'.
+    TRAVERSED = "flew past the wall plane by its own odometry, then hovered and landed"
+    STATE_STALE_HOVER = "failsafe: no state estimate for the stale-state limit; stopped, hovered, then landed"
+    LINK_LOST_LANDED = "failsafe: nothing heard from the vehicle for the link-lost limit; landed"
+    GEOFENCE_LANDED = "failsafe: the vehicle left the geofence; landed"
+    INTERRUPTED_LANDED = "interrupted by the user (Ctrl-C); hovered, then landed"
 
     @property
     def safe(self) -> bool:
