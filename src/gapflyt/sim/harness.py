@@ -4,8 +4,9 @@ Parts, each with one job, meet in one loop (:func:`simulate_mission`) the way
 rotorpy's ``simulate(world, vehicle, controller, sensors, ...)`` joins them:
 
 * the vehicle (:class:`gapflyt.sim.dynamics.Quadrotor`) integrates rotorpy's
-  dynamics at ``physics_rate_hz``; its true state stands in for the
-  odometry the mission is given;
+  dynamics at ``physics_rate_hz``; its true state, as the odometry message
+  an autopilot publishes (:class:`gapflyt.sim.odometry.OdometryMessage`:
+  nanosecond stamp, quaternion, body-frame velocity), is the mission's estimate;
 * the camera (:class:`gapflyt.sim.sensors.OnboardCamera`) renders frames
   from the true pose; the mission gets the frame, the harness keeps its
   ground truth (:class:`gapflyt.sim.sensors.FrameTruth`);
@@ -16,7 +17,8 @@ rotorpy's ``simulate(world, vehicle, controller, sensors, ...)`` joins them:
 
 Each tick: the mission's phase logic with the estimate, a frame if one is
 due and the mission wants it, one physics step with the mission's command,
-the judge.
+the judge. A :class:`gapflyt.sim.recording.FlightRecorder`, when given,
+writes every estimate, frame and command as a ROS bag.
 """
 
 from __future__ import annotations
@@ -38,10 +40,13 @@ from gapflyt.perception.gapsize import GapSize
 from gapflyt.perception.metrics import score_detection
 from gapflyt.sim.dynamics import Quadrotor, QuadrotorInterface
 from gapflyt.sim.flight import FlightScene
+from gapflyt.sim.flightlog import command_values, deliver_frame
 from gapflyt.sim.judge import Crossing, CrossingJudge
+from gapflyt.sim.odometry import OdometryMessage
+from gapflyt.sim.recording import FlightRecorder
 from gapflyt.sim.render import Effects
 from gapflyt.sim.sensors import FrameTruth, OnboardCamera
-from gapflyt.vehicle.camera_mount import CameraMount
+from gapflyt.vehicle.camera_mount import CameraFrame, CameraMount
 from gapflyt.vehicle.state import VehicleState
 
 __all__ = ["MissionResult", "simulate_mission", "fly_mission"]
@@ -98,6 +103,10 @@ class MissionResult:
         Positions of the scan frames.
     frames : list of FrameRecord
         Onboard frames with overlays (only when recorded).
+    frame_outputs : list of FrameOutput
+        What the mission made of each delivered frame (:mod:`gapflyt.sim.flightlog`).
+    commands : list of (float, tuple)
+        The command sent at each tick: time and :func:`gapflyt.sim.flightlog.command_values`.
     """
 
     status: ExitStatus
@@ -120,6 +129,8 @@ class MissionResult:
     crossing_speed_mps: float | None = None
     scan_positions: list = field(default_factory=list)
     frames: list = field(default_factory=list)
+    frame_outputs: list = field(default_factory=list)
+    commands: list = field(default_factory=list)
 
     @property
     def success(self) -> bool:
@@ -161,6 +172,8 @@ class _GroundTruth:
         self.detection_iou: float | None = None
         self.true_depth_m: float | None = None
         self.crossing_speed_mps: float | None = None
+        self.frame_outputs: list = []
+        self.commands: list = []
 
     def log(self, state: VehicleState, mission: GapFlytMission) -> None:
         self.times.append(state.time_s)
@@ -179,7 +192,7 @@ class _GroundTruth:
 
 
 def simulate_mission(flight: FlightScene, mission: GapFlytMission, vehicle: Quadrotor, camera: OnboardCamera,
-                     judge: CrossingJudge) -> MissionResult:
+                     judge: CrossingJudge, *, recorder: FlightRecorder | None = None) -> MissionResult:
     """Fly `mission` on `vehicle` in `flight` until it ends, and judge it.
 
     Parameters
@@ -194,6 +207,8 @@ def simulate_mission(flight: FlightScene, mission: GapFlytMission, vehicle: Quad
         Renders `flight`'s scene.
     judge : CrossingJudge
         Watches `vehicle`'s body against `flight`'s walls.
+    recorder : FlightRecorder, optional
+        Open and started; gets every estimate, delivered frame and command.
 
     Returns
     -------
@@ -206,16 +221,19 @@ def simulate_mission(flight: FlightScene, mission: GapFlytMission, vehicle: Quad
     truth = _GroundTruth(flight, state, mission)
     status = None
     while status is None:
-        mission.update(state)
+        odometry = OdometryMessage.from_state(state)
+        estimate = odometry.estimate()
+        if recorder is not None:
+            recorder.odometry(odometry)
+        mission.update(estimate)
         if mission.status is not None:
             status = mission.status
             break
         if camera.due(state.time_s) and mission.wants_frame:
-            captured = camera.capture(state)
-            if captured is not None:
-                truth.frames.append(captured[1])
-            mission.on_frame(None if captured is None else captured[0], state)
-            truth.score(mission.detections)
+            _capture_and_deliver(camera, state, estimate, mission, truth, recorder)
+        truth.commands.append((estimate.time_s, command_values(mission.command)))
+        if recorder is not None:
+            recorder.command(estimate.time_s, mission.command)
         try:
             state = vehicle.step(mission.command)
         except (ValueError, FloatingPointError, GapflytError):
@@ -227,6 +245,21 @@ def simulate_mission(flight: FlightScene, mission: GapFlytMission, vehicle: Quad
             break
         status = _judge(judge, state, truth, mission.config.time_limit_s)
     return _result(status, state, truth, mission, judge, time.perf_counter() - t0, time.process_time() - c0)
+
+
+def _capture_and_deliver(camera: OnboardCamera, state: VehicleState, estimate: VehicleState,
+                         mission: GapFlytMission, truth: _GroundTruth, recorder: FlightRecorder | None) -> None:
+    """Render the frame of the true `state` and hand it to the mission with `estimate`, stamped with its time."""
+    captured = camera.capture(state)
+    frame = None
+    if captured is not None:
+        truth.frames.append(captured[1])
+        # The camera driver stamps the frame on the odometry's clock, in whole nanoseconds.
+        frame = CameraFrame(captured[0].index, estimate.time_s, captured[0].image)
+    truth.frame_outputs.append(deliver_frame(mission, frame, estimate))
+    truth.score(mission.detections)
+    if recorder is not None:
+        recorder.frame(frame, estimate.time_s, mission)
 
 
 def _judge(judge: CrossingJudge, state: VehicleState, truth: _GroundTruth, time_limit_s: float) -> ExitStatus | None:
@@ -258,11 +291,13 @@ def _result(status: ExitStatus, state: VehicleState, truth: _GroundTruth, missio
         true_depth_m=truth.true_depth_m, detection_iou=truth.detection_iou, scans=mission.scans,
         redetections=mission.redetections, phase_times_s=mission.phase_times, times_s=np.asarray(truth.times),
         positions=pos, phases=truth.phases, scan_positions=mission.scan_positions, frames=mission.frames,
+        frame_outputs=truth.frame_outputs, commands=truth.commands,
     )
 
 
 def fly_mission(flight: FlightScene, config: MissionConfig | None = None, seed: int = 0, *,
-                mount: CameraMount | None = None, record_frames: bool = False) -> MissionResult:
+                mount: CameraMount | None = None, record_frames: bool = False, record=None,
+                overwrite: bool = False) -> MissionResult:
     """Fly the whole GapFlyt mission in `flight` with the default parts, and judge it.
 
     The parts: a :class:`Quadrotor` (Bebop 2 + TX2) with the config's
@@ -281,10 +316,20 @@ def fly_mission(flight: FlightScene, config: MissionConfig | None = None, seed: 
         Camera intrinsics and extrinsics; default 576×384, 70°, at the nose.
     record_frames : bool
         Keep every onboard frame with overlays (for the video; costs memory).
+    record : str or Path, optional
+        Write the flight as a ROS bag there (``.mcap``/``.db3``: ROS 2, ``.bag``: ROS 1;
+        see :mod:`gapflyt.sim.recording`); written only when the flight ends without error.
+    overwrite : bool
+        Replace an existing bag at `record`.
 
     Returns
     -------
     MissionResult
+
+    Raises
+    ------
+    InvalidInputError
+        A bad `flight` or `record` path (checked before the flight).
     """
     if not isinstance(flight, FlightScene):
         raise InvalidInputError(f"flight must be a FlightScene, got {type(flight).__name__}")
@@ -298,4 +343,10 @@ def fly_mission(flight: FlightScene, config: MissionConfig | None = None, seed: 
     interface = QuadrotorInterface(vehicle)
     controller = make_visual_servo(config.control_abstraction, vehicle.mass_kg, config.max_tilt_deg)
     mission = GapFlytMission(config, interface, mount, controller, record_frames=record_frames)
-    return simulate_mission(flight, mission, vehicle, camera, CrossingJudge(flight.scene, vehicle.body))
+    judge = CrossingJudge(flight.scene, vehicle.body)
+    if record is None:
+        return simulate_mission(flight, mission, vehicle, camera, judge)
+    with FlightRecorder(record, overwrite=overwrite) as recorder:
+        recorder.start(config, mount, record_frames=record_frames,
+                       extra={"seed": int(seed), "flight": flight.to_dict()})
+        return simulate_mission(flight, mission, vehicle, camera, judge, recorder=recorder)

@@ -43,6 +43,17 @@ BAG_WRITE_SUFFIXES = {".bag": "ros1", ".mcap": "mcap", ".db3": "sqlite3"}
 _UNKNOWN_COVARIANCE = np.array([-1.0] + [0.0] * 8)  # REP 145: "not provided"
 
 
+def _quaternion(rotation) -> np.ndarray:
+    """ROS quaternion ``x, y, z, w`` of a rotation matrix (3, 3), or a quaternion (4,) as given (unit norm)."""
+    arr = np.asarray(rotation, dtype=float)
+    if arr.shape == (4,):
+        norm = float(np.linalg.norm(arr))
+        if not (np.all(np.isfinite(arr)) and abs(norm - 1.0) < 1e-6):
+            raise InvalidInputError(f"a quaternion must be 4 finite numbers of unit norm, got {rotation!r}")
+        return arr
+    return Rotation.from_matrix(check_rotation(rotation, "rotation")).as_quat()
+
+
 def _vector3(value, name: str) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
@@ -169,7 +180,7 @@ class BagWriter:
 
     def _pose_parts(self, position, rotation):
         T = self._types()
-        q = Rotation.from_matrix(check_rotation(rotation, "rotation")).as_quat()  # x, y, z, w
+        q = _quaternion(rotation)
         point = T["geometry_msgs/msg/Point"](*_vector3(position, "position"))
         quat = T["geometry_msgs/msg/Quaternion"](*q)
         return T["geometry_msgs/msg/Pose"](position=point, orientation=quat)
@@ -216,18 +227,28 @@ class BagWriter:
         self._write(topic, "sensor_msgs/msg/CameraInfo", stamp, msg)
 
     def write_odometry(self, topic: str, time_s: float, position, rotation, *, velocity=None,
-                       body_rates=None, frame_id: str = "odom", child_frame_id: str = "base_link") -> None:
-        """``nav_msgs/Odometry``: body pose in `frame_id`; `velocity` (world, m/s) stored in the body frame."""
+                       body_rates=None, body_velocity=None, frame_id: str = "odom",
+                       child_frame_id: str = "base_link") -> None:
+        """``nav_msgs/Odometry``: body pose in `frame_id`; `velocity` (world, m/s) stored in the body frame.
+
+        `rotation` is a body-to-world matrix (3, 3) or a quaternion ``x, y, z, w``
+        (4,), written as given; `body_velocity` (body frame, m/s), written as
+        given, replaces `velocity`, so that a recorded estimate is stored bit for bit.
+        """
         stamp = self._stamp(time_s)
         T = self._types()
-        rot = check_rotation(rotation, "rotation")
+        if velocity is not None and body_velocity is not None:
+            raise InvalidInputError("give velocity (world) or body_velocity (body frame), not both")
+        rot = Rotation.from_quat(_quaternion(rotation)).as_matrix()
         linear = np.zeros(3) if velocity is None else rot.T @ _vector3(velocity, "velocity")
+        if body_velocity is not None:
+            linear = _vector3(body_velocity, "body_velocity")
         angular = np.zeros(3) if body_rates is None else _vector3(body_rates, "body_rates")
         twist = T["geometry_msgs/msg/Twist"](linear=self._vector3_msg(linear, "velocity"),
                                              angular=self._vector3_msg(angular, "body_rates"))
         msg = T["nav_msgs/msg/Odometry"](
             header=self._header(stamp, frame_id), child_frame_id=child_frame_id,
-            pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=self._pose_parts(position, rot),
+            pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=self._pose_parts(position, rotation),
                                                            covariance=np.zeros(36)),
             twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=np.zeros(36)))
         self._write(topic, "nav_msgs/msg/Odometry", stamp, msg)
@@ -241,10 +262,10 @@ class BagWriter:
 
     def write_imu(self, topic: str, time_s: float, rotation, *, body_rates=None,
                   linear_acceleration=None, frame_id: str = "base_link") -> None:
-        """``sensor_msgs/Imu`` with the attitude; missing rates or acceleration marked "not provided"."""
+        """``sensor_msgs/Imu`` with the attitude (matrix or quaternion); no rates or acceleration: "not provided"."""
         stamp = self._stamp(time_s)
         T = self._types()
-        q = Rotation.from_matrix(check_rotation(rotation, "rotation")).as_quat()
+        q = _quaternion(rotation)
         msg = T["sensor_msgs/msg/Imu"](
             header=self._header(stamp, frame_id), orientation=T["geometry_msgs/msg/Quaternion"](*q),
             orientation_covariance=np.zeros(9),
@@ -255,11 +276,28 @@ class BagWriter:
             linear_acceleration_covariance=_UNKNOWN_COVARIANCE if linear_acceleration is None else np.zeros(9))
         self._write(topic, "sensor_msgs/msg/Imu", stamp, msg)
 
-    def write_twist(self, topic: str, time_s: float, linear, angular=(0.0, 0.0, 0.0)) -> None:
-        """``geometry_msgs/Twist`` (``cmd_vel``): linear m/s and angular rad/s."""
-        msg = self._types()["geometry_msgs/msg/Twist"](
+    def write_twist(self, topic: str, time_s: float, linear, angular=(0.0, 0.0, 0.0), *,
+                    frame_id: str | None = None) -> None:
+        """``geometry_msgs/Twist`` (``cmd_vel``): linear m/s and angular rad/s.
+
+        With `frame_id`, a ``geometry_msgs/TwistStamped`` whose header names the frame of the velocities.
+        """
+        T = self._types()
+        stamp = self._stamp(time_s)
+        msg = T["geometry_msgs/msg/Twist"](
             linear=self._vector3_msg(linear, "linear"), angular=self._vector3_msg(angular, "angular"))
-        self._write(topic, "geometry_msgs/msg/Twist", self._stamp(time_s), msg)
+        if frame_id is None:
+            self._write(topic, "geometry_msgs/msg/Twist", stamp, msg)
+            return
+        stamped = T["geometry_msgs/msg/TwistStamped"](header=self._header(stamp, frame_id), twist=msg)
+        self._write(topic, "geometry_msgs/msg/TwistStamped", stamp, stamped)
+
+    def write_string(self, topic: str, time_s: float, text: str) -> None:
+        """``std_msgs/String``: text such as a JSON document of settings or an event name."""
+        if not isinstance(text, str):
+            raise InvalidInputError(f"text must be a str, got {type(text).__name__}")
+        msg = self._types()["std_msgs/msg/String"](data=text)
+        self._write(topic, "std_msgs/msg/String", self._stamp(time_s), msg)
 
 
 def write_bag(path, frames: Iterable[Frame], *, calibration: CameraCalibration | None = None,
