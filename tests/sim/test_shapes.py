@@ -9,8 +9,15 @@ from hypothesis import strategies as st
 from shapely.geometry import Polygon
 
 from gapflyt.errors import InvalidInputError
-from gapflyt.sim.shapes import GAP_SHAPES, make_gap_shape
-from gapflyt.sim.textures import TEXTURES, load_texture
+from gapflyt.sim.shapes import GAP_SHAPES, HELD_OUT_SHAPES, SLOT_ASPECT, make_gap_shape
+from gapflyt.sim.textures import (
+    HELD_OUT_TEXTURES,
+    LOW_SIGNAL_TEXTURES,
+    RANDOM_SCENE_TEXTURES,
+    TEXTURES,
+    TUNING_TEXTURES,
+    load_texture,
+)
 
 sizes = st.floats(min_value=0.05, max_value=3.0, allow_nan=False)
 
@@ -85,7 +92,8 @@ def test_every_texture_loads():
         assert 0.0 <= tex.image.min() and tex.image.max() <= 1.0
         assert tex.metres_per_texel > 0 and tex.name == name
         contrast = tex.image.std()
-        assert contrast < 0.06 if name == "low-texture" else contrast > 0.04, name
+        assert contrast < 0.06 if name in LOW_SIGNAL_TEXTURES else contrast > 0.04, name
+    assert load_texture("dark", rng=1).image.mean() < 0.12
 
 
 @pytest.mark.slow
@@ -99,3 +107,25 @@ def test_procedural_textures_are_seeded():
 def test_unknown_texture_lists_valid_names():
     with pytest.raises(InvalidInputError, match="valid textures: newsprint"):
         load_texture("marble")
+
+
+def test_texture_split_is_disjoint_and_keeps_the_tuning_list():
+    # The default benchmark's draws depend on this exact tuple: changing it changes every default scene.
+    assert RANDOM_SCENE_TEXTURES == TUNING_TEXTURES == (
+        "newsprint", "noise", "brick", "grass", "gravel", "coffee", "astronaut", "camera", "rocket", "chelsea",
+        "hubble_deep_field", "text", "moon", "page", "coins", "immunohistochemistry")
+    groups = [set(TUNING_TEXTURES), set(HELD_OUT_TEXTURES), set(LOW_SIGNAL_TEXTURES)]
+    assert sum(len(g) for g in groups) == len(set.union(*groups))
+    assert set.union(*groups) == set(TEXTURES)
+
+
+@pytest.mark.parametrize("name", HELD_OUT_SHAPES)
+def test_held_out_shapes_fit_their_box_and_are_not_default(name):
+    poly = make_gap_shape(name, 1.0, 0.8)
+    assert poly.is_valid and poly.area > 0 and name not in GAP_SHAPES
+    lo_u, lo_v, hi_u, hi_v = poly.bounds
+    expected_h = min(0.8, SLOT_ASPECT) if name == "slot" else 0.8
+    assert np.allclose([hi_u - lo_u, hi_v - lo_v], [1.0, expected_h], atol=1e-9)
+    assert np.allclose([lo_u + hi_u, lo_v + hi_v], 0.0, atol=1e-9)
+    if name != "slot":  # crescent and U are non-convex: well below their convex hull
+        assert poly.area < 0.85 * poly.convex_hull.area

@@ -10,8 +10,9 @@ and serves as the alpha that composites the background into the foreground.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 from shapely.geometry import MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
@@ -27,7 +28,8 @@ from gapflyt.sim.projection import (
 )
 from gapflyt.sim.scene import Scene
 
-__all__ = ["CLIP_MARGIN_PX", "COVERAGE_SUBROWS", "FrameGeometry", "frame_geometry", "polygon_coverage"]
+__all__ = ["CLIP_MARGIN_PX", "COVERAGE_SUBROWS", "FrameGeometry", "frame_geometry", "gap_masks_by_hole",
+           "polygon_coverage"]
 
 #: Sub-rows per pixel row when integrating the gap coverage.
 COVERAGE_SUBROWS = 8
@@ -58,6 +60,8 @@ class FrameGeometry:
         Foreground inverse-depth coefficients (:func:`inverse_depth_coefficients`).
     rings : list of ndarray, shape (N_i, 2)
         Gap outline rings in pixels, clipped to just beyond the image.
+    ring_holes : list of int
+        For each ring, the index into ``foreground.holes`` of the gap it outlines.
     bbox : (int, int, int, int) or None
         ``(y0, y1, x0, x1)`` (end exclusive) of the pixels the gap touches; None when none.
     coverage : ndarray of float32, shape (y1 - y0, x1 - x0), or None
@@ -69,6 +73,16 @@ class FrameGeometry:
     rings: list[np.ndarray]
     bbox: tuple[int, int, int, int] | None
     coverage: np.ndarray | None
+    ring_holes: list[int] = field(default_factory=list)
+
+    def hole_coverage(self, index: int) -> np.ndarray | None:
+        """Coverage (over `bbox`) of the gap ``foreground.holes[index]`` alone; None when no gap is in view."""
+        if self.bbox is None:
+            return None
+        rings = [r for r, owner in zip(self.rings, self.ring_holes) if owner == index]
+        if not rings:
+            return np.zeros((self.bbox[1] - self.bbox[0], self.bbox[3] - self.bbox[2]), np.float32)
+        return polygon_coverage(rings, self.bbox)
 
 
 def frame_geometry(scene: Scene, camera: PinholeCamera, pose: Pose) -> FrameGeometry:
@@ -106,14 +120,17 @@ def frame_geometry(scene: Scene, camera: PinholeCamera, pose: Pose) -> FrameGeom
         )
     h = wall_homography(fg, camera, pose)
     rings: list[np.ndarray] = []
+    ring_holes: list[int] = []
     bbox = coverage = None
     if fg.hole is not None:
-        # Clip the hole to the part of the wall that the (slightly enlarged)
+        # Clip each hole to the part of the wall that the (slightly enlarged)
         # image shows, so projected coordinates stay small and finite.
         view = Polygon(apply_homography(np.linalg.inv(h), corners))
-        for poly in _polygons(fg.hole.intersection(view)):
-            for ring in (poly.exterior, *poly.interiors):
-                rings.append(apply_homography(h, np.asarray(ring.coords)[:-1]))
+        for index, hole in enumerate(fg.holes):
+            for poly in _polygons(hole.intersection(view)):
+                for ring in (poly.exterior, *poly.interiors):
+                    rings.append(apply_homography(h, np.asarray(ring.coords)[:-1]))
+                    ring_holes.append(index)
         if rings:
             pts = np.concatenate(rings)
             x0 = max(0, int(math.floor(pts[:, 0].min() + 0.5)))
@@ -123,7 +140,46 @@ def frame_geometry(scene: Scene, camera: PinholeCamera, pose: Pose) -> FrameGeom
             if x1 > x0 and y1 > y0:
                 bbox = (y0, y1, x0, x1)
                 coverage = polygon_coverage(rings, bbox)
-    return FrameGeometry(h, coef, rings, bbox, coverage)
+    return FrameGeometry(h, coef, rings, bbox, coverage, ring_holes)
+
+
+def gap_masks_by_hole(scene: Scene, camera: PinholeCamera, pose: Pose, gap_mask: np.ndarray) -> tuple:
+    """Split a rendered gap mask into one mask per gap of the foreground wall.
+
+    Each pixel of `gap_mask` goes to the gap that covers most of it in the
+    flat projection; pixels no gap covers there (the relief renderer shifts
+    the outline by its parallax, and small sensors are supersampled) go to
+    the nearest one. The masks partition `gap_mask`.
+
+    Parameters
+    ----------
+    scene : Scene
+    camera : PinholeCamera
+    pose : Pose
+    gap_mask : ndarray of bool, shape (H, W)
+        The rendered opening G of all gaps together.
+
+    Returns
+    -------
+    tuple of ndarray of bool, shape (H, W)
+        One per ``scene.foreground.holes``, in that order (all False for a gap
+        out of view); ``(gap_mask,)`` for a single gap, ``()`` for none.
+    """
+    holes = scene.foreground.holes
+    if len(holes) <= 1:
+        return (gap_mask,) if holes else ()
+    geo = frame_geometry(scene, camera, pose)
+    cover = np.zeros((len(holes), *camera.shape), np.float32)
+    if geo.bbox is not None:
+        y0, y1, x0, x1 = geo.bbox
+        for i in range(len(holes)):
+            cover[i, y0:y1, x0:x1] = geo.hole_coverage(i)
+    owner = np.argmax(cover, axis=0)
+    stray = gap_mask & (cover.max(axis=0) <= 0)
+    if stray.any():
+        dist = np.stack([cv2.distanceTransform((c < 0.5).astype(np.uint8), cv2.DIST_L2, 3) for c in cover])
+        owner = np.where(stray, np.argmin(dist, axis=0), owner)
+    return tuple(gap_mask & (owner == i) for i in range(len(holes)))
 
 
 def polygon_coverage(rings, bbox, subrows: int = COVERAGE_SUBROWS) -> np.ndarray:

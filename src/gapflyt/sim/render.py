@@ -23,7 +23,7 @@ import numpy as np
 
 from gapflyt.errors import InvalidInputError
 from gapflyt.geometry.camera import PinholeCamera, Pose
-from gapflyt.sim.gap_coverage import frame_geometry
+from gapflyt.sim.gap_coverage import frame_geometry, gap_masks_by_hole
 from gapflyt.sim.projection import (
     depth_from_coefficients,
     inverse_depth_at,
@@ -89,14 +89,17 @@ class RenderedFrame:
     image : ndarray of uint8, shape (H, W, 3)
         RGB image.
     gap_mask : ndarray of bool, shape (H, W)
-        Ground-truth opening G: pixels where the background is seen through the
-        gap (coverage >= 0.5).
+        Ground-truth opening G: pixels where the background is seen through a
+        gap (coverage >= 0.5); all the gaps together.
     depth : ndarray of float32, shape (H, W)
         Camera z of the visible surface, metres.
     pose : Pose
     camera : PinholeCamera
     gap_coverage : ndarray of float32, shape (H, W)
         Fraction of each pixel covered by the gap, in [0, 1].
+    gap_masks : tuple of ndarray of bool, shape (H, W)
+        `gap_mask` split by gap, one per ``scene.foreground.holes`` (all
+        False for a gap out of view); ``(gap_mask,)`` for one gap, ``()`` for none.
     """
 
     image: np.ndarray
@@ -105,6 +108,15 @@ class RenderedFrame:
     pose: Pose
     camera: PinholeCamera
     gap_coverage: np.ndarray | None = None
+    gap_masks: tuple = ()
+
+    @property
+    def main_gap_index(self) -> int | None:
+        """Index into `gap_masks` of the main gap, the one largest in this image; None without a gap in view."""
+        areas = [int(m.sum()) for m in self.gap_masks]
+        if not areas or max(areas) == 0:
+            return None
+        return int(np.argmax(areas))
 
 
 def render(scene: Scene, camera: PinholeCamera, pose: Pose, effects: Effects | None = None,
@@ -147,7 +159,8 @@ def render(scene: Scene, camera: PinholeCamera, pose: Pose, effects: Effects | N
             entropy = np.frombuffer(np.concatenate([pose.position, pose.rotation.ravel()]).tobytes(), np.uint32)
             rng = np.random.default_rng(np.random.SeedSequence(entropy.tolist()))
         image = apply_effects(image, effects, rng)
-    return RenderedFrame(image, gap_mask, depth, pose, camera, coverage_full)
+    gap_masks = gap_masks_by_hole(scene, camera, pose, gap_mask)
+    return RenderedFrame(image, gap_mask, depth, pose, camera, coverage_full, gap_masks)
 
 
 def _render_sensor(scene: Scene, camera: PinholeCamera, pose: Pose, exact=None):

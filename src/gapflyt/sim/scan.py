@@ -17,6 +17,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from gapflyt._shared.validation import check_integer
 from gapflyt.constants import CAMERA_HFOV_DEG, IMAGE_HEIGHT_PX, IMAGE_WIDTH_PX, SCAN_STEP_M
 from gapflyt.errors import InvalidInputError
 from gapflyt.geometry.camera import PinholeCamera, Pose, _finite_vector
@@ -48,13 +49,13 @@ def reference_index(n_frames: int) -> int:
 
 
 def scan_poses(center_pose: Pose, n_frames: int = 4, step_m: float = SCAN_STEP_M,
-               direction=DIAGONAL_XZ) -> list[Pose]:
+               direction=DIAGONAL_XZ, *, ref_index: int | None = None) -> list[Pose]:
     """Poses of an active scan: ``n_frames + 1`` stops equally spaced along `direction`.
 
-    Stop ``k`` sits at ``center + (k - reference_index(n_frames)) * step_m * d``
-    with ``d`` the normalised `direction`, so the reference stop is
-    `center_pose` itself. Orientation stays that of `center_pose` (the
-    quadrotor holds its attitude while it translates).
+    Stop ``k`` sits at ``center + (k - ref_index) * step_m * d`` with ``d``
+    the normalised `direction`, so the reference stop is `center_pose`
+    itself. Orientation stays that of `center_pose` (the quadrotor holds its
+    attitude while it translates).
 
     Parameters
     ----------
@@ -65,6 +66,9 @@ def scan_poses(center_pose: Pose, n_frames: int = 4, step_m: float = SCAN_STEP_M
         Distance between consecutive stops, metres (> 0).
     direction : array_like, shape (3,)
         Scan direction in world coordinates (need not be unit length).
+    ref_index : int, optional
+        Which stop is the reference, 0 (the scan starts there) to `n_frames`
+        (it ends there); default :func:`reference_index` (the middle).
 
     Returns
     -------
@@ -73,6 +77,10 @@ def scan_poses(center_pose: Pose, n_frames: int = 4, step_m: float = SCAN_STEP_M
     if not isinstance(center_pose, Pose):
         raise InvalidInputError(f"center_pose must be a Pose, got {type(center_pose).__name__}")
     ref = reference_index(n_frames)
+    if ref_index is not None:
+        ref = check_integer(ref_index, "ref_index", minimum=0)
+        if ref > n_frames:
+            raise InvalidInputError(f"ref_index must be at most n_frames ({n_frames}), got {ref_index}")
     if not isinstance(step_m, (int, float, np.integer, np.floating)) or not (np.isfinite(step_m) and step_m > 0):
         raise InvalidInputError(f"step_m must be a positive number of metres, got {step_m!r}")
     d = _finite_vector(direction, "direction")

@@ -1,10 +1,14 @@
-"""Scenes: a textured foreground wall with a hole in front of a textured background wall.
+"""Scenes: a textured foreground wall with one or more holes in front of a textured background wall.
 
 A :class:`Wall` is an infinite plane. Its wall-to-world rotation has the
 columns ``(u, v, n)``: ``u`` points right and ``v`` up along the wall (as seen
 by a camera facing it) and ``n = u x v`` is the normal towards that camera.
-Wall coordinates ``(u, v)`` are metres from ``Wall.center``; the hole polygon
+Wall coordinates ``(u, v)`` are metres from ``Wall.center``; the hole polygons
 and the texture live in them.
+
+A wall with several gaps holds them as one shapely ``MultiPolygon`` of
+disjoint parts (:meth:`Wall.set_holes`); :attr:`Wall.holes` lists them, and
+the scene's main gap (:attr:`Scene.gap_polygon`) is the largest.
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from shapely import affinity
-from shapely.geometry import Polygon
+from shapely.geometry import MultiPolygon, Polygon
 
 from gapflyt._shared.validation import check_pair
 from gapflyt.errors import InvalidInputError
@@ -34,13 +38,29 @@ from gapflyt.sim.shapes import (
 from gapflyt.sim.textures import Texture, load_texture
 
 __all__ = [
-    "R_WALL_FACING", "Scene", "Wall", "check_gap_in_view", "check_seed", "child_seeds", "gap_image_outline",
-    "gap_in_view", "make_scene", "polygon_from_list", "polygon_to_list",
+    "R_WALL_FACING", "Scene", "Wall", "check_gap_in_view", "check_holes", "check_seed", "child_seeds",
+    "gap_image_outline", "gap_in_view", "hole_image_outline", "largest_polygon", "outline_in_image", "make_scene", "polygon_from_list", "polygon_to_list",
 ]
 
 #: Wall rotation of a wall facing a camera that looks along world +y:
 #: u = +x, v = +z, normal = -y (towards the camera).
 R_WALL_FACING = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
+
+def check_holes(hole, name: str = "hole") -> Polygon | MultiPolygon:
+    """`hole` if it is a valid Polygon, or a MultiPolygon of valid, pairwise disjoint polygons; else raise."""
+    if not isinstance(hole, MultiPolygon):
+        return check_polygon(hole, name)
+    parts = list(hole.geoms)
+    if not parts:
+        raise InvalidInputError(f"{name} is an empty MultiPolygon")
+    for i, part in enumerate(parts):
+        check_polygon(part, f"{name} part {i}")
+    for i, a in enumerate(parts):
+        for j in range(i + 1, len(parts)):
+            if a.intersects(parts[j]):
+                raise InvalidInputError(f"{name} parts {i} and {j} overlap or touch; gaps must be disjoint")
+    return hole
 
 
 def _as_texture(texture, rng=None, name: str = "texture") -> Texture:
@@ -52,16 +72,20 @@ def _as_texture(texture, rng=None, name: str = "texture") -> Texture:
     raise InvalidInputError(f"{name} must be a Texture or a texture name, got {type(texture).__name__}")
 
 
-def polygon_to_list(polygon: Polygon) -> dict:
-    """JSON-ready ``{"exterior": [[u, v], ...], "interiors": [...]}``."""
+def polygon_to_list(polygon: Polygon | MultiPolygon) -> dict:
+    """JSON-ready ``{"exterior": [[u, v], ...], "interiors": [...]}``; ``{"polygons": [...]}`` for several."""
+    if isinstance(polygon, MultiPolygon):
+        return {"polygons": [polygon_to_list(p) for p in polygon.geoms]}
     return {
         "exterior": np.asarray(polygon.exterior.coords)[:-1].tolist(),
         "interiors": [np.asarray(r.coords)[:-1].tolist() for r in polygon.interiors],
     }
 
 
-def polygon_from_list(data) -> Polygon:
-    """Polygon from :func:`polygon_to_list`'s dict, or from a plain list of ``[u, v]`` vertices."""
+def polygon_from_list(data) -> Polygon | MultiPolygon:
+    """Polygon (or MultiPolygon) from :func:`polygon_to_list`'s dict, or from a plain list of ``[u, v]`` vertices."""
+    if isinstance(data, dict) and "polygons" in data:
+        return MultiPolygon([polygon_from_list(p) for p in data["polygons"]])
     if isinstance(data, dict):
         return Polygon(data["exterior"], data.get("interiors", []))
     return Polygon(data)
@@ -81,8 +105,9 @@ class Wall:
     texture : Texture
         Tiled by reflection over the plane; texture centre at `center`, rows
         of the texture image run along -v (so the texture is upright).
-    hole : shapely.Polygon or None
-        Opening in wall coordinates (u, v), metres.
+    hole : shapely.Polygon, shapely.MultiPolygon or None
+        Opening in wall coordinates (u, v), metres; a MultiPolygon of
+        disjoint parts for several openings (see :meth:`set_holes`).
     """
 
     center: np.ndarray
@@ -95,7 +120,30 @@ class Wall:
         self.rotation = check_rotation(self.rotation, "wall rotation")
         self.texture = _as_texture(self.texture)
         if self.hole is not None:
-            self.hole = check_polygon(self.hole, "hole")
+            self.hole = check_holes(self.hole, "hole")
+
+    @property
+    def holes(self) -> tuple[Polygon, ...]:
+        """The openings, one Polygon each (empty without a hole)."""
+        if self.hole is None:
+            return ()
+        if isinstance(self.hole, MultiPolygon):
+            return tuple(self.hole.geoms)
+        return (self.hole,)
+
+    def set_holes(self, polygons: Sequence[Polygon]) -> None:
+        """Replace the openings by `polygons` (disjoint; none for a wall without a gap).
+
+        One polygon is stored as itself, so a single-gap wall is exactly what
+        it was before walls could have several.
+        """
+        polygons = list(polygons)
+        if not polygons:
+            self.hole = None
+        elif len(polygons) == 1:
+            self.hole = check_polygon(polygons[0], "hole")
+        else:
+            self.hole = check_holes(MultiPolygon(polygons), "holes")
 
     @property
     def u_axis(self) -> np.ndarray:
@@ -149,10 +197,11 @@ class Wall:
         return (pts - self.center) @ self.rotation[:, :2]
 
     def hole_world(self) -> np.ndarray | None:
-        """Hole exterior vertices in world coordinates, shape (N, 3), or None."""
-        if self.hole is None:
+        """Exterior vertices of the largest hole in world coordinates, shape (N, 3), or None."""
+        main = largest_polygon(self.holes)
+        if main is None:
             return None
-        return self.to_world(np.asarray(self.hole.exterior.coords)[:-1])
+        return self.to_world(np.asarray(main.exterior.coords)[:-1])
 
     def to_dict(self) -> dict:
         """JSON-ready dict of the wall (texture by name and seed, hole as vertex lists)."""
@@ -174,14 +223,22 @@ class Wall:
             raise InvalidInputError(f"wall dict needs center, rotation, texture: {exc}") from exc
 
 
+def largest_polygon(polygons: Sequence[Polygon]) -> Polygon | None:
+    """The polygon of largest area (the first of equals), or None for none."""
+    polygons = list(polygons)
+    if not polygons:
+        return None
+    return polygons[int(np.argmax([p.area for p in polygons]))]
+
+
 @dataclass(eq=False)
 class Scene:
-    """A foreground wall with a gap, seen in front of a background wall.
+    """A foreground wall with one or more gaps (or none), seen in front of a background wall.
 
     Parameters
     ----------
     foreground : Wall
-        Near wall; its ``hole`` is the gap.
+        Near wall; its ``hole`` is the gap (a MultiPolygon for several).
     background : Wall
         Far wall seen through the gap (its hole, if any, is ignored).
     shape : str
@@ -201,18 +258,23 @@ class Scene:
                 raise InvalidInputError(f"{name} must be a Wall, got {type(getattr(self, name)).__name__}")
 
     @property
+    def gap_polygons(self) -> tuple[Polygon, ...]:
+        """Every gap in foreground wall coordinates (u, v), metres (empty for a wall without a gap)."""
+        return self.foreground.holes
+
+    @property
     def gap_polygon(self) -> Polygon | None:
-        """The gap in foreground wall coordinates (u, v), metres."""
-        return self.foreground.hole
+        """The main gap in foreground wall coordinates (u, v), metres: the largest on the wall."""
+        return largest_polygon(self.foreground.holes)
 
     @property
     def gap_polygon_world(self) -> np.ndarray | None:
-        """Gap outline vertices in world coordinates, shape (N, 3)."""
+        """Main gap outline vertices in world coordinates, shape (N, 3)."""
         return self.foreground.hole_world()
 
     @property
     def gap_center_world(self) -> np.ndarray | None:
-        """Centroid of the gap in world coordinates, shape (3,)."""
+        """Centroid of the main gap in world coordinates, shape (3,)."""
         if self.gap_polygon is None:
             return None
         c = self.gap_polygon.centroid
@@ -321,17 +383,14 @@ def make_scene(
     return Scene(fg, bg, shape=shape_name, seed=seed)
 
 
-def gap_image_outline(scene: Scene, camera: PinholeCamera, pose: Pose) -> np.ndarray:
-    """Pixel coordinates (N, 2) of the gap outline vertices; NaN where a vertex is behind the camera."""
-    if scene.gap_polygon is None:
-        raise InvalidInputError("the scene has no gap (foreground.hole is None)")
-    pix, _ = camera.project(scene.gap_polygon_world, pose)
+def hole_image_outline(wall: Wall, polygon: Polygon, camera: PinholeCamera, pose: Pose) -> np.ndarray:
+    """Pixel coordinates (N, 2) of the exterior vertices of `polygon` (on `wall`); NaN behind the camera."""
+    pix, _ = camera.project(wall.to_world(np.asarray(polygon.exterior.coords)[:-1]), pose)
     return pix
 
 
-def gap_in_view(scene: Scene, camera: PinholeCamera, pose: Pose, margin_px: float = 0.0) -> bool:
-    """True if the whole gap outline projects inside the image, `margin_px` away from its border."""
-    pix = gap_image_outline(scene, camera, pose)
+def outline_in_image(pix: np.ndarray, camera: PinholeCamera, margin_px: float = 0.0) -> bool:
+    """True if every point of `pix` (N, 2) is finite and inside the image, `margin_px` from its border."""
     if not np.all(np.isfinite(pix)):
         return False
     lo = margin_px - 0.5
@@ -339,6 +398,18 @@ def gap_in_view(scene: Scene, camera: PinholeCamera, pose: Pose, margin_px: floa
         np.all(pix[:, 0] >= lo) and np.all(pix[:, 0] <= camera.width - 0.5 - margin_px)
         and np.all(pix[:, 1] >= lo) and np.all(pix[:, 1] <= camera.height - 0.5 - margin_px)
     )
+
+
+def gap_image_outline(scene: Scene, camera: PinholeCamera, pose: Pose) -> np.ndarray:
+    """Pixel coordinates (N, 2) of the main gap's outline vertices; NaN where a vertex is behind the camera."""
+    if scene.gap_polygon is None:
+        raise InvalidInputError("the scene has no gap (foreground.hole is None)")
+    return hole_image_outline(scene.foreground, scene.gap_polygon, camera, pose)
+
+
+def gap_in_view(scene: Scene, camera: PinholeCamera, pose: Pose, margin_px: float = 0.0) -> bool:
+    """True if the whole main gap outline projects inside the image, `margin_px` away from its border."""
+    return outline_in_image(gap_image_outline(scene, camera, pose), camera, margin_px)
 
 
 def check_gap_in_view(scene: Scene, camera: PinholeCamera, poses: Sequence[Pose],

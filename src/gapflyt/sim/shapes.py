@@ -18,11 +18,17 @@ from shapely.geometry.polygon import orient
 
 from gapflyt.errors import InvalidInputError
 
-#: Names accepted by :func:`make_gap_shape`.
+#: Shapes of the default random scenes, which the detector was tuned on.
 GAP_SHAPES = (
     "rectangle", "square", "circle", "ellipse", "triangle", "star", "l-shape",
     "hexagon", "blob", "trapezoid",
 )
+#: Non-convex and thin shapes held out from all tuning (the ``shift`` suite draws them).
+HELD_OUT_SHAPES = ("crescent", "u-shape", "slot")
+#: Every name :func:`make_gap_shape` accepts.
+ALL_GAP_SHAPES = GAP_SHAPES + HELD_OUT_SHAPES
+#: Height of a "slot" as a fraction of its width: a long, thin opening.
+SLOT_ASPECT = 0.3
 
 #: Vertices used for curved outlines; the polygon area is within 0.1 % of the curve's.
 CURVE_VERTICES = 96
@@ -46,9 +52,9 @@ def normalise_shape_name(name) -> str:
     if not isinstance(name, str):
         raise InvalidInputError(f"shape name must be a string, got {type(name).__name__}")
     key = name.strip().lower().replace("_", "-").replace(" ", "-")
-    key = {"l": "l-shape", "lshape": "l-shape", "rect": "rectangle"}.get(key, key)
-    if key not in GAP_SHAPES:
-        raise InvalidInputError(f"unknown gap shape {name!r}; valid shapes: {', '.join(GAP_SHAPES)}")
+    key = {"l": "l-shape", "lshape": "l-shape", "rect": "rectangle", "u": "u-shape", "ushape": "u-shape"}.get(key, key)
+    if key not in ALL_GAP_SHAPES:
+        raise InvalidInputError(f"unknown gap shape {name!r}; valid shapes: {', '.join(ALL_GAP_SHAPES)}")
     return key
 
 
@@ -73,6 +79,17 @@ def _unit_outline(name: str, rng: np.random.Generator) -> np.ndarray:
     if name == "l-shape":  # arms 45 % of the box thick, notch at the top right
         k = 0.45 * 2 - 1
         return np.array([[-1, -1], [1, -1], [1, k], [k, k], [k, 1], [-1, 1]], float)
+    if name == "u-shape":  # arms 30 % of the box wide, bottom bar 30 % of it high, open at the top
+        k, b = 1 - 0.3 * 2, -1 + 0.3 * 2
+        return np.array([[-1, -1], [1, -1], [1, 1], [k, 1], [k, b], [-k, b], [-k, 1], [-1, 1]], float)
+    if name == "slot":  # a stadium: a rectangle with round ends
+        half = np.linspace(-np.pi / 2, np.pi / 2, CURVE_VERTICES // 2)
+        right = np.stack([1 - SLOT_ASPECT + SLOT_ASPECT * np.cos(half), SLOT_ASPECT * np.sin(half)], axis=1)
+        return np.concatenate([right, -right])
+    if name == "crescent":  # a disc less an offset disc: thin horns, concave inner edge
+        outer = shapely.Point(0.0, 0.0).buffer(1.0, quad_segs=CURVE_VERTICES // 4)
+        crescent = outer.difference(shapely.Point(0.5, 0.15).buffer(0.8, quad_segs=CURVE_VERTICES // 4))
+        return np.asarray(crescent.exterior.coords)[:-1]
     if name == "blob":
         # A star-shaped curve r(θ) > 0 is always a simple polygon; keeping the
         # sum of the Fourier amplitudes below 0.5 keeps r in [0.5, 1.5].
@@ -93,8 +110,9 @@ def make_gap_shape(
     Parameters
     ----------
     name : str
-        One of :data:`GAP_SHAPES` (case-insensitive, ``_`` or ``-``).
-        "square" and "circle" use ``min(width_m, height_m)`` for both sides.
+        One of :data:`ALL_GAP_SHAPES` (case-insensitive, ``_`` or ``-``).
+        "square" and "circle" use ``min(width_m, height_m)`` for both sides;
+        a "slot" is at most ``SLOT_ASPECT * width_m`` high.
     width_m, height_m : float
         Size of the bounding box before rotation, metres (> 0).
     rng : None, int or numpy.random.Generator
@@ -122,6 +140,8 @@ def make_gap_shape(
     width_m, height_m = float(width_m), float(height_m)
     if key in ("square", "circle"):
         width_m = height_m = min(width_m, height_m)
+    if key == "slot":
+        height_m = min(height_m, SLOT_ASPECT * width_m)
     pts = _unit_outline(key, gen)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     pts = (pts - (lo + hi) / 2.0) / (hi - lo) * np.array([width_m, height_m])

@@ -3,6 +3,24 @@
 A :class:`Texture` is an RGB float image plus its physical scale, so a wall of
 any size shows the texture at a fixed size in metres. Walls are infinite: the
 renderer tiles the texture by reflection, which has no seams.
+
+Tuning and held-out textures
+----------------------------
+The names split in three, so that a benchmark can ask how detection holds on
+surfaces its defaults were never tuned on:
+
+:data:`TUNING_TEXTURES`
+    What the default detection benchmark, the flight scenes and every tuning
+    of the detector so far drew from (the random-scene default,
+    :data:`RANDOM_SCENE_TEXTURES`). Tune on these.
+:data:`HELD_OUT_TEXTURES`
+    Photos and procedural families used by no default and by no tuning: the
+    ``shift`` suite (:mod:`gapflyt.sim.shift`) draws its walls from them.
+    Do not tune on them.
+:data:`LOW_SIGNAL_TEXTURES`
+    Nearly textureless ("low-texture") and dark, low-contrast ("dark")
+    surfaces, which show the flow methods little parallax: the shift suite
+    puts them behind the gap.
 """
 
 from __future__ import annotations
@@ -19,14 +37,25 @@ from gapflyt.errors import InvalidInputError
 PHOTO_TEXTURES = (
     "brick", "grass", "gravel", "coffee", "astronaut", "camera", "rocket", "chelsea",
     "hubble_deep_field", "text", "moon", "page", "coins", "immunohistochemistry",
+    "retina", "cell",
 )
 #: Seeded procedural textures.
-PROCEDURAL_TEXTURES = ("newsprint", "low-texture", "noise")
+PROCEDURAL_TEXTURES = ("newsprint", "low-texture", "noise", "wood", "foliage", "tiles", "dark")
 #: Every name :func:`load_texture` accepts.
 TEXTURES = PROCEDURAL_TEXTURES + PHOTO_TEXTURES
-#: Textures random scenes draw from by default: all but "low-texture",
-#: on which no flow method can see parallax.
-RANDOM_SCENE_TEXTURES = tuple(t for t in TEXTURES if t != "low-texture")
+#: The textures tuned on (see the module docstring): every texture that
+#: existed when the defaults were tuned, except "low-texture", on which no
+#: flow method can see parallax.
+TUNING_TEXTURES = (
+    "newsprint", "noise", "brick", "grass", "gravel", "coffee", "astronaut", "camera", "rocket", "chelsea",
+    "hubble_deep_field", "text", "moon", "page", "coins", "immunohistochemistry",
+)
+#: Textures held out from all tuning (see the module docstring).
+HELD_OUT_TEXTURES = ("retina", "cell", "wood", "foliage", "tiles")
+#: Surfaces that show little parallax: smooth and low-contrast, or dark.
+LOW_SIGNAL_TEXTURES = ("low-texture", "dark")
+#: Textures random scenes draw from by default: the tuning textures.
+RANDOM_SCENE_TEXTURES = TUNING_TEXTURES
 
 #: Smallest texture side after mirror tiling, texels; keeps the mip pyramid deep.
 MIN_TEXTURE_SIDE = 1024
@@ -37,7 +66,8 @@ PHOTO_WIDTH_M = 2.0
 #: Close-up material photos look right at a smaller size, metres.
 PHOTO_WIDTH_M_BY_NAME = {"brick": 1.5, "grass": 1.0, "gravel": 1.0}
 #: Metres per texel of the procedural textures.
-PROCEDURAL_METRES_PER_TEXEL = {"newsprint": 0.002, "low-texture": 0.004, "noise": 0.003}
+PROCEDURAL_METRES_PER_TEXEL = {"newsprint": 0.002, "low-texture": 0.004, "noise": 0.003, "wood": 0.002,
+                               "foliage": 0.002, "tiles": 0.003, "dark": 0.003}
 
 
 @dataclass(eq=False)
@@ -237,15 +267,74 @@ def _noise(rng: np.random.Generator, size: int = 1024) -> np.ndarray:
     return np.clip(0.5 + lum[:, :, None] + chroma, 0.0, 1.0)
 
 
+def _wood(rng: np.random.Generator, size: int = 1024) -> np.ndarray:
+    """Planks of wood: grain lines along x bent by smooth noise, a tone per plank."""
+    rows = np.arange(size, dtype=np.float32)[:, None]
+    # The slow bend is smooth: draw it 8x smaller and upsample (a 30-texel blur at full size is slow).
+    coarse = cv2.resize(_band_noise(rng, (size // 8, size // 8), 30.0 / 8, None), (size, size),
+                        interpolation=cv2.INTER_CUBIC)
+    warp = 6.0 * coarse + 1.5 * _band_noise(rng, (size, size), 6.0, None)
+    period = rng.uniform(7.0, 12.0)
+    grain = 0.5 + 0.5 * np.sin(2.0 * np.pi * (rows + warp) / period)
+    plank_h = int(rng.integers(90, 160))
+    tone = rng.uniform(0.75, 1.15, size // plank_h + 1).astype(np.float32)[np.arange(size) // plank_h][:, None]
+    lum = (0.42 + 0.16 * grain + 0.03 * _band_noise(rng, (size, size), 1.0, None)) * tone
+    lum[np.arange(size) % plank_h < 2] *= 0.45  # dark seams between planks
+    rgb = lum[:, :, None] * np.array([1.0, 0.72, 0.45], np.float32)
+    return np.clip(rgb, 0.0, 1.0)
+
+
+def _foliage(rng: np.random.Generator, size: int = 1024) -> np.ndarray:
+    """Overlapping leaves: thousands of green ellipses of random size, tone and angle on dark shade."""
+    img = np.zeros((size, size, 3), np.float32)
+    img[:] = (0.05, 0.12, 0.04)
+    count = size * size // 300
+    centres = rng.integers(0, size, (count, 2))
+    axes = rng.uniform(5.0, 18.0, (count, 1)) * np.array([[1.0, 0.45]]) * rng.uniform(0.8, 1.2, (count, 2))
+    angles = rng.uniform(0.0, 180.0, count)
+    greens = np.stack([rng.uniform(0.08, 0.35, count), rng.uniform(0.25, 0.7, count),
+                       rng.uniform(0.04, 0.25, count)], axis=1)
+    for (cx, cy), (a, b), ang, col in zip(centres, axes, angles, greens):
+        cv2.ellipse(img, (int(cx), int(cy)), (int(a), max(int(b), 1)), float(ang), 0, 360, col.tolist(), -1,
+                    cv2.LINE_AA)
+    img += 0.02 * _band_noise(rng, (size, size), 1.0, None)[:, :, None]
+    return np.clip(img, 0.0, 1.0)
+
+
+def _tiles(rng: np.random.Generator, size: int = 1024) -> np.ndarray:
+    """Ceramic tiles: a grid of tiles, each its own glaze tone with mottling, in pale grout."""
+    tile = int(rng.integers(48, 96))
+    grout = max(2, tile // 16)
+    n = size // tile + 1
+    base = np.array([0.55, 0.6, 0.7], np.float32) * rng.uniform(0.8, 1.2, 3).astype(np.float32)
+    tones = np.clip(base[None, None, :] * rng.uniform(0.6, 1.3, (n, n, 1)).astype(np.float32), 0, 1)
+    idx = np.arange(size) // tile
+    img = tones[idx[:, None], idx[None, :]]
+    img = img + 0.04 * _band_noise(rng, (size, size), 3.0, None)[:, :, None]
+    in_grout = (np.arange(size) % tile) < grout
+    img[in_grout, :, :] = 0.82
+    img[:, in_grout, :] = 0.82
+    return np.clip(img, 0.0, 1.0)
+
+
+def _dark(rng: np.random.Generator, size: int = 1024) -> np.ndarray:
+    """A dimly lit surface: mean about 0.07 with weak, coarse and fine, structure."""
+    lum = 0.07 + 0.02 * _band_noise(rng, (size, size), 12.0, None) + 0.012 * _band_noise(rng, (size, size), 1.5, None)
+    return np.clip(lum[:, :, None] * np.array([1.0, 0.95, 1.05], np.float32), 0.0, 1.0)
+
+
+#: Generators of the procedural textures, by name.
+_PROCEDURAL = {"low-texture": _low_texture, "noise": _noise, "wood": _wood, "foliage": _foliage,
+               "tiles": _tiles, "dark": _dark}
+
+
 @functools.lru_cache(maxsize=24)
 def _cached(name: str, seed: int, metres_per_texel: float | None) -> Texture:
     rng = np.random.default_rng(seed)
     if name == "newsprint":
         img = _newsprint(rng, size=2048)  # 4 m of paper: mirror seams rarely in view
-    elif name == "low-texture":
-        img = _low_texture(rng)
-    elif name == "noise":
-        img = _noise(rng)
+    elif name in _PROCEDURAL:
+        img = _PROCEDURAL[name](rng)
     else:
         img = _photo(name)
     if metres_per_texel is None:
