@@ -8,6 +8,7 @@ Each command group lives in its own module, which never imports this one:
 ``gapflyt.cli.track``   ``track``, ``bench track``
 ``gapflyt.cli.bench``   ``bench detect``, ``bench table``, ``bench flow``
 ``gapflyt.cli.bag``     ``bag info``
+``gapflyt.cli.reading`` ``bench read``
 
 Exit status: 0 success, 1 mission failed (``fly``), 2 bad input (with a
 message naming the problem), 3 no gap found (with a one-line reason); see
@@ -18,7 +19,7 @@ from __future__ import annotations
 
 import typer
 
-from gapflyt.cli import bag, bench, detect, fly, report, track
+from gapflyt.cli import bag, bench, detect, fly, reading, report, track
 from gapflyt.cli._common import EXIT_BAD_INPUT, EXIT_NO_GAP, EXIT_OK
 
 __all__ = ["app", "bench_app", "main", "EXIT_OK", "EXIT_BAD_INPUT", "EXIT_NO_GAP"]
@@ -38,7 +39,7 @@ app.add_typer(bag.bag_app, name="bag")
 for command in (detect.detect, detect.scene, detect.demo, fly.fly, report.report, track.track):
     app.command()(command)
 for name, command in (("detect", bench.bench_detect), ("table", bench.bench_table), ("flow", bench.bench_flow),
-                      ("fly", fly.bench_fly), ("track", track.bench_track)):
+                      ("fly", fly.bench_fly), ("track", track.bench_track), ("read", reading.bench_read)):
     bench_app.command(name)(command)
 
 

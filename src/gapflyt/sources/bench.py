@@ -36,14 +36,19 @@ def synthetic_frames(count: int, width: int = 640, height: int = 480, seed: int 
     return [np.ascontiguousarray(texture[:height, 2 * i: 2 * i + width]) for i in range(count)]
 
 
-def _per_frame_ms(source, repeats: int) -> tuple[float, int]:
-    best = float("inf")
+def _per_frame_ms(source, repeats: int) -> tuple[float, int, float, float]:
+    """Best per-frame time with the opening, the count, the opening alone and the per-frame time after it."""
+    best = best_open = best_after = float("inf")
     count = 0
     for _ in range(repeats):
         t0 = time.perf_counter()
-        count = sum(1 for _frame in source)
-        best = min(best, (time.perf_counter() - t0) / max(count, 1))
-    return best * 1e3, count
+        opened = source.open()
+        t1 = time.perf_counter()
+        count = sum(1 for _frame in opened)
+        t2 = time.perf_counter()
+        best = min(best, (t2 - t0) / max(count, 1))
+        best_open, best_after = min(best_open, t1 - t0), min(best_after, (t2 - t1) / max(count, 1))
+    return best * 1e3, count, best_open * 1e3, best_after * 1e3
 
 
 def bench_reading(frames: int = 60, width: int = 640, height: int = 480, step: int = 2,
@@ -58,7 +63,9 @@ def bench_reading(frames: int = 60, width: int = 640, height: int = 480, step: i
     -------
     list of dict
         One row per recording: ``{"source", "frames_read", "ms_per_frame",
-        "megabytes"}``.
+        "open_ms", "ms_per_frame_after_open", "megabytes"}``: the time per
+        yielded frame with the opening, the opening alone (probe, bag scan)
+        and the time per frame after it (decoding and selection).
     """
     frames = check_integer(frames, "frames", 4)
     images = synthetic_frames(frames, width, height)
@@ -80,18 +87,18 @@ def bench_reading(frames: int = 60, width: int = 640, height: int = 480, step: i
             "ROS 1 bag, raw rgb8": write_bag(Path(tmp) / "raw.bag", records),
         }
         for name, path in recordings.items():
-            ms, count = _per_frame_ms(_Reopen(path, selection), repeats)
+            ms, count, open_ms, after_ms = _per_frame_ms(_Reopen(path, selection), repeats)
             size = sum(p.stat().st_size for p in ([path] if path.is_file() else path.iterdir()))
-            rows.append({"source": name, "frames_read": count, "ms_per_frame": ms,
-                         "megabytes": size / 1e6})
+            rows.append({"source": name, "frames_read": count, "ms_per_frame": ms, "open_ms": open_ms,
+                         "ms_per_frame_after_open": after_ms, "megabytes": size / 1e6})
     return rows
 
 
 class _Reopen:
-    """Opens the source on each iteration, so the bag scan and video probe are timed too."""
+    """Opens the source anew each time, so the bag scan and video probe are timed too."""
 
     def __init__(self, path, selection):
         self.path, self.selection = path, selection
 
-    def __iter__(self):
-        return iter(open_source(self.path, selection=self.selection))
+    def open(self):
+        return open_source(self.path, selection=self.selection)
