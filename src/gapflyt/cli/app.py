@@ -7,6 +7,7 @@ Each command group lives in its own module, which never imports this one:
 ``gapflyt.cli.report``  ``report``
 ``gapflyt.cli.track``   ``track``, ``bench track``
 ``gapflyt.cli.bench``   ``bench detect``, ``bench table``, ``bench flow``
+``gapflyt.cli.vehicle`` ``hil``, ``bench hil``, the real-vehicle path of ``fly --vehicle``
 ``gapflyt.cli.bag``     ``bag info``
 ``gapflyt.cli.reading`` ``bench read``
 
@@ -19,7 +20,7 @@ from __future__ import annotations
 
 import typer
 
-from gapflyt.cli import bag, bench, detect, fly, reading, report, track
+from gapflyt.cli import bag, bench, detect, fly, reading, report, track, vehicle
 from gapflyt.cli._common import EXIT_BAD_INPUT, EXIT_NO_GAP, EXIT_OK
 
 __all__ = ["app", "bench_app", "main", "EXIT_OK", "EXIT_BAD_INPUT", "EXIT_NO_GAP"]
@@ -36,10 +37,11 @@ app.add_typer(bench_app, name="bench")
 app.add_typer(bag.bag_app, name="bag")
 
 # Registration order is the order of `gapflyt --help`.
-for command in (detect.detect, detect.scene, detect.demo, fly.fly, report.report, track.track):
+for command in (detect.detect, detect.scene, detect.demo, fly.fly, vehicle.hil, report.report, track.track):
     app.command()(command)
 for name, command in (("detect", bench.bench_detect), ("table", bench.bench_table), ("flow", bench.bench_flow),
-                      ("fly", fly.bench_fly), ("track", track.bench_track), ("read", reading.bench_read)):
+                      ("fly", fly.bench_fly), ("track", track.bench_track), ("hil", vehicle.bench_hil),
+                      ("read", reading.bench_read)):
     bench_app.command(name)(command)
 
 

@@ -278,8 +278,9 @@ def command_latencies_ms(config: HilConfig, vehicle, sent: list, records: list) 
     return latencies
 
 
-def _first_hover_after(records: list, cut_s: float, kind: str) -> float | None:
+def _first_hover_after(records: list, cut_s: float, vehicle: str) -> float | None:
     """Seconds from the cut to the command from which the peer received only zero velocities (hover)."""
+    kind = "rc" if vehicle == "tello" else "setpoint"
     stopped = None
     for t, k, values in records:
         if t < cut_s or k != kind:
