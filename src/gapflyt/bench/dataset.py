@@ -58,7 +58,7 @@ from gapflyt.perception.metrics import DETECTION_COVERAGE_THRESHOLD
 
 __all__ = [
     "EXPECTATIONS", "MAX_OUTSIDE_FRACTION", "EXIT_FOUND", "EXIT_BAD_INPUT", "EXIT_NO_GAP",
-    "LabelledScene", "SceneScore", "list_scenes", "load_labelled_scene", "score_scene",
+    "LabelledScene", "SceneScore", "detect_exit_class", "list_scenes", "load_labelled_scene", "score_scene",
     "run_dataset_benchmark", "summarise", "write_labelled_scene",
 ]
 
@@ -328,17 +328,26 @@ def score_scene(scene: LabelledScene, opening: np.ndarray | None, exit_class: in
                       iou, int(o.sum()), float(ms))
 
 
-def _detect_scene(folder: Path, params: DetectionParams) -> tuple[LabelledScene, np.ndarray | None, int, str, float]:
-    scene = load_labelled_scene(folder)
+def detect_exit_class(reference, scan: Sequence, params: DetectionParams, *, max_workers: int = 1
+                      ) -> tuple[np.ndarray | None, int, str, float]:
+    """Run detection as ``gapflyt detect`` would: (opening or None, exit class, reason, milliseconds).
+
+    A refusal (:class:`InvalidInputError`) is exit 2, no opening exit 3.
+    """
     t0 = time.perf_counter()
     try:
-        det = detect_gap(scene.reference, scene.scan, params, max_workers=1)
+        det = detect_gap(reference, scan, params, max_workers=max_workers)
     except InvalidInputError as exc:
-        return scene, None, EXIT_BAD_INPUT, str(exc), 1e3 * (time.perf_counter() - t0)
+        return None, EXIT_BAD_INPUT, str(exc), 1e3 * (time.perf_counter() - t0)
     ms = 1e3 * (time.perf_counter() - t0)
     if not det.found:
-        return scene, None, EXIT_NO_GAP, det.reason, ms
-    return scene, det.opening, EXIT_FOUND, "", ms
+        return None, EXIT_NO_GAP, det.reason, ms
+    return det.opening, EXIT_FOUND, "", ms
+
+
+def _detect_scene(folder: Path, params: DetectionParams) -> tuple[LabelledScene, np.ndarray | None, int, str, float]:
+    scene = load_labelled_scene(folder)
+    return (scene, *detect_exit_class(scene.reference, scene.scan, params))
 
 
 def _scene_trial(index: int, *, folders: tuple, params: DetectionParams) -> dict:

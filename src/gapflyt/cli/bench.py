@@ -50,7 +50,13 @@ def _print_detection_rows(rows: list[dict], title: str) -> None:
 
 def bench_detect(
     trials: Annotated[int, typer.Option(help="Number of seeded trials.")] = 150,
-    first_seed: Annotated[int, typer.Option(help="Seed of the first trial; trials use consecutive seeds.")] = 0,
+    first_seed: Annotated[Optional[int], typer.Option(
+        help="Seed of the first trial; trials use consecutive seeds. Default 0, or with --suite shift "
+             "1000 (its report seeds; tune on 0-149).", show_default=False)] = None,
+    suite: Annotated[str, typer.Option(
+        help="'default': the paper's random scenes; 'shift': held-out textures, N 1-8, any reference, "
+             "250-450 px focal, drift, rotation, gray/JPEG/exposure/blur/noise, several, border-cut and no gaps "
+             "(--n-frames does not apply).")] = "default",
     preset: PresetOption = None,
     flow: Annotated[str, typer.Option(help="Optical flow backend, or 'oracle' for the renderer's exact flow.")] = DEFAULT_FLOW_METHOD,
     fallback_flow: FallbackFlowOption = DEFAULT_FALLBACK_FLOW,
@@ -65,6 +71,7 @@ def bench_detect(
     """TS²P on seeded random scenes: run time, DR, AFN, AFP (the paper's Table II)."""
     from gapflyt.bench.detect import ORACLE_FLOW, DetectionBenchConfig, run_detection_benchmark
 
+    first_seed = _first_seed(suite, first_seed)
     check_flow_name(flow, allow_oracle=True)
     fallback = fallback_name(fallback_flow)
     refine_method = False if no_refine else check_refine_name(refine)
@@ -72,6 +79,12 @@ def bench_detect(
         fail("--trials, --workers and --n-frames must be at least 1")
     oracle = preset is None and flow == ORACLE_FLOW
     explicit = dict(fallback_flow=fallback, refine=refine_method, **({} if oracle else {"flow": flow}))
+    if suite == "shift":
+        if oracle:
+            fail("--flow oracle is not available with --suite shift (its frames are degraded after rendering)")
+        _bench_shift(trials, first_seed, detection_params(preset, **explicit), preset, (width, height), workers,
+                     json_path)
+        return
     config = DetectionBenchConfig(detection=detection_params(preset, **explicit), oracle_flow=oracle,
                                   image_width=width, image_height=height, n_frames=n_frames)
     t0 = time.perf_counter()
@@ -87,6 +100,48 @@ def bench_detect(
     m = result["machine"]
     console.print(escape(f"seeds {first_seed}..{first_seed + trials - 1}; {m['machine']}; gapflyt {m['gapflyt']}, "
                          f"OpenCV {m['opencv']}; {m['date']}"), highlight=False)
+    if json_path:
+        write_json(json_path, result)
+
+
+#: Values of ``bench detect --suite``.
+DETECTION_SUITES = ("default", "shift")
+
+
+def _first_seed(suite: str, first_seed: int | None) -> int:
+    """The first seed of a run: as given, else the suite's default (the shift suite's report seeds)."""
+    if suite not in DETECTION_SUITES:
+        fail(f"--suite must be one of {', '.join(DETECTION_SUITES)}, got {suite!r}")
+    if first_seed is not None:
+        return first_seed
+    from gapflyt.sim.shift import SHIFT_REPORT_SEEDS
+
+    return SHIFT_REPORT_SEEDS.start if suite == "shift" else 0
+
+
+def _bench_shift(trials: int, first_seed: int, params, preset, size: tuple[int, int], workers: int,
+                 json_path) -> None:
+    """``bench detect --suite shift``: run, print the totals, write the JSON."""
+    from gapflyt.bench.shift import ShiftBenchConfig, run_shift_benchmark
+
+    width, height = size
+    with exit_status_on_error():
+        config = ShiftBenchConfig(detection=params, image_width=width, image_height=height)
+    t0 = time.perf_counter()
+    with exit_status_on_error(), progress_bar(f"shift {width}x{height}", trials) as advance:
+        result = run_shift_benchmark(trials=trials, first_seed=first_seed, config=config, workers=workers,
+                                     on_result=advance)
+    result["wall_s"] = time.perf_counter() - t0
+    if preset is not None:
+        result["method"] = f"{result['method']} [preset {preset}]"
+        result["preset"] = preset
+    if result["dr"] is not None:
+        _print_detection_rows([result], f"TS²P on the shift suite ({result['split']} seeds), {trials} trials, "
+                                        f"{width}x{height}; DR/AFN/AFP over {result['gap_scenes']} gap trials")
+    console.print(escape(
+        f"passed {result['passed']}/{trials}; no gap right {result['none_correct']}/{result['none_scenes']}, "
+        f"cut gap right {result['partial_correct']}/{result['partial_scenes']}; seeds {first_seed}.."
+        f"{first_seed + trials - 1}; {result['machine']['machine']}; {result['machine']['date']}"), highlight=False)
     if json_path:
         write_json(json_path, result)
 
