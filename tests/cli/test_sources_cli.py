@@ -299,6 +299,11 @@ def test_selection_and_reference_errors(small, tmp_path):
     _bad([small["bag"], "--hfov", 200], "hfov", tmp_path)
     _bad([small["root"] / "*.nothing"], "matches no file", tmp_path)
     _bad([], "no SOURCE", tmp_path)
+    many = tmp_path / "many"
+    many.mkdir()
+    for i in range(40):
+        cv2.imwrite(str(many / f"{i}.png"), small["textures"][i % 6])
+    _bad([many], "more than 33 frames selected", tmp_path)
     result = _invoke("track", small["bag"], "--scan-frames", 2, "--ref-index", 3, "--out", tmp_path / "t")
     assert result.exit_code == EXIT_BAD_INPUT and "--ref-index" in result.output
     assert not (tmp_path / "t").exists()

@@ -63,9 +63,16 @@ MarginOption = Annotated[float, typer.Option(help="Clearance required on every s
 
 def _read_scan(opened, ref_index: int, uptilt_deg: float):
     """The selected frames as a RecordedScan (derotated, with camera poses when the recording has them)."""
+    import itertools
+
+    from gapflyt._shared.limits import MAX_SCAN_FRAMES
     from gapflyt.sources.scan import check_frame_sizes, recorded_scan
 
-    frames = list(opened.source)
+    # Read one past the limit, so a folder of thousands of images fails at once instead of filling the memory.
+    frames = list(itertools.islice(opened.source, MAX_SCAN_FRAMES + 2))
+    if len(frames) > MAX_SCAN_FRAMES + 1:
+        raise InvalidInputError(f"more than {MAX_SCAN_FRAMES + 1} frames selected from {opened.source.spec}: a scan "
+                                f"is the reference and at most {MAX_SCAN_FRAMES} more; choose with --frames/--step")
     if len(frames) < 2:
         raise InvalidInputError(f"fewer than two images: give the reference frame and at least one scan frame "
                                 f"({len(frames)} selected from {opened.source.spec})")
