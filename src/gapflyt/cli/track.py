@@ -198,7 +198,8 @@ def _track_recording(opened, out: Path, method: str, video: bool, scan_frames: i
 
     t0 = time.perf_counter()
     scan, det, tracker, rest = _start_recording_track(opened, scan_frames, ref_index, uptilt, method)
-    print_notes(opened.notes + list(scan.notes))
+    # Tracking needs no metric size, so the scan's note that there is none is left out.
+    print_notes(opened.notes + [n for n in scan.notes if not n.startswith("no metric size")])
     output_folder(out)
     records: list[dict] = []
     written = _write_recording_outputs(out, _tracked_pictures(tracker, scan, rest, records, video), records,
