@@ -22,6 +22,7 @@ import typer
 
 from gapflyt.cli import bag, bench, detect, fly, reading, report, track, vehicle
 from gapflyt.cli._common import EXIT_BAD_INPUT, EXIT_NO_GAP, EXIT_OK
+from gapflyt.cli.replay import replay
 
 __all__ = ["app", "bench_app", "main", "EXIT_OK", "EXIT_BAD_INPUT", "EXIT_NO_GAP"]
 
@@ -39,6 +40,7 @@ app.add_typer(bag.bag_app, name="bag")
 # Registration order is the order of `gapflyt --help`.
 for command in (detect.detect, detect.scene, detect.demo, fly.fly, vehicle.hil, report.report, track.track):
     app.command()(command)
+app.command()(replay)
 for name, command in (("detect", bench.bench_detect), ("table", bench.bench_table), ("flow", bench.bench_flow),
                       ("fly", fly.bench_fly), ("track", track.bench_track), ("hil", vehicle.bench_hil),
                       ("read", reading.bench_read)):
