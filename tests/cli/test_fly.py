@@ -44,6 +44,6 @@ def test_fly_rejects_negative_camera_effects():
     for option in ("--exposure-ms", "--readout-ms"):
         result = runner.invoke(app, ["fly", option, "-1"])
         assert result.exit_code == 2, result.output
-        assert ("exposure_s" if option == "--exposure-ms" else "readout_s") in result.output
+        assert option in result.output and "got -1.0" in result.output  # the option's name and unit (ms)
     result = runner.invoke(app, ["bench", "fly", "--trials", "1", "--readout-ms", "-5"])
-    assert result.exit_code == 2 and "readout_s" in result.output
+    assert result.exit_code == 2 and "--readout-ms" in result.output

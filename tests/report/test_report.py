@@ -68,7 +68,7 @@ def test_texture_scenarios_and_sweeps_cover_the_paper():
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--workers", "0"], "--workers must be at least 1"),
+    (["--workers", "0"], "--workers must be in 1.."),
     (["--executor", "dask"], "unknown executor"),
 ])
 def test_bad_input_exits_2(tmp_path, args, message):

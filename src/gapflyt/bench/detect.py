@@ -18,7 +18,9 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
-from gapflyt.bench.executor import run_trials, seed_list
+from gapflyt._shared.limits import MAX_SCAN_FRAMES, check_count, check_image_size
+from gapflyt._shared.validation import check_bool, check_instance
+from gapflyt.bench.executor import TrialsInterrupted, run_trials, seed_list
 from gapflyt.bench.record import machine_record
 from gapflyt.constants import (
     BACKGROUND_DEPTH_RANGE_M,
@@ -36,7 +38,7 @@ from gapflyt.perception.metrics import TrialScore, aggregate, score_detection
 ORACLE_FLOW = "oracle"
 
 __all__ = ["ORACLE_FLOW", "DetectionBenchConfig", "render_trial_scan", "flow_for_trial", "trial_detection_params",
-           "detection_trial", "run_detection_benchmark"]
+           "detection_trial", "run_detection_benchmark", "summarize_detection_trials"]
 
 
 @dataclass(frozen=True)
@@ -82,6 +84,13 @@ class DetectionBenchConfig:
     textures: tuple[str, str] | None = None
     relief_amplitude_m: float = 0.0
     relief_wavelength_m: float = 0.3
+
+    def __post_init__(self):
+        # The sizes are checked here, before a trial renders anything (limits: gapflyt._shared.limits).
+        check_instance(self.detection, "detection", DetectionParams)
+        check_bool(self.oracle_flow, "oracle_flow")
+        check_image_size(self.image_width, self.image_height, "image_width × image_height")
+        check_count(self.n_frames, "n_frames", 1, MAX_SCAN_FRAMES)
 
     @property
     def flow(self) -> str:
@@ -227,24 +236,49 @@ def run_detection_benchmark(
 
     Keys: ``method``, ``trials``, ``seeds``, ``median_ms``, ``dr``, ``afn``,
     ``afp`` (fractions), plus ``mean_iou``, ``config``, ``machine`` and the
-    per-trial records under ``per_trial``.
+    per-trial records under ``per_trial`` (see :func:`summarize_detection_trials`).
+
+    Raises
+    ------
+    InvalidInputError
+        For a `config` that is not a :class:`DetectionBenchConfig`, bad
+        `trials`, `first_seed` or `workers`, before any trial runs.
+    TrialsInterrupted
+        On Ctrl-C, with ``partial`` set to the summary of the trials done.
     """
-    config = config or DetectionBenchConfig()
+    config = check_instance(DetectionBenchConfig() if config is None else config, "config", DetectionBenchConfig)
     seeds = seed_list(first_seed, trials)
-    results = run_trials(functools.partial(detection_trial, config=config), seeds, workers=workers, on_result=on_result,
-                         executor=executor)
+    try:
+        results = run_trials(functools.partial(detection_trial, config=config), seeds, workers=workers,
+                             on_result=on_result, executor=executor)
+    except TrialsInterrupted as exc:
+        exc.partial = summarize_detection_trials(exc.results, seeds, config, workers)
+        raise
+    return summarize_detection_trials(results, seeds, config, workers)
+
+
+def summarize_detection_trials(results: list[dict], seeds: list[int], config: DetectionBenchConfig,
+                               workers: int) -> dict:
+    """The benchmark's JSON object from the trials done, which may be fewer than `seeds` (an interrupt).
+
+    ``partial`` says whether every seed ran; ``seeds_done`` lists those that
+    did. With no trial done the scores are None.
+    """
     stats = aggregate(
         TrialScore(r["coverage"], r["false_negative"], r["false_positive"], r["iou"]) for r in results
-    )
+    ) if results else None
     return {
         "method": method_label(config.flow, config.refine, config.effective_fallback_flow),
-        "trials": trials,
+        "trials": len(results),
+        "partial": len(results) < len(seeds),
+        "trials_requested": len(seeds),
         "seeds": seeds,
-        "median_ms": float(np.median([r["ms"] for r in results])),
-        "dr": stats.dr,
-        "afn": stats.afn,
-        "afp": stats.afp,
-        "mean_iou": stats.mean_iou,
+        "seeds_done": [r["seed"] for r in results],
+        "median_ms": float(np.median([r["ms"] for r in results])) if results else None,
+        "dr": stats.dr if stats else None,
+        "afn": stats.afn if stats else None,
+        "afp": stats.afp if stats else None,
+        "mean_iou": stats.mean_iou if stats else None,
         "workers": workers,
         "image_size": [config.image_height, config.image_width],
         "config": config.describe(),

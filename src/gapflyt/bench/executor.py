@@ -18,6 +18,14 @@ The executor of calls that do not name one is :func:`default_executor`,
 which :func:`using_executor` changes for a block of code, so that a report
 can run every benchmark of the package on Ray without threading the choice
 through each of them.
+
+Interrupts
+----------
+Ctrl-C (SIGINT) stops a run at once: pool workers ignore SIGINT, and the
+calling process cancels the queued trials and terminates the running ones
+(Ray: cancels its tasks), then raises :class:`TrialsInterrupted`, a
+``KeyboardInterrupt`` carrying the trials done so far, so a command can
+write them as a partial result and exit 130.
 """
 
 from __future__ import annotations
@@ -25,12 +33,15 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import os
+import signal
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
+from gapflyt._shared.limits import MAX_TRIALS, check_count, check_workers
 from gapflyt.errors import InvalidInputError
 
-__all__ = ["EXECUTORS", "run_trials", "seed_list", "default_executor", "using_executor", "check_executor"]
+__all__ = ["EXECUTORS", "TrialsInterrupted", "run_trials", "seed_list", "default_executor", "using_executor",
+           "check_executor", "check_trials_argument"]
 
 #: Names accepted by :func:`run_trials`.
 EXECUTORS = ("local", "ray")
@@ -41,12 +52,62 @@ _default = {"name": "local"}
 _ray_started_here = {"flag": False}
 
 
+class TrialsInterrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`run_trials`: what was done before it.
+
+    Attributes
+    ----------
+    results : list of dict
+        The results of the trials that finished, in seed order.
+    seeds_done : list of int
+        Their seeds.
+    seeds : list of int
+        Every seed the run was asked for.
+    partial : dict or None
+        Set by a benchmark that catches this and summarises `results` (the
+        JSON object it would have returned, marked ``"partial": true``)
+        before raising it on.
+    """
+
+    def __init__(self, results: list[dict], seeds_done: list[int], seeds: list[int]):
+        super().__init__(f"interrupted after {len(seeds_done)} of {len(seeds)} trials")
+        self.results, self.seeds_done, self.seeds = results, seeds_done, seeds
+        self.partial: dict | None = None
+
+
 def _init_worker():
     # Each process gets one core's share: OpenCV's own thread pool would
     # otherwise oversubscribe the machine.
     import cv2
 
     cv2.setNumThreads(1)
+
+
+def _init_pool_worker():
+    # Ctrl-C reaches the whole process group; the parent alone decides what
+    # happens (it terminates the workers), so no worker prints a traceback.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _init_worker()
+
+
+def _new_pool(workers: int) -> ProcessPoolExecutor:
+    ctx = multiprocessing.get_context("spawn")
+    return ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_pool_worker)
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel the queued trials and terminate the running ones now, rather than waiting for them."""
+    # The worker handles are private, but before Python 3.14's terminate_workers()
+    # they are the only way to stop a trial that is running.
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(timeout=1.0)
+        if process.is_alive():
+            process.kill()
+            process.join(timeout=1.0)
 
 
 def _call_in_worker(trial: Callable[[int], dict], seed: int) -> dict:
@@ -96,11 +157,14 @@ def using_executor(name: str, workers: int = 1) -> Iterator[str]:
     _default["name"] = name
     pool = None
     if name == "local" and workers > 1:
-        ctx = multiprocessing.get_context("spawn")
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker)
+        pool = _new_pool(check_workers(workers))
         _default["pool"], _default["pool_workers"] = pool, workers
     try:
         yield name
+    except BaseException:
+        if pool is not None:
+            _stop_pool(pool)
+        raise
     finally:
         _default.clear()
         _default.update(previous)
@@ -115,8 +179,13 @@ def using_executor(name: str, workers: int = 1) -> Iterator[str]:
 
 def _submit_all(pool, trial, seeds, deliver) -> None:
     futures = {pool.submit(trial, seed): seed for seed in seeds}
-    for fut in as_completed(futures):
-        deliver(futures[fut], fut.result())
+    try:
+        for fut in as_completed(futures):
+            deliver(futures[fut], fut.result())
+    except BaseException:
+        for fut in futures:
+            fut.cancel()
+        raise
 
 
 def _run_local(trial, seeds, workers, deliver) -> None:
@@ -125,11 +194,15 @@ def _run_local(trial, seeds, workers, deliver) -> None:
             deliver(seed, trial(seed))
         return
     if _default.get("pool") is not None and _default.get("pool_workers") == workers:
-        _submit_all(_default["pool"], trial, seeds, deliver)
+        _submit_all(_default["pool"], trial, seeds, deliver)  # using_executor stops its pool on an interrupt
         return
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
+    pool = _new_pool(workers)
+    try:
         _submit_all(pool, trial, seeds, deliver)
+    except BaseException:
+        _stop_pool(pool)
+        raise
+    pool.shutdown()
 
 
 def _run_ray(trial, seeds, workers, deliver) -> None:
@@ -146,10 +219,15 @@ def _run_ray(trial, seeds, workers, deliver) -> None:
     # One shared copy of the trial function for all tasks.
     trial_ref = ray.put(trial)
     pending = {remote.remote(trial_ref, seed): seed for seed in seeds}
-    while pending:
-        done, _ = ray.wait(list(pending), num_returns=1)
-        for ref in done:
-            deliver(pending.pop(ref), ray.get(ref))
+    try:
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                deliver(pending.pop(ref), ray.get(ref))
+    except BaseException:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        raise
 
 
 def run_trials(
@@ -185,11 +263,20 @@ def run_trials(
     Raises
     ------
     InvalidInputError
-        For ``workers < 1`` or an executor :func:`check_executor` refuses.
+        For `workers` outside 1..:func:`gapflyt._shared.limits.max_workers`,
+        `seeds` not a sequence of integers, or an executor
+        :func:`check_executor` refuses.
+    TrialsInterrupted
+        On Ctrl-C (a ``KeyboardInterrupt``), after stopping every worker; it
+        holds the results done so far.
     """
-    if workers < 1:
-        raise InvalidInputError(f"workers must be >= 1, got {workers}")
+    check_workers(workers)
     name = check_executor(executor or default_executor())
+    if not callable(trial):
+        raise InvalidInputError(f"trial must be a function of one seed, got {type(trial).__name__}")
+    if isinstance(seeds, (str, bytes)) or not isinstance(seeds, Sequence):
+        raise InvalidInputError(f"seeds must be a sequence of integers, got {type(seeds).__name__}")
+    seeds = [check_count(s, "seed", 0, 2**63 - 1) for s in seeds]
     results: dict[int, dict] = {}
 
     def deliver(seed: int, result: dict) -> None:
@@ -197,8 +284,17 @@ def run_trials(
         if on_result:
             on_result(result)
 
-    (_run_ray if name == "ray" else _run_local)(trial, list(seeds), workers, deliver)
+    try:
+        (_run_ray if name == "ray" else _run_local)(trial, seeds, workers, deliver)
+    except KeyboardInterrupt as exc:
+        done = [s for s in seeds if s in results]
+        raise TrialsInterrupted([results[s] for s in done], done, seeds) from exc
     return [results[s] for s in seeds]
+
+
+def check_trials_argument(trials, name: str = "trials") -> int:
+    """Return `trials` when it is a count in 1..:data:`gapflyt._shared.limits.MAX_TRIALS`."""
+    return check_count(trials, name, 1, MAX_TRIALS)
 
 
 def seed_list(first_seed: int, trials: int) -> list[int]:
@@ -207,8 +303,8 @@ def seed_list(first_seed: int, trials: int) -> list[int]:
     Raises
     ------
     InvalidInputError
-        For ``trials < 1``.
+        For `trials` outside 1..``MAX_TRIALS`` or a negative or non-integer `first_seed`.
     """
-    if trials < 1:
-        raise InvalidInputError(f"trials must be >= 1, got {trials}")
+    trials = check_trials_argument(trials)
+    first_seed = check_count(first_seed, "first_seed", 0, 2**63 - trials)
     return list(range(first_seed, first_seed + trials))

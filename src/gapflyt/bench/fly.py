@@ -16,7 +16,8 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field
 
-from gapflyt.bench.executor import run_trials, seed_list
+from gapflyt._shared.validation import check_instance
+from gapflyt.bench.executor import TrialsInterrupted, run_trials, seed_list
 from gapflyt.bench.record import machine_record
 from gapflyt.mission.config import MissionConfig
 from gapflyt.sim.flight import FlightScene, FlightSceneParams, random_flight_scene
@@ -25,7 +26,8 @@ from gapflyt.sim.shapes import GAP_SHAPES
 from gapflyt.vehicle.airframe import BEBOP2_TX2_BODY
 from gapflyt.vehicle.camera_mount import CameraMount
 
-__all__ = ["FlightBenchConfig", "flight_scene", "flight_trial", "wilson_interval", "run_flight_benchmark"]
+__all__ = ["FlightBenchConfig", "flight_scene", "flight_trial", "wilson_interval", "run_flight_benchmark",
+           "summarize_flight_trials"]
 
 
 @dataclass(frozen=True)
@@ -47,6 +49,9 @@ class FlightBenchConfig:
     shapes: tuple[str, ...] = GAP_SHAPES
     tolerance_range_m: tuple[float, float] = (0.05, 0.30)
     tight_fraction: float = 0.25
+
+    def __post_init__(self):
+        check_instance(self.mission, "mission", MissionConfig)
 
     def describe(self) -> dict:
         return dataclasses.asdict(self)
@@ -93,11 +98,25 @@ def run_flight_benchmark(trials: int = 150, first_seed: int = 0, config: FlightB
     ``tight`` (the 5 cm trials: count and successes), ``config``, ``machine``
     and ``per_trial``.
     """
-    config = config or FlightBenchConfig()
+    config = check_instance(FlightBenchConfig() if config is None else config, "config", FlightBenchConfig)
     seeds = seed_list(first_seed, trials)
     t0 = time.perf_counter()
-    results = run_trials(functools.partial(flight_trial, config=config), seeds, workers=workers, on_result=on_result)
-    wall = time.perf_counter() - t0
+    try:
+        results = run_trials(functools.partial(flight_trial, config=config), seeds, workers=workers,
+                             on_result=on_result)
+    except TrialsInterrupted as exc:
+        exc.partial = summarize_flight_trials(exc.results, seeds, config, time.perf_counter() - t0)
+        raise
+    return summarize_flight_trials(results, seeds, config, time.perf_counter() - t0)
+
+
+def summarize_flight_trials(results: list[dict], seeds: list[int], config: FlightBenchConfig, wall_s: float) -> dict:
+    """The benchmark's JSON object from the trials done, which may be fewer than `seeds` (an interrupt).
+
+    ``partial`` says whether every seed ran, ``seeds_done`` which did; the
+    rates of no trial at all are None.
+    """
+    n = len(results)
     wins = sum(r["success"] for r in results)
     tight = [r for r in results if r["tolerance_m"] <= config.tolerance_range_m[0] + 1e-9]
     sim_s = sum(r["time_s"] for r in results)
@@ -105,16 +124,19 @@ def run_flight_benchmark(trials: int = 150, first_seed: int = 0, config: FlightB
     cpu_s = sum(r["cpu_s"] for r in results)
     speeds = [r["crossing_speed_mps"] for r in results if r["crossing_speed_mps"] is not None]
     return {
-        "trials": trials,
+        "trials": n,
+        "partial": n < len(seeds),
+        "trials_requested": len(seeds),
         "speed_mps": config.mission.forward_speed_mps,
         "seeds": [seeds[0], seeds[-1]],
-        "success_rate": wins / trials,
-        "ci95": list(wilson_interval(wins, trials)),
+        "seeds_done": [r["seed"] for r in results],
+        "success_rate": wins / n if n else None,
+        "ci95": list(wilson_interval(wins, n)),
         "failures": dict(Counter(r["status"] for r in results if not r["success"])),
-        "realtime_factor": sim_s / mission_s if mission_s > 0 else math.inf,
-        "realtime_factor_cpu": sim_s / cpu_s if cpu_s > 0 else math.inf,
-        "wall_s": wall,
-        "seconds_per_trial": mission_s / trials,
+        "realtime_factor": sim_s / mission_s if mission_s > 0 else None,
+        "realtime_factor_cpu": sim_s / cpu_s if cpu_s > 0 else None,
+        "wall_s": wall_s,
+        "seconds_per_trial": mission_s / n if n else None,
         "mean_crossing_speed_mps": sum(speeds) / len(speeds) if speeds else None,
         "tight": {"trials": len(tight), "successes": sum(r["success"] for r in tight)},
         "config": config.describe(),

@@ -31,6 +31,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from gapflyt._shared.limits import check_sequence_size
+from gapflyt._shared.validation import check_instance
 from gapflyt.bench.detect import DetectionBenchConfig, render_trial_scan, trial_detection_params
 from gapflyt.bench.executor import run_trials, seed_list
 from gapflyt.bench.record import machine_record
@@ -111,8 +113,10 @@ class TrackBenchConfig:
     loss_error_fraction: float = 0.05
 
     def __post_init__(self):
-        if int(self.n_frames) < 2:
-            raise InvalidInputError(f"n_frames must be >= 2 (the reference and one more), got {self.n_frames}")
+        check_instance(self.scan, "scan", DetectionBenchConfig)
+        # Frames × pixels bounded: the approach and its overlays are held in memory.
+        check_sequence_size(self.n_frames, self.scan.image_width, self.scan.image_height, "n_frames",
+                            "scan.image_width × scan.image_height")
         if not (np.isfinite(self.fps) and self.fps > 0):
             raise InvalidInputError(f"fps must be > 0, got {self.fps}")
         if not 0 < self.approach_fraction <= 0.9:
@@ -330,6 +334,28 @@ def theoretical_max_speed(
     )
 
 
+def check_methods(methods) -> tuple[str, ...]:
+    """`methods` as a tuple of names from :data:`TRACK_METHODS` (one name alone is accepted).
+
+    Raises
+    ------
+    InvalidInputError
+        For None, an empty sequence, or an unknown name.
+    """
+    if isinstance(methods, str):
+        methods = (methods,)
+    if methods is None or not hasattr(methods, "__iter__"):
+        raise InvalidInputError(f"methods must be a sequence of names from {', '.join(TRACK_METHODS)}, "
+                                f"got {methods!r}")
+    methods = tuple(methods)
+    if not methods:
+        raise InvalidInputError("methods is empty: name at least one tracking method")
+    for m in methods:
+        if m not in TRACK_METHODS:
+            raise InvalidInputError(f"unknown tracking method {m!r}; valid: {', '.join(TRACK_METHODS)}")
+    return methods
+
+
 def track_trial(seed: int, config: TrackBenchConfig, methods=TRACK_METHODS) -> dict:
     """One seeded sequence tracked by every method; JSON-ready dict.
 
@@ -385,11 +411,8 @@ def run_track_benchmark(
     per-sequence summaries under ``per_sequence``. Statistics pool the
     tracked frames of all sequences whose gap was detected.
     """
-    config = config or TrackBenchConfig()
-    methods = tuple(methods)
-    for m in methods:
-        if m not in TRACK_METHODS:
-            raise InvalidInputError(f"unknown tracking method {m!r}; valid: {', '.join(TRACK_METHODS)}")
+    config = check_instance(TrackBenchConfig() if config is None else config, "config", TrackBenchConfig)
+    methods = check_methods(methods)
     seeds = seed_list(first_seed, sequences)
     trial = functools.partial(track_trial, config=config, methods=methods)
     results = run_trials(trial, seeds, workers=workers, on_result=on_result)

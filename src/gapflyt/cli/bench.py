@@ -10,12 +10,20 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
+from gapflyt._shared.formatting import format_number
 from gapflyt._shared.jsonio import write_json
+from gapflyt._shared.limits import MAX_SCAN_FRAMES, MAX_TRIALS
 from gapflyt.cli._common import (
     ImageHeightOption,
     ImageWidthOption,
     JsonOutOption,
+    check_count_option,
+    check_output_file_option,
+    check_seed_option,
+    check_size_options,
+    check_workers_option,
     console,
+    exit_on_interrupt,
     exit_status_on_error,
     fail,
     progress_bar,
@@ -42,8 +50,8 @@ def _print_detection_rows(rows: list[dict], title: str) -> None:
         table.add_column(col, justify="right" if col != "Method" else "left")
     for r in rows:
         table.add_row(
-            escape(r["method"]), f"{r['median_ms']:.1f}", f"{r['dr']:.2f}", f"{r['afn']:.3f}", f"{r['afp']:.3f}",
-            f"{r['mean_iou']:.3f}", str(r["trials"]),
+            escape(r["method"]), format_number(r["median_ms"], 1), format_number(r["dr"], 2),
+            format_number(r["afn"]), format_number(r["afp"]), format_number(r["mean_iou"]), str(r["trials"]),
         )
     console.print(table)
 
@@ -72,11 +80,16 @@ def bench_detect(
     from gapflyt.bench.detect import ORACLE_FLOW, DetectionBenchConfig, run_detection_benchmark
 
     first_seed = _first_seed(suite, first_seed)
+    # Every option, the output path included, before any trial runs.
     check_flow_name(flow, allow_oracle=True)
     fallback = fallback_name(fallback_flow)
     refine_method = False if no_refine else check_refine_name(refine)
-    if trials < 1 or workers < 1 or n_frames < 1:
-        fail("--trials, --workers and --n-frames must be at least 1")
+    check_count_option(trials, "--trials", 1, MAX_TRIALS)
+    check_seed_option(first_seed, "--first-seed", trials)
+    check_workers_option(workers)
+    check_count_option(n_frames, "--n-frames", 1, MAX_SCAN_FRAMES)
+    check_size_options(width, height)
+    check_output_file_option(json_path, "--json")
     oracle = preset is None and flow == ORACLE_FLOW
     explicit = dict(fallback_flow=fallback, refine=refine_method, **({} if oracle else {"flow": flow}))
     if suite == "shift":
@@ -85,18 +98,25 @@ def bench_detect(
         _bench_shift(trials, first_seed, detection_params(preset, **explicit), preset, (width, height), workers,
                      json_path)
         return
-    config = DetectionBenchConfig(detection=detection_params(preset, **explicit), oracle_flow=oracle,
-                                  image_width=width, image_height=height, n_frames=n_frames)
+    params = detection_params(preset, **explicit)
+    with exit_status_on_error():
+        config = DetectionBenchConfig(detection=params, oracle_flow=oracle, image_width=width, image_height=height,
+                                      n_frames=n_frames)
     t0 = time.perf_counter()
-    with progress_bar(f"{config.flow} {width}x{height}", trials) as advance:
+
+    def finish(result: dict) -> dict:
+        result["wall_s"] = time.perf_counter() - t0
+        if preset is not None:
+            result["method"] = f"{result['method']} [preset {preset}]"
+            result["preset"] = preset
+        return result
+
+    with exit_on_interrupt(json_path, finish), progress_bar(f"{config.flow} {width}×{height}", trials) as advance:
         result = run_detection_benchmark(
             trials=trials, first_seed=first_seed, config=config, workers=workers, on_result=advance,
         )
-    result["wall_s"] = time.perf_counter() - t0
-    if preset is not None:
-        result["method"] = f"{result['method']} [preset {preset}]"
-        result["preset"] = preset
-    _print_detection_rows([result], f"TS²P detection, {trials} trials, {height}x{width}, N={n_frames}")
+    finish(result)
+    _print_detection_rows([result], f"TS²P detection, {trials} trials, {width}×{height}, N={n_frames}")
     m = result["machine"]
     console.print(escape(f"seeds {first_seed}..{first_seed + trials - 1}; {m['machine']}; gapflyt {m['gapflyt']}, "
                          f"OpenCV {m['opencv']}; {m['date']}"), highlight=False)
@@ -174,6 +194,7 @@ def bench_flow(
 
     for m in methods or []:
         check_flow_name(m)
+    check_output_file_option(json_path, "--json")
     with exit_status_on_error():
         rows = flyingchairs_epe(data_dir, methods=methods or None)
     table = Table(title=escape(f"Flow accuracy on {data_dir}"))

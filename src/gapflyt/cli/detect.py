@@ -8,15 +8,22 @@ from typing import Annotated, Optional
 import typer
 from rich.markup import escape
 
-from gapflyt._shared.jsonio import write_json
+from gapflyt._shared.jsonio import dumps
+from gapflyt._shared.limits import MAX_SCAN_FRAMES
 from gapflyt.cli._common import (
     ImageHeightOption,
     ImageWidthOption,
+    check_count_option,
+    check_output_files,
+    check_output_folder_option,
+    check_seed_option,
+    check_size_options,
     console,
     exit_status_on_error,
     fail,
     no_gap,
     output_folder,
+    write_outputs,
 )
 from gapflyt.cli._detection_options import (
     FallbackFlowOption,
@@ -153,10 +160,11 @@ def detect(
     recorded attitude and the gap is measured in metres from the recorded
     translations. Exits 0 when a gap is found, 3 when none is, 2 on bad input.
     """
-    from gapflyt._shared.imagefiles import write_mask_png
+    from gapflyt._shared.outputs import encode_png
     from gapflyt.perception.detect import detect_gap
-    from gapflyt.viz.detection import overlay_opening, save_png, xi_to_color
+    from gapflyt.viz.detection import overlay_opening, xi_to_color
 
+    check_output_files(out_mask=out_mask, out_json=out_json, out_xi=out_xi, out_overlay=out_overlay)
     check_flow_name(flow)
     params = detection_params(preset, flow=flow, fallback_flow=fallback_name(fallback_flow),
                               refine=check_refine_name(refine))
@@ -170,16 +178,17 @@ def detect(
         det = detect_gap(scan.reference.image, scan.scan_images, params)
     size, why_not = _measure(det, scan, vehicle[0], margin) if det.found else (None, "no gap found")
     print_notes(opened.notes + [n for n in scan.notes if det.found or not n.startswith("no metric size")])
-    if out_xi:
-        save_png(out_xi, xi_to_color(det.xi))
-    if out_json:
-        write_json(out_json, _detection_record(opened, scan, det, size, why_not, vehicle))
-    if not det.found:
+    found = det.found
+    # All or none; without a gap, a mask or overlay of an earlier run is removed, not left beside this JSON.
+    write_outputs([
+        (out_xi, lambda: encode_png(xi_to_color(det.xi))),
+        (out_json, lambda: dumps(_detection_record(opened, scan, det, size, why_not, vehicle)).encode()),
+        (out_mask, (lambda: encode_png(det.opening)) if found else None),
+        (out_overlay, (lambda: encode_png(overlay_opening(scan.reference.image, det.opening, contour=det.contour)))
+         if found else None),
+    ])
+    if not found:
         no_gap(f"no gap found: {det.reason}")
-    if out_mask:
-        write_mask_png(out_mask, det.opening)
-    if out_overlay:
-        save_png(out_overlay, overlay_opening(scan.reference.image, det.opening, contour=det.contour))
     cx, cy = det.centroid
     mx, my = det.median_point
     console.print(
@@ -204,8 +213,10 @@ def scene(
     from gapflyt import sim
     from gapflyt.bench.detect import DetectionBenchConfig, render_trial_scan
 
-    if n_frames < 1:
-        fail(f"--n-frames must be at least 1, got {n_frames}")
+    check_seed_option(seed)
+    check_count_option(n_frames, "--n-frames", 1, MAX_SCAN_FRAMES)
+    check_size_options(width, height)
+    check_output_folder_option(out, "--out")
     with exit_status_on_error():
         config = DetectionBenchConfig(image_width=width, image_height=height, n_frames=n_frames)
         scene_obj, frames, ref_index = render_trial_scan(seed, config)

@@ -9,7 +9,15 @@ import typer
 from rich.markup import escape
 
 from gapflyt._shared.jsonio import write_json
-from gapflyt.cli._common import console, err_console, exit_status_on_error, fail
+from gapflyt.cli._common import (
+    check_output_folder_option,
+    check_workers_option,
+    console,
+    err_console,
+    exit_on_interrupt,
+    exit_status_on_error,
+    fail,
+)
 
 __all__ = ["report"]
 
@@ -28,14 +36,14 @@ def report(
     from gapflyt.report.build import build_report
     from gapflyt.report.config import PRESETS
 
-    if workers < 1:
-        fail(f"--workers must be at least 1, got {workers}")
+    check_workers_option(workers)
+    check_output_folder_option(out, "--out")
     if executor not in EXECUTORS:
         fail(f"unknown executor {executor!r}; valid: {', '.join(EXECUTORS)}")
     name = preset or ("quick" if quick else "full")
     if name not in PRESETS:
         fail(f"unknown preset {name!r}; valid: {', '.join(PRESETS)}")
-    with exit_status_on_error():
+    with exit_on_interrupt(), exit_status_on_error():
         result = build_report(out, PRESETS[name], workers=workers, executor=executor, real_dir=real_dir,
                               progress=lambda msg: err_console.print(f"[dim]{escape(msg)}[/]", highlight=False))
     for error in result.errors:

@@ -13,11 +13,16 @@ from rich.markup import escape
 from rich.table import Table
 
 from gapflyt._shared.jsonio import write_json
+from gapflyt._shared.limits import check_sequence_size
 from gapflyt.cli._common import (
     EXIT_NO_GAP,
     ImageHeightOption,
     ImageWidthOption,
     JsonOutOption,
+    check_output_file_option,
+    check_output_folder_option,
+    check_seed_option,
+    check_workers_option,
     console,
     exit_status_on_error,
     fail,
@@ -60,6 +65,9 @@ def _config(frames: int, width: int, height: int):
         fail(f"--frames must be at least 2 (the reference and one more), got {frames}")
     if width < 32 or height < 32:
         fail(f"--width and --height must be at least 32 px, got {width}x{height}")
+    with exit_status_on_error():
+        # Frames × pixels bounded before anything is rendered: the approach is held in memory.
+        check_sequence_size(frames, width, height, "--frames", "--width × --height")
     return TrackBenchConfig(scan=DetectionBenchConfig(image_width=width, image_height=height), n_frames=frames)
 
 
@@ -275,9 +283,9 @@ def _track_rendered(seed: int, out: Path, frames: int, method: str, video: bool,
     from gapflyt.bench.track import make_tracker, render_track_sequence, run_tracker, summarize_track
     from gapflyt.viz.detection import overlay_tracking, save_mp4
 
-    if seed < 0:
-        fail(f"--seed must be >= 0, got {seed}")
+    check_seed_option(seed)
     config = _config(frames, width, height)
+    check_output_folder_option(out, "--out")
     t0 = time.perf_counter()
     with exit_status_on_error():
         seq = render_track_sequence(seed, config)
@@ -343,10 +351,9 @@ def bench_track(
 
     if sequences < 1:
         fail(f"--sequences must be at least 1, got {sequences}")
-    if workers < 1:
-        fail(f"--workers must be at least 1, got {workers}")
-    if first_seed < 0:
-        fail(f"--first-seed must be >= 0, got {first_seed}")
+    check_workers_option(workers)
+    check_seed_option(first_seed, "--first-seed", sequences)
+    check_output_file_option(json_path, "--json")
     chosen = _check_methods(methods or list(TRACK_METHODS))
     config = _config(frames, width, height)
     t0 = time.perf_counter()

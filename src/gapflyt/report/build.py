@@ -9,9 +9,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from gapflyt._shared.jsonio import write_json
+from gapflyt._shared.limits import check_workers
+from gapflyt._shared.outputs import check_output_folder
+from gapflyt._shared.validation import check_instance
 from gapflyt.bench.executor import check_executor, using_executor
 from gapflyt.bench.record import machine_record
-from gapflyt.errors import InvalidInputError
 from gapflyt.report.config import PRESETS, ReportConfig
 from gapflyt.report.document import Document
 from gapflyt.report.experiments import (
@@ -69,19 +71,32 @@ def build_report(
     Raises
     ------
     InvalidInputError
-        For ``workers < 1``, an unknown executor or Ray missing.
+        For `workers` outside 1..4 × the CPUs, a `config` that is not a
+        ReportConfig, an `out_dir` that cannot be a folder, an unknown
+        executor or Ray missing; before any experiment runs.
+    KeyboardInterrupt
+        On Ctrl-C, after the workers have stopped and ``results.json`` holds
+        the detection cells finished so far, marked ``"partial": true``.
     """
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise InvalidInputError(f"workers must be an integer >= 1, got {workers!r}")
+    check_workers(workers)
     check_executor(executor)
-    config = config or PRESETS["full"]
-    out_dir = Path(out_dir)
+    config = check_instance(PRESETS["full"] if config is None else config, "config", ReportConfig)
+    out_dir = check_output_folder(out_dir, "report folder")
     out_dir.mkdir(parents=True, exist_ok=True)
     machine = machine_record()
     run = ReportRun(config, out_dir, workers, machine, Path(real_dir), progress or (lambda _m: None))
     t0 = time.perf_counter()
-    with using_executor(executor, workers):
-        sections, raw = run_experiments(run)
+    try:
+        with using_executor(executor, workers):
+            sections, raw = run_experiments(run)
+    except KeyboardInterrupt:
+        write_json(out_dir / "results.json", {
+            "partial": True, "config": config.describe(), "workers": workers, "executor": executor,
+            "wall_s": time.perf_counter() - t0, "machine": machine, "completed_cells": run.completed,
+            "errors": run.errors})
+        run.progress(f"interrupted: the {len(run.completed)} finished detection cells are in "
+                     f"{out_dir / 'results.json'}")
+        raise
     wall = time.perf_counter() - t0
     doc = Document(
         title=f"gapflyt against GapFlyt (Sanket et al., RA-L 2018): {config.name} report",
@@ -98,7 +113,7 @@ def build_report(
     )
     html_path, md_path = write_document(doc, out_dir)
     results_path = out_dir / "results.json"
-    payload = {"config": config.describe(), "workers": workers, "executor": executor, "wall_s": wall,
+    payload = {"partial": False, "config": config.describe(), "workers": workers, "executor": executor, "wall_s": wall,
                "machine": machine, "cpu_count": os.cpu_count(), **raw}
     write_json(results_path, payload, indent=1)
     return ReportOutput(html_path, md_path, results_path, wall, doc, run.errors)

@@ -30,7 +30,7 @@ from gapflyt.bench.detect import (
     run_detection_benchmark,
     trial_detection_params,
 )
-from gapflyt.bench.executor import run_trials
+from gapflyt.bench.executor import TrialsInterrupted, run_trials
 from gapflyt.bench.tables import PAPER_TABLE_II
 from gapflyt.errors import InvalidInputError
 from gapflyt.report.config import TEXTURE_SCENARIOS, ReportConfig
@@ -83,6 +83,8 @@ class ReportRun:
     real_dir: Path = REAL_SCENE_DIR
     progress: Callable[[str], None] = lambda _msg: None
     errors: list = field(default_factory=list)
+    #: The detection cells finished so far (label and result), for a partial results.json after Ctrl-C.
+    completed: list = field(default_factory=list)
 
     def provenance(self, seeds: str, params: str) -> str:
         m = self.machine
@@ -174,8 +176,13 @@ def real_frames_detection(task: int, methods: tuple, scene_dir: str) -> dict:
 def _run_cells(run: ReportRun, cells: list[Cell]) -> None:
     for cell in cells:
         run.progress(f"detection: {cell.label} ({cell.trials} trials)")
-        cell.result = run_detection_benchmark(trials=cell.trials, first_seed=cell.first_seed, config=cell.config,
-                                              workers=run.workers)
+        try:
+            cell.result = run_detection_benchmark(trials=cell.trials, first_seed=cell.first_seed,
+                                                  config=cell.config, workers=run.workers)
+        except TrialsInterrupted as exc:
+            run.completed.append({"label": cell.label, **(exc.partial or {})})
+            raise
+        run.completed.append({"label": cell.label, **cell.result})
 
 
 def _run_examples(run: ReportRun, cells: list[Cell]) -> None:

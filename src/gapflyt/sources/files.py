@@ -59,7 +59,8 @@ def image_paths(spec) -> list[Path]:
         raise InvalidInputError("no image files given")
     paths: list[Path] = []
     for item in specs:
-        if is_glob(str(item)):
+        # An existing path is taken as it is spelled, so "cam[left]/f.png" is a file, not a pattern.
+        if is_glob(str(item)) and not Path(item).exists():
             found = [Path(p) for p in glob.glob(str(item)) if Path(p).is_file()]
             if not found:
                 raise InvalidInputError(f"the pattern {item} matches no file")
@@ -73,6 +74,8 @@ def image_paths(spec) -> list[Path]:
             paths.extend(sorted(found, key=natural_key))
         elif Path(item).is_file():
             paths.append(Path(item))
+        elif Path(item).exists():
+            raise InvalidInputError(f"{item} is not a regular file (a named pipe or a device?); give an image file")
         else:
             raise InvalidInputError(f"image file not found: {item}")
     return paths
