@@ -76,7 +76,8 @@ def _read_strings(spec, topics: tuple[str, ...]) -> dict[str, list[tuple[int, st
     try:
         with AnyReader(paths, default_typestore=store) as reader:
             conns = [c for c in reader.connections if c.topic in found and c.msgtype == "std_msgs/msg/String"]
-            for conn, logtime, raw in reader.messages(connections=conns):
+            # No connection given reads every message: only ask when there are some.
+            for conn, logtime, raw in reader.messages(connections=conns) if conns else ():
                 found[conn.topic].append((int(logtime), str(reader.deserialize(raw, conn.msgtype).data)))
     except (AnyReaderError, OSError, ValueError, KeyError) as exc:
         raise InvalidInputError(f"cannot read the bag {spec}: {exc}") from exc
