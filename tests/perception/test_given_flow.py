@@ -9,6 +9,7 @@ from gapflyt.bench.detect import (
 )
 from gapflyt.flow.backends import compute_flow
 from gapflyt.perception.detect import DetectionParams, detect_gap
+from gapflyt.perception.frames import as_scan_image
 from gapflyt.perception.given_flow import detect_gap_from_flows
 
 
@@ -19,7 +20,9 @@ def _scan(height, width):
 
 def test_given_flows_reproduce_the_backend():
     reference, others = _scan(192, 288)
-    flows = [compute_flow(reference, f, method="dis-ultrafast") for f in others]
+    # Detection's gray is the channels' mean (RGB/BGR alike): the given flows are computed on it too.
+    gray = as_scan_image(reference, "reference")[0]
+    flows = [compute_flow(gray, as_scan_image(f, "frame")[0], method="dis-ultrafast") for f in others]
     direct = detect_gap(reference, others, DetectionParams(flow="dis-ultrafast", refine=False))
     given = detect_gap_from_flows(reference, others, flows, DetectionParams(refine=False), name="dis")
     assert np.array_equal(direct.opening, given.opening)

@@ -54,28 +54,63 @@ class CandidateBlobs(NamedTuple):
     grow_px: int
 
 
+#: Two candidates overlapping by more than this share of the smaller one are the same gap.
+SAME_GAP_OVERLAP = 0.5
+
+#: Of nested candidates of one gap, the largest whose contrast reaches this
+#: share of the best one's is kept (see ``_distinct_gaps``).
+MIN_SHARE_OF_BEST_CONTRAST = 0.5
+
+#: Depth contrast of an opening that stands out clearly. A blob cut by the
+#: image border is reported as a gap running out of the image only above
+#: it: with part of its rim out of view, a weaker one is as likely a
+#: shading of the wall at the edge as a gap.
+CLEAR_DEPTH_CONTRAST = 0.48
+
+#: Border margin message; a blob rejected for it may be a gap cut by the border.
+TOUCHES_BORDER = "touches the image border (gap not fully in view)"
+
+
 @dataclass
 class CandidateChoice:
     """Outcome of the candidate search.
 
     Attributes
     ----------
-    opening : ndarray of bool, shape (h, w), or None
-        The chosen opening at the analysis size; None when every candidate failed.
-    depth_contrast : float
-        Its depth contrast with its rim (0 when none was chosen).
+    openings : list of ndarray of bool, shape (h, w)
+        Every accepted opening at the analysis size, one per gap, the best
+        scoring first; empty when every candidate failed.
+    contrasts : list of float
+        The depth contrast of each of `openings` with its rim.
     rejections : dict of str to int
         How many candidates failed each check.
+    border_cut : ndarray of bool, shape (h, w), or None
+        The largest candidate that passed every check but touched the image
+        border: the visible part of a gap that runs out of the image.
+    border_contrast : float
+        Its depth contrast (0 when there is none).
     """
 
-    opening: np.ndarray | None
-    depth_contrast: float
+    openings: list[np.ndarray]
+    contrasts: list[float]
     rejections: dict[str, int] = field(default_factory=dict)
+    border_cut: np.ndarray | None = None
+    border_contrast: float = 0.0
+
+    @property
+    def opening(self) -> np.ndarray | None:
+        """The best scoring opening, None when none was accepted."""
+        return self.openings[0] if self.openings else None
+
+    @property
+    def depth_contrast(self) -> float:
+        """Depth contrast of :attr:`opening` (0 when there is none)."""
+        return self.contrasts[0] if self.contrasts else 0.0
 
     @property
     def reason(self) -> str:
         """Why no opening was chosen (empty when one was)."""
-        if self.opening is not None:
+        if self.openings:
             return ""
         if not self.rejections:
             return "no closed depth discontinuity found in Ξ"
@@ -153,7 +188,8 @@ def level_candidates(
     return CandidateBlobs(labels, n_labels, stats, 0)
 
 
-def _rejected_by_size_or_border(stats_row: np.ndarray, shape: tuple[int, int], params: DetectionParams) -> str:
+def _rejected_by_size_or_border(stats_row: np.ndarray, shape: tuple[int, int], params: DetectionParams,
+                                check_border: bool = True) -> str:
     """The size or border check a blob fails, '' when it passes both."""
     h, w = shape
     x, y, bw, bh, area = (int(v) for v in stats_row)
@@ -162,8 +198,8 @@ def _rejected_by_size_or_border(stats_row: np.ndarray, shape: tuple[int, int], p
     if area > params.max_area_fraction * h * w:
         return "too large"
     m = params.border_margin_px
-    if x < m or y < m or x + bw > w - m or y + bh > h - m:
-        return "touches the image border (gap not fully in view)"
+    if check_border and (x < m or y < m or x + bw > w - m or y + bh > h - m):
+        return TOUCHES_BORDER
     return ""
 
 
@@ -174,8 +210,9 @@ def score_candidate(
     depth_proxy: np.ndarray,
     params: DetectionParams,
     diag: float,
+    check_border: bool = True,
 ) -> tuple[float, float, str]:
-    """Check one candidate blob and score it.
+    """Check one candidate blob and score it (`check_border` False skips the border check).
 
     Returns
     -------
@@ -187,7 +224,7 @@ def score_candidate(
         Why the blob is rejected, '' when it is accepted.
     """
     h, w = labels.shape
-    why = _rejected_by_size_or_border(stats_row, (h, w), params)
+    why = _rejected_by_size_or_border(stats_row, (h, w), params, check_border)
     if why:
         return 0.0, 0.0, why
     x, y, bw, bh, area = (int(v) for v in stats_row)
@@ -215,10 +252,38 @@ def score_candidate(
     return float(score), float(contrast), ""
 
 
+def _distinct_gaps(accepted: list) -> list:
+    """One candidate per gap, best scoring gap first.
+
+    Candidates overlapping by more than :data:`SAME_GAP_OVERLAP` of the
+    smaller are one gap seen by several sources (edges, levels): nested
+    level sets of one depth step. The flow erodes the opening (the paper's
+    remark), so of these the largest one that still stands out by at least
+    :data:`MIN_SHARE_OF_BEST_CONTRAST` of the group's best contrast is kept.
+    """
+    groups: list[list] = []
+    for cand in sorted(accepted, key=lambda c: -c[0]):
+        mask = cand[2]
+        for group in groups:
+            lead = group[0][2]
+            if np.count_nonzero(mask & lead) > SAME_GAP_OVERLAP * min(mask.sum(), lead.sum()):
+                group.append(cand)
+                break
+        else:
+            groups.append([cand])
+    kept = []
+    for group in groups:
+        best_contrast = max(c[1] for c in group)
+        strong = [c for c in group if c[1] >= MIN_SHARE_OF_BEST_CONTRAST * best_contrast]
+        largest = max(strong, key=lambda c: int(c[2].sum()))
+        kept.append((group[0][0], largest[1], largest[2]))
+    return kept
+
+
 def choose_opening(
     depth_proxy: np.ndarray, xi: np.ndarray, params: DetectionParams, diag: float, upsampled: bool
 ) -> CandidateChoice:
-    """The best candidate of the edge and level sources, grown and filled into O.
+    """Every accepted candidate of the edge and level sources, grown and filled, one per gap.
 
     Parameters
     ----------
@@ -232,27 +297,35 @@ def choose_opening(
     Returns
     -------
     CandidateChoice
+        Also the largest candidate rejected only for touching the image border.
     """
     span = far_side_span(depth_proxy)
     levels = params.level_fractions + (params.upsampled_level_fractions if upsampled else ())
     sources = [edge_candidates(depth_proxy, xi, span, params, diag)]
     sources += [level_candidates(depth_proxy, f, span, params, diag) for f in levels]
-    best, best_score, best_contrast = None, 0.0, 0.0
+    accepted: list = []
+    cut, cut_area, cut_contrast = None, 0, 0.0
     rejections: dict[str, int] = {}
     for blobs in sources:
         for lab in range(1, blobs.n_labels):
             score, contrast, why = score_candidate(blobs.labels, lab, blobs.stats[lab], depth_proxy, params, diag)
+            if why == TOUCHES_BORDER and int(blobs.stats[lab][4]) > cut_area:
+                _, contrast, why_else = score_candidate(
+                    blobs.labels, lab, blobs.stats[lab], depth_proxy, params, diag, check_border=False)
+                if not why_else and contrast >= CLEAR_DEPTH_CONTRAST:
+                    cut, cut_area, cut_contrast = _grown(blobs, lab), int(blobs.stats[lab][4]), contrast
             if why:
                 key = why.split(" (")[0]
                 rejections[key] = rejections.get(key, 0) + 1
                 continue
-            if score > best_score:
-                best, best_score, best_contrast = (blobs, lab), score, contrast
-    if best is None:
-        return CandidateChoice(None, best_contrast, rejections)
-    blobs, lab = best
-    opening = fill_holes(cv2.dilate((blobs.labels == lab).astype(np.uint8), disk(blobs.grow_px)) > 0)
-    return CandidateChoice(opening, best_contrast, rejections)
+            accepted.append((score, contrast, _grown(blobs, lab)))
+    kept = _distinct_gaps(accepted)
+    return CandidateChoice([m for _, _, m in kept], [c for _, c, _ in kept], rejections, cut, cut_contrast)
+
+
+def _grown(blobs: CandidateBlobs, label: int) -> np.ndarray:
+    """Blob `label` grown back to the depth step's middle, holes filled."""
+    return fill_holes(cv2.dilate((blobs.labels == label).astype(np.uint8), disk(blobs.grow_px)) > 0)
 
 
 def contour_of(mask: np.ndarray) -> np.ndarray:

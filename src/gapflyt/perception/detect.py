@@ -17,7 +17,12 @@ wall to the background.
    flow explains well, inverted and normalised (``depth_proxy``), and Ξ,
 4. :mod:`~gapflyt.perception.candidates`: Canny edges and levels of the
    depth proxy, the candidate blobs and their checks, the opening O,
-5. :mod:`~gapflyt.perception.refine`: O's boundary re-decided with the images.
+5. :mod:`~gapflyt.perception.textureless`: blank far sides enclosed by the
+   wall joined to their opening, then :mod:`~gapflyt.perception.refine`:
+   each opening's boundary re-decided with the images,
+6. :mod:`~gapflyt.perception.openings`: the openings ranked by how well the
+   vehicle fits through them, the main one first, or the gap that runs out
+   of the image, and the confidence.
 
 Its parameters are :class:`DetectionParams`; :data:`DETECTION_PRESETS` names
 a few.
@@ -33,15 +38,18 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
 
+from gapflyt._shared.imaging import image_median
 from gapflyt.errors import InvalidInputError
-from gapflyt.perception.candidates import CandidateChoice, choose_opening, contour_of
+from gapflyt.perception.candidates import CLEAR_DEPTH_CONTRAST, CandidateChoice, choose_opening, contour_of
+from gapflyt.perception.confidence import confidence_from_contrast
 from gapflyt.perception.flows import AnalysisScan, at_analysis_size, check_motion, scan_flows
 from gapflyt.perception.frames import ScanImages, prepare_scan, resize_image, resize_mask, select_frames
+from gapflyt.perception.openings import BorderCut, border_cut_of, rank_openings
 from gapflyt.perception.parallax import (
     depth_proxy_from_flow,
     relative_inverse_depth,
@@ -55,15 +63,63 @@ from gapflyt.perception.params import (
     detection_preset,
 )
 from gapflyt.perception.refine import choose_refinement, refine_opening
+from gapflyt.perception.textureless import extend_into_textureless, untrusted_flow
 
 __all__ = [
     "DEFAULT_FALLBACK_FLOW",
     "DETECTION_PRESETS",
+    "RETRY_BELOW_CONTRAST",
+    "MAX_OPENINGS",
     "detection_preset",
     "DetectionParams",
+    "Opening",
     "Detection",
     "detect_gap",
 ]
+
+#: ``detect_gap`` runs ``fallback_flow`` also when the first opening stands
+#: out by less than this depth contrast: a doubtful first answer usually
+#: means the fast flow failed (large motion, weak texture), and the accurate
+#: one settles it.
+RETRY_BELOW_CONTRAST = CLEAR_DEPTH_CONTRAST
+
+#: At most this many openings are refined and reported (the best scoring ones).
+MAX_OPENINGS = 3
+
+
+@dataclass(frozen=True)
+class Opening:
+    """One accepted opening.
+
+    Attributes
+    ----------
+    mask : ndarray of bool, shape (H, W)
+    depth_contrast : float
+        Median depth proxy inside over that of its rim, minus one.
+    confidence : float
+        Calibrated probability that the opening is right
+        (:func:`gapflyt.perception.confidence.confidence_from_contrast`).
+    vehicle_fit_px : float or None
+        Major semi-axis of the largest vehicle ellipse inside it, pixels at
+        the analysis size (None when it is the only opening, which needs no ranking).
+    """
+
+    mask: np.ndarray
+    depth_contrast: float
+    confidence: float
+    vehicle_fit_px: float | None
+
+    def summary(self) -> dict:
+        ys, xs = np.nonzero(self.mask)
+        return {
+            "area_px": int(xs.size),
+            "centroid_xy": [float(xs.mean()), float(ys.mean())] if xs.size else None,
+            "median_xy": [float(np.median(xs)), float(np.median(ys))] if xs.size else None,
+            "contour_xy": np.round(contour_of(self.mask), 2).tolist(),
+            "depth_contrast": round(float(self.depth_contrast), 4),
+            "confidence": round(float(self.confidence), 4),
+            "vehicle_fit_px": None if self.vehicle_fit_px is None else round(float(self.vehicle_fit_px), 3),
+        }
 
 
 @dataclass
@@ -77,11 +133,11 @@ class Detection:
     reason : str
         Why no opening was accepted (empty when `found`).
     opening : ndarray of bool, shape (H, W)
-        The opening O in the reference frame (all False when not found).
+        The main opening O in the reference frame (all False when not found).
     contour : ndarray of float, shape (K, 2)
         The contour C of O as a closed polygon, (x, y) pixels.
     confidence : float
-        In [0, 1]: how clearly the opening stands out in depth from its rim.
+        In [0, 1]: the calibrated probability that O is right (0 when not found).
     depth_contrast : float
         Median depth proxy inside O divided by that of its rim, minus one.
     xi : ndarray of float32, shape (H, W)
@@ -96,6 +152,16 @@ class Detection:
         Wall time of each stage, milliseconds.
     params : dict
         Every parameter used, for the record.
+    openings : list of Opening
+        Every accepted opening, the best vehicle fit first (``openings[0]``
+        is `opening`); empty when not found.
+    border_cut : BorderCut or None
+        When the gap runs out of the image: its visible part, the borders it
+        crosses and the direction to move (then `found` is False).
+    notes : list of str
+        What was left out and why (frames without motion or texture).
+    dropped_frames : list of int
+        1-based numbers of the scan frames left out of the stack.
     """
 
     found: bool
@@ -110,6 +176,10 @@ class Detection:
     unrefined_opening: np.ndarray
     timings_ms: dict[str, float] = field(default_factory=dict)
     params: dict = field(default_factory=dict)
+    openings: list[Opening] = field(default_factory=list)
+    border_cut: BorderCut | None = None
+    notes: list[str] = field(default_factory=list)
+    dropped_frames: list[int] = field(default_factory=list)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -136,7 +206,7 @@ class Detection:
         return float(np.median(xs)), float(np.median(ys))
 
     def summary(self) -> dict:
-        """JSON-ready description (no images)."""
+        """JSON-ready description (no images; strict JSON: no NaN or infinity)."""
         return {
             "found": self.found,
             "reason": self.reason,
@@ -147,6 +217,10 @@ class Detection:
             "median_xy": self.median_point,
             "confidence": round(float(self.confidence), 4),
             "depth_contrast": round(float(self.depth_contrast), 4),
+            "openings": [o.summary() for o in self.openings],
+            "border_cut": self.border_cut.summary() if self.border_cut is not None else None,
+            "notes": list(self.notes),
+            "dropped_frames": list(self.dropped_frames),
             "timings_ms": {k: round(v, 3) for k, v in self.timings_ms.items()},
             "params": self.params,
         }
@@ -159,20 +233,24 @@ def detect_gap(
     *,
     max_workers: int = 2,
 ) -> Detection:
-    """Detect the gap seen in `reference` from the parallax in a scan (TS²P).
+    """Detect the gaps seen in `reference` from the parallax in a scan (TS²P).
 
-    When no opening is found with ``params.flow``, the scan is analysed once
-    more with ``params.fallback_flow`` (a slower, more accurate backend): most
-    scans are settled by the fast flow, the hard ones (large untextured
-    areas, repetitive texture) get the accurate one. The timings then cover
-    both attempts.
+    When no opening is found with ``params.flow``, or the opening found
+    stands out by less than :data:`RETRY_BELOW_CONTRAST`, the scan is
+    analysed once more with ``params.fallback_flow`` (a slower, more
+    accurate backend): most scans are settled by the fast flow, the hard ones
+    (large motion, weak texture, repetitive texture) get the accurate one.
+    The timings then cover both attempts.
 
     Parameters
     ----------
-    reference : array_like, shape (H, W) or (H, W, 3)
-        Reference frame in which the whole gap is visible, gray or RGB.
-    frames : sequence of array_like, shape (H, W) or (H, W, 3)
-        The N ≥ 1 other scan frames; flow is computed from `reference` to each.
+    reference : array_like, shape (H, W), (H, W, 1), (H, W, 3) or (H, W, 4)
+        Reference frame in which the whole gap is visible, gray or colour
+        (RGB and BGR give the same result: gray is the channels' mean).
+    frames : sequence of array_like, same shapes
+        The N ≥ 1 other scan frames; flow is computed from `reference` to
+        each. Frames without motion (a duplicated video frame) or without
+        texture are left out, with a note.
     params : DetectionParams, optional
         Flow backends, refinement and tuning (:data:`DETECTION_PRESETS` names
         a few); the defaults are scale-free.
@@ -182,15 +260,18 @@ def detect_gap(
     Returns
     -------
     Detection
-        ``found`` tells whether an opening was accepted; ``reason`` says why not.
+        ``found`` tells whether an opening was accepted; ``reason`` says why
+        not (a gap cut by the image border names the border, and
+        ``border_cut`` says where to move).
 
     Raises
     ------
     InvalidInputError
-        `params` that is not a :class:`DetectionParams`, fewer than one scan
-        frame, frames of different sizes, unreadable arrays, a textureless
-        reference (:class:`~gapflyt.errors.NoTextureError`) or no motion
-        between the frames (:class:`~gapflyt.errors.NoMotionError`).
+        `params` that is not a :class:`DetectionParams`, `frames` that is
+        not a sequence of images, fewer than one scan frame, frames of
+        different sizes, unreadable arrays, a textureless reference
+        (:class:`~gapflyt.errors.NoTextureError`) or no motion in any frame
+        (:class:`~gapflyt.errors.NoMotionError`).
 
     References
     ----------
@@ -202,16 +283,24 @@ def detect_gap(
         raise InvalidInputError(f"params must be a DetectionParams, got {type(params).__name__}")
     first = _detect_once(reference, frames, params.flow, params, max_workers)
     fallback = params.fallback_flow
-    if first.found or not fallback or fallback == params.flow:
+    # A gap cut by the border is an answer: it is not traded for an opening elsewhere.
+    doubtful = first.border_cut is None and (not first.found or first.depth_contrast < RETRY_BELOW_CONTRAST)
+    if not doubtful or not fallback or fallback == params.flow:
         return first
     second = _detect_once(reference, frames, fallback, params, max_workers)
-    second.timings_ms = {
-        **second.timings_ms,
+    # A doubtful opening is kept when the accurate flow finds nothing at all.
+    chosen = second if second.found or second.border_cut is not None or not first.found else first
+    chosen.timings_ms = {
+        **chosen.timings_ms,
         "first_attempt": first.timings_ms["total"],
         "total": first.timings_ms["total"] + second.timings_ms["total"],
     }
-    second.params["first_attempt"] = {"flow": first.params["flow"], "reason": first.reason}
-    return second
+    other = first if chosen is second else second
+    chosen.params["other_attempt"] = {
+        "flow": other.params["flow"], "found": other.found, "reason": other.reason,
+        "depth_contrast": round(float(other.depth_contrast), 4),
+    }
+    return chosen
 
 
 @dataclass(frozen=True)
@@ -229,16 +318,28 @@ def _ms_since(t: float) -> float:
     return (time.perf_counter() - t) * 1e3
 
 
-def _parallax_stage(analysis: AnalysisScan, params: DetectionParams, to_input_px: float) -> _Stack:
-    """Motion check, frame selection, stacked relative inverse depth, depth proxy and Ξ."""
+def _moving_frames(analysis: AnalysisScan, to_input_px: float, min_motion_px: float) -> list[int]:
+    """Indices of the frames whose median flow reaches `min_motion_px` input pixels.
+
+    Raises
+    ------
+    NoMotionError
+        When no frame moved.
+    """
+    medians = [image_median(cv2.magnitude(f[..., 0], f[..., 1])) for f in analysis.flows]
+    check_motion(medians, to_input_px, min_motion_px)
+    return [k for k, m in enumerate(medians) if m * to_input_px >= min_motion_px]
+
+
+def _parallax_stage(analysis: AnalysisScan, params: DetectionParams) -> _Stack:
+    """Frame selection, stacked relative inverse depth, depth proxy and Ξ."""
     mean_mag, medians = stacked_flow_magnitude(analysis.flows)
-    check_motion(medians, to_input_px, params.min_motion_px)
     used, weights = select_frames(
         analysis.reference, analysis.frames, analysis.flows,
         min_relative_quality=params.min_relative_frame_quality, weighting=params.photometric_weighting,
     )
     if params.parallax_model == "lateral" and weights is None and len(used) == len(analysis.flows):
-        parallax = mean_mag  # the paper's stack, already computed for the motion check
+        parallax = mean_mag  # the paper's stack, already computed
     else:
         parallax = relative_inverse_depth([analysis.flows[k] for k in used], weights, params.parallax_model)
     sigma = max(0.0, params.smoothing_fraction * analysis.diagonal_px)
@@ -246,15 +347,15 @@ def _parallax_stage(analysis: AnalysisScan, params: DetectionParams, to_input_px
     return _Stack(mean_mag, medians, used, depth_proxy, xi_from_depth_proxy(depth_proxy))
 
 
-def _refinement_inputs(opening: np.ndarray, scan: ScanImages, flows: list, analysis: AnalysisScan,
-                       params: DetectionParams):
-    """(opening, image, frames, flows) at the size the refinement runs at."""
+def _refinement_inputs(scan: ScanImages, flows: list, analysis: AnalysisScan, params: DetectionParams):
+    """(size, image, frames, flows) at the size the refinement runs at; size is (w, h)."""
     if params.refine_at_analysis_size:
         ah, aw = analysis.shape
-        return opening, resize_image(scan.reference_image, (aw, ah), cv2.INTER_AREA), analysis.frames, analysis.flows
+        image = resize_image(scan.reference_image, (aw, ah), cv2.INTER_AREA)
+        return (aw, ah), image, analysis.frames, analysis.flows
     # Back to the flow's resolution, where refinement has the full images.
     fh, fw = scan.shape
-    return resize_mask(opening, (fw, fh)), scan.reference_image, scan.frames, flows
+    return (fw, fh), scan.reference_image, scan.frames, flows
 
 
 def _refine(opening, image, frames, flows, stack: _Stack, params: DetectionParams, record: dict) -> np.ndarray:
@@ -262,7 +363,7 @@ def _refine(opening, image, frames, flows, stack: _Stack, params: DetectionParam
     method = params.refine_method
     if method == "auto":
         method = choose_refinement(opening, image)
-    record["refine_used"] = method
+    record.setdefault("refine_used", []).append(method)
     used = stack.frames_used
     if params.refine_max_frames is not None and len(used) > params.refine_max_frames:
         # The frames that moved most separate the two layers best.
@@ -272,40 +373,94 @@ def _refine(opening, image, frames, flows, stack: _Stack, params: DetectionParam
     )
 
 
-def _record(flow, params: DetectionParams, scan: ScanImages, analysis: AnalysisScan, stack: _Stack) -> dict:
+def _record(flow, params: DetectionParams, scan: ScanImages, analysis: AnalysisScan, stack: _Stack,
+            numbers: list[int]) -> dict:
     """Every parameter used and the sizes the stages ran at, for ``Detection.params``."""
     values = params.record()
     return {
         **values,
         "flow": flow if isinstance(flow, str) else values["flow"],
-        "n_frames": len(scan.frames),
-        "frames_used": [k + 1 for k in stack.frames_used],
+        "n_frames": len(numbers),
+        "frames_used": [numbers[k] for k in stack.frames_used],
         "image_size": list(scan.input_shape),
         "flow_size": list(scan.shape),
         "analysis_size": list(analysis.shape),
     }
 
 
-def _detection(choice: CandidateChoice, opening, unrefined, stack: _Stack, scan: ScanImages,
-               analysis: AnalysisScan, to_input_px: float, timings: dict, record: dict) -> Detection:
-    """The result at the input size: masks, contour, confidence and the maps of the stack."""
-    h, w = scan.input_shape
+@dataclass
+class _Openings:
+    """Openings after refinement, at the refinement's size, best candidate first."""
+
+    masks: list[np.ndarray]
+    unrefined: list[np.ndarray]
+    contrasts: list[float]
+    emptied: int = 0
+
+
+def _final_openings(choice: CandidateChoice, scan: ScanImages, flows: list, analysis: AnalysisScan,
+                    stack: _Stack, params: DetectionParams, record: dict) -> _Openings:
+    """Each accepted opening joined with its enclosed blank far side, then refined.
+
+    Refinement is not allowed to take away blank pixels: there the two walls
+    cannot be told apart by the images, and the enclosure decided them.
+    """
+    untrusted = untrusted_flow(analysis.reference, analysis.diagonal_px)
+    ah, aw = analysis.shape
+    size, image, frames, refine_flows = _refinement_inputs(scan, flows, analysis, params)
+    blank = resize_mask(untrusted, size)
+    result = _Openings([], [], [])
+    for mask, contrast in zip(choice.openings[:MAX_OPENINGS], choice.contrasts):
+        extended = extend_into_textureless(mask, untrusted, params.max_area_fraction * ah * aw)
+        unrefined = resize_mask(extended, size)
+        refined = unrefined
+        if params.refine:
+            refined = _refine(unrefined, image, frames, refine_flows, stack, params, record)
+            refined = refined | (unrefined & blank)
+        if not refined.any():
+            result.emptied += 1
+            continue
+        result.masks.append(refined)
+        result.unrefined.append(unrefined)
+        result.contrasts.append(contrast)
+    return result
+
+
+def _maps(stack: _Stack, analysis: AnalysisScan, input_shape, to_input_px: float):
+    """(xi, depth_proxy, mean flow magnitude) at the input size."""
+    h, w = input_shape
     # Ξ is a gradient per analysis pixel: rescale it to per input pixel.
     xi = resize_image(stack.xi, (w, h), cv2.INTER_LINEAR) * np.float32(analysis.shape[1] / w)
     depth_proxy = resize_image(stack.depth_proxy, (w, h), cv2.INTER_LINEAR)
     magnitude = resize_image(stack.mean_magnitude, (w, h), cv2.INTER_LINEAR) * np.float32(to_input_px)
-    found = opening is not None
-    if not found:
-        opening = unrefined = np.zeros((h, w), bool)
-    else:
-        opening, unrefined = resize_mask(opening, (w, h)), resize_mask(unrefined, (w, h))
-    return Detection(
-        found=found, reason=choice.reason, opening=opening,
-        contour=contour_of(opening) if found else np.zeros((0, 2)),
-        confidence=float(1.0 - np.exp(-choice.depth_contrast / 0.3)) if found else 0.0,
-        depth_contrast=choice.depth_contrast, xi=xi, depth_proxy=depth_proxy, mean_flow_magnitude=magnitude,
-        unrefined_opening=unrefined, timings_ms=timings, params=record,
-    )
+    return xi, depth_proxy, magnitude
+
+
+def _outcome(choice: CandidateChoice, found: _Openings, input_shape) -> tuple[list[Opening], list, BorderCut | None,
+                                                                            str]:
+    """(ranked openings, their unrefined masks, border cut, reason) at the input size."""
+    h, w = input_shape
+    masks = [resize_mask(m, (w, h)) for m in found.masks]
+    order, fits = rank_openings(masks)
+    openings = [Opening(masks[k], found.contrasts[k], confidence_from_contrast(found.contrasts[k]), fits[k])
+                for k in order]
+    unrefined = [resize_mask(found.unrefined[k], (w, h)) for k in order]
+    cut = None
+    if choice.border_cut is not None:
+        cut_area = int(choice.border_cut.sum())
+        # A gap that runs out of the image is never traded for a smaller,
+        # doubtful opening elsewhere; a clear opening fully in view is flown
+        # through (the far side seen past the wall's edge also runs out of the image).
+        clear = [int(o.sum()) for o, c in zip(choice.openings, choice.contrasts) if c >= CLEAR_DEPTH_CONTRAST]
+        if not clear and (not choice.openings or cut_area > max(int(o.sum()) for o in choice.openings)):
+            cut = border_cut_of(resize_mask(choice.border_cut, (w, h)), choice.border_contrast)
+    if cut is not None:
+        return [], [], cut, cut.reason
+    if openings:
+        return openings, unrefined, None, ""
+    if found.emptied:
+        return [], [], None, "the boundary refinement left no pixel of the opening"
+    return [], [], None, choice.reason
 
 
 def _detect_once(reference, frames, flow, params: DetectionParams, max_workers: int) -> Detection:
@@ -326,21 +481,38 @@ def _detect_once(reference, frames, flow, params: DetectionParams, max_workers: 
     analysis = at_analysis_size(scan.reference, scan.frames, flows, params.analysis_short_side_px)
     # Flow magnitudes in input pixels (the flow ran rescaled, the analysis shrunk).
     to_input_px = 1.0 / (scan.scale * analysis.shrink)
-    stack = _parallax_stage(analysis, params, to_input_px)
+    moving = _moving_frames(analysis, to_input_px, params.min_motion_px)
+    notes = list(scan.notes) + [f"scan frame {scan.frame_numbers[k]} left out: no motion against the reference"
+                                for k in range(len(flows)) if k not in moving]
+    numbers = [scan.frame_numbers[k] for k in moving]
+    scan = replace(scan, frames=[scan.frames[k] for k in moving], frame_numbers=numbers)
+    flows = [flows[k] for k in moving]
+    analysis = replace(analysis, frames=[analysis.frames[k] for k in moving],
+                       flows=[analysis.flows[k] for k in moving])
+    stack = _parallax_stage(analysis, params)
     timings["xi"] = _ms_since(t)
 
     t = time.perf_counter()
     choice = choose_opening(stack.depth_proxy, stack.xi, params, analysis.diagonal_px, upsampled=scan.scale > 1.0)
     timings["morphology"] = _ms_since(t)
 
-    record = _record(flow, params, scan, analysis, stack)
-    opening = unrefined = None
-    if choice.opening is not None:
-        opening, image, refine_frames, refine_flows = _refinement_inputs(choice.opening, scan, flows, analysis, params)
-        unrefined = opening
-        if params.refine:
-            t = time.perf_counter()
-            opening = _refine(opening, image, refine_frames, refine_flows, stack, params, record)
-            timings["refine"] = _ms_since(t)
+    record = _record(flow, params, scan, analysis, stack, numbers)
+    t = time.perf_counter()
+    found = _final_openings(choice, scan, flows, analysis, stack, params, record)
+    timings["refine"] = _ms_since(t)
+    openings, unrefined, cut, reason = _outcome(choice, found, scan.input_shape)
     timings["total"] = _ms_since(t0)
-    return _detection(choice, opening, unrefined, stack, scan, analysis, to_input_px, timings, record)
+    h, w = scan.input_shape
+    empty = np.zeros((h, w), bool)
+    main = openings[0] if openings else None
+    xi, depth_proxy, magnitude = _maps(stack, analysis, scan.input_shape, to_input_px)
+    return Detection(
+        found=main is not None, reason=reason, opening=main.mask if main else empty,
+        contour=contour_of(main.mask) if main else np.zeros((0, 2)),
+        confidence=main.confidence if main else 0.0,
+        depth_contrast=main.depth_contrast if main else choice.depth_contrast,
+        xi=xi, depth_proxy=depth_proxy, mean_flow_magnitude=magnitude,
+        unrefined_opening=unrefined[0] if main else empty, timings_ms=timings, params=record,
+        openings=openings, border_cut=cut, notes=notes,
+        dropped_frames=sorted(set(range(1, scan.n_given + 1)) - set(numbers)),
+    )

@@ -28,8 +28,8 @@ from gapflyt.errors import InvalidInputError, NoTextureError
 from gapflyt.perception.parallax import photometric_weights
 
 __all__ = [
-    "ScanImages", "frame_list", "check_texture", "flow_scale", "prepare_scan", "resize_image", "resize_mask",
-    "select_frames",
+    "ScanImages", "frame_list", "channel_mean_gray", "as_scan_image", "texture_level", "check_texture",
+    "flow_scale", "prepare_scan", "resize_image", "resize_mask", "select_frames",
 ]
 
 
@@ -50,6 +50,12 @@ class ScanImages:
     scale : float
         Flow size over input size: > 1 for upsampled small inputs, < 1 when
         the flow runs at the analysis size, else 1.
+    frame_numbers : list of int
+        1-based number, among the frames given, of each of `frames`.
+    n_given : int
+        How many scan frames were given.
+    notes : list of str
+        Frames left out and why.
     """
 
     reference: np.ndarray
@@ -57,6 +63,9 @@ class ScanImages:
     reference_image: np.ndarray
     input_shape: tuple[int, int]
     scale: float
+    frame_numbers: list[int]
+    n_given: int
+    notes: list[str]
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -72,10 +81,17 @@ def frame_list(frames) -> list:
     InvalidInputError
         For no frame at all.
     """
+    if frames is None or isinstance(frames, (str, bytes)):
+        raise InvalidInputError(f"frames must be a sequence of image arrays, got {type(frames).__name__}")
     if isinstance(frames, np.ndarray) and frames.ndim in (2, 3) and frames.dtype != object:
-        if frames.ndim == 2 or (frames.ndim == 3 and frames.shape[2] in (3, 4)):
+        if frames.ndim == 2 or (frames.ndim == 3 and frames.shape[2] in (1, 3, 4)):
             frames = [frames]
-    frames = list(frames)
+    try:
+        frames = list(frames)
+    except TypeError:
+        raise InvalidInputError(
+            f"frames must be a sequence of image arrays, got {type(frames).__name__}"
+        ) from None
     if len(frames) < 1:
         raise InvalidInputError(
             "TS²P needs at least two images: a reference frame and one or more scan frames"
@@ -83,18 +99,71 @@ def frame_list(frames) -> list:
     return frames
 
 
-def check_texture(gray: np.ndarray, min_texture: float, name: str) -> None:
-    """Refuse a frame whose Laplacian varies less than `min_texture` gray levels (std).
+def channel_mean_gray(channels: Sequence[np.ndarray]) -> np.ndarray:
+    """Gray as the plain mean of three uint8 channels, uint8 (H, W).
+
+    Unlike luma, it weights every channel alike, so RGB and BGR frames give
+    the same gray image, and hence the same flow and the same gap.
+    """
+    total = cv2.add(cv2.add(channels[0], channels[1], dtype=cv2.CV_16U), channels[2], dtype=cv2.CV_16U)
+    return (total // 3).astype(np.uint8)
+
+
+def as_scan_image(image, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """(gray, image): a checked frame as channel-symmetric gray and as uint8 colour (or gray).
+
+    Parameters
+    ----------
+    image : array_like, shape (H, W), (H, W, 1), (H, W, 3) or (H, W, 4)
+        Gray, RGB/BGR or RGBA; uint8, uint16, bool or float in [0, 1].
+    name : str
+        Name of the frame in messages.
+
+    Returns
+    -------
+    gray : ndarray of uint8, shape (H, W)
+        :func:`channel_mean_gray` of a colour frame.
+    image : ndarray of uint8, shape (H, W, 3) or (H, W)
+        The first three channels at 8 bits, or `gray` for a gray frame.
+
+    Raises
+    ------
+    InvalidInputError
+        As :func:`gapflyt._shared.validation.as_gray_uint8`.
+    """
+    arr = None if image is None else np.asarray(image)
+    if arr is not None and arr.ndim == 3 and arr.shape[2] in (3, 4) and arr.dtype != object:
+        channels = [as_gray_uint8(arr[..., c], name) for c in range(3)]
+        return channel_mean_gray(channels), np.dstack(channels)
+    gray = as_gray_uint8(image if arr is None else arr, name)
+    return gray, gray
+
+
+def texture_level(gray: np.ndarray, short_side_px: int) -> float:
+    """Standard deviation of the Laplacian, gray levels, at a short side of at most `short_side_px`.
+
+    Measured on the frame reduced (never enlarged) to the analysis size, so
+    that the same frames upsampled by any factor have the same texture.
+    """
+    shrink = short_side_px / min(gray.shape)
+    if shrink < 1.0:
+        size = (max(1, int(round(gray.shape[1] * shrink))), max(1, int(round(gray.shape[0] * shrink))))
+        gray = cv2.resize(gray, size, interpolation=cv2.INTER_AREA)
+    return float(cv2.Laplacian(gray, cv2.CV_32F).std())
+
+
+def check_texture(gray: np.ndarray, min_texture: float, name: str, short_side_px: int) -> None:
+    """Refuse a frame whose :func:`texture_level` is below `min_texture` gray levels.
 
     Raises
     ------
     NoTextureError
         Naming the frame: flow cannot measure parallax on a blank surface.
     """
-    lap = cv2.Laplacian(gray, cv2.CV_32F)
-    if float(lap.std()) < min_texture:
+    level = texture_level(gray, short_side_px)
+    if level < min_texture:
         raise NoTextureError(
-            f"{name} has almost no texture (Laplacian std {lap.std():.2f} < {min_texture}); "
+            f"{name} has almost no texture (Laplacian std {level:.2f} < {min_texture} at the analysis size); "
             "optical flow cannot measure parallax on a blank surface"
         )
 
@@ -127,14 +196,18 @@ def prepare_scan(
 ) -> ScanImages:
     """Check the scan's images and bring them to the flow's size (see :func:`flow_scale`).
 
+    A scan frame without texture (black, blank) cannot be matched to the
+    reference: it is left out, with a note; only the reference must have
+    texture, and at least one scan frame.
+
     Parameters
     ----------
-    reference : array_like, shape (H, W) or (H, W, 3)
-        Reference frame, gray or RGB.
-    frames : sequence of array_like, shape (H, W) or (H, W, 3)
+    reference : array_like, shape (H, W), (H, W, 1), (H, W, 3) or (H, W, 4)
+        Reference frame, gray or colour (RGB or BGR alike).
+    frames : sequence of array_like, same shapes
         The N ≥ 1 scan frames (one array counts as one frame).
     min_texture : float
-        Smallest accepted std of the reference's Laplacian, gray levels.
+        Smallest accepted :func:`texture_level`, gray levels.
     analysis_short_side_px : int
     flow_at_analysis_size : bool
 
@@ -146,16 +219,20 @@ def prepare_scan(
     ------
     InvalidInputError
         No scan frame, unreadable images, frames of different sizes, or a
-        textureless reference (:class:`~gapflyt.errors.NoTextureError`).
+        textureless reference or set of scan frames
+        (:class:`~gapflyt.errors.NoTextureError`).
     """
     frames = frame_list(frames)
-    ref_gray = as_gray_uint8(reference, "reference frame")
-    grays = [as_gray_uint8(f, f"scan frame {i + 1}") for i, f in enumerate(frames)]
-    check_same_shape([ref_gray, *grays], ["reference frame"] + [f"scan frame {i + 1}" for i in range(len(grays))])
-    check_texture(ref_gray, min_texture, "reference frame")
-    ref_arr = np.asarray(reference)
-    # GrabCut uses colour when there is any; the other stages work on gray.
-    ref_image = ref_arr[..., :3] if ref_arr.ndim == 3 and ref_arr.dtype == np.uint8 else ref_gray
+    ref_gray, ref_image = as_scan_image(reference, "reference frame")
+    names = [f"scan frame {i + 1}" for i in range(len(frames))]
+    grays = [as_scan_image(f, n)[0] for f, n in zip(frames, names)]
+    check_same_shape([ref_gray, *grays], ["reference frame", *names])
+    check_texture(ref_gray, min_texture, "reference frame", analysis_short_side_px)
+    textured = [k for k, g in enumerate(grays) if texture_level(g, analysis_short_side_px) >= min_texture]
+    if not textured:
+        check_texture(grays[0], min_texture, "every scan frame" if len(grays) > 1 else names[0], analysis_short_side_px)
+    notes = [f"{names[k]} left out: no texture to match to the reference" for k in range(len(grays)) if k not in textured]
+    grays = [grays[k] for k in textured]
     h, w = ref_gray.shape
     scale = flow_scale((h, w), analysis_short_side_px, flow_at_analysis_size)
     if scale != 1.0:
@@ -164,7 +241,7 @@ def prepare_scan(
         ref_gray = resize_image(ref_gray, size, interpolation)
         grays = [resize_image(g, size, interpolation) for g in grays]
         ref_image = resize_image(ref_image, size, interpolation)
-    return ScanImages(ref_gray, grays, ref_image, (h, w), scale)
+    return ScanImages(ref_gray, grays, ref_image, (h, w), scale, [k + 1 for k in textured], len(frames), notes)
 
 
 def resize_image(img: np.ndarray, size: tuple[int, int], interpolation: int) -> np.ndarray:

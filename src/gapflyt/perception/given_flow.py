@@ -18,8 +18,8 @@ from dataclasses import replace
 import cv2
 import numpy as np
 
-from gapflyt._shared.validation import as_gray_uint8
 from gapflyt.errors import InvalidInputError
+from gapflyt.perception.frames import as_scan_image
 
 __all__ = ["GivenFlows", "detect_gap_from_flows"]
 
@@ -52,7 +52,7 @@ class GivenFlows:
         if len(frames) != len(flows):
             raise InvalidInputError(f"{len(frames)} frames but {len(flows)} flows: give one flow per frame")
         self.name = name
-        self._grays = [as_gray_uint8(f, f"frame {k + 1}") for k, f in enumerate(frames)]
+        self._grays = [as_scan_image(f, f"frame {k + 1}")[0] for k, f in enumerate(frames)]
         self._flows = []
         for k, (gray, flow) in enumerate(zip(self._grays, flows)):
             flow = np.asarray(flow, np.float32)

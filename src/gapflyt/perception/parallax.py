@@ -107,6 +107,9 @@ def estimate_translation(flow: np.ndarray, samples: int = 1500, iterations: int 
     v = flow[::step, ::step, 1].ravel() / scale
     mag = np.hypot(u, v)
     ok = mag > np.percentile(mag, 10) * 0.5 + 1e-9
+    if ok.sum() < 3:
+        # No motion to read a direction from (a duplicated frame): report none.
+        return TranslationEstimate(np.array([1.0, 0.0, 0.0]), None, 0.0, scale)
     rows = np.column_stack([v, -u, u * ys - v * xs])[ok]
     norms = mag[ok]
     weights = np.ones(len(rows))

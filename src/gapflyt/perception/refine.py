@@ -39,6 +39,7 @@ import numpy as np
 from gapflyt._shared.validation import as_mask
 from gapflyt.errors import InvalidInputError
 from gapflyt.geometry.morphology import bounding_slices, fill_holes, signed_distance
+from gapflyt.perception.frames import channel_mean_gray
 
 __all__ = [
     "REFINE_METHODS", "DEFAULT_REFINE_METHOD", "check_refinement", "refine_opening", "choose_refinement",
@@ -74,7 +75,7 @@ GRABCUT_MAX_PIXELS = 12000
 GRABCUT_SNAP_FRACTION = 0.25
 
 #: Band re-decisions of ``"layers"``; each may move the contour by one band radius.
-LAYERS_MAX_ITERATIONS = 2
+LAYERS_MAX_ITERATIONS = 3
 
 #: Flow vectors sampled from the core and from the rim for each layer's affine motion.
 LAYERS_FIT_SAMPLES = 600
@@ -377,7 +378,8 @@ def refine_opening(
     # The photometric test decides each pixel on its own, so it can afford a
     # band wide enough to reach the flow's full erosion.
     radius = band_radius or layers_band_radius_px(opening)
-    gray = image if image.ndim == 2 else cv2.cvtColor(image[..., :3], cv2.COLOR_RGB2GRAY)
+    # The same channel-symmetric gray as the scan frames (detection's frames stage).
+    gray = image if image.ndim == 2 else channel_mean_gray([image[..., c] for c in range(3)])
     layered = _layers(opening, gray, frames, flows, radius)
     if method == "layers" or not layered.any():
         return layered

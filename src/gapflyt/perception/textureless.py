@@ -1,0 +1,111 @@
+"""Where the flow cannot be trusted, the opening is decided by what encloses it.
+
+On a textureless surface (a blank wall, a dark room seen through the gap)
+optical flow has nothing to match: DIS's variational step fills such areas
+with the motion of their textured surroundings. Seen through a gap, a blank
+far side thus gets the near wall's flow from its rim inwards, and TS²P sees
+only a small far blob in its middle: the opening comes out far too small.
+
+The geometry settles it anyway. The near wall is the occluder and carries
+the texture that gave its flow; a blank region that the opening's far blob
+lies in, and that the wall encloses on every side (it does not reach the
+image border), is the far side seen through the gap: the whole region
+belongs to the opening. Where the wall itself is blank, its blank areas run
+into the border or are far larger than the blob, and are left alone.
+
+Texture is the smaller eigenvalue of the structure tensor (gray levels per
+pixel, averaged over a window that is a share of the image diagonal), at the
+analysis size, so it does not depend on the input's size.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from gapflyt.geometry.morphology import disk, fill_holes, radius_from_fraction
+
+__all__ = [
+    "MIN_FLOW_TEXTURE", "TEXTURE_WINDOW_FRACTION", "MIN_SHARE_OF_OPENING", "MAX_GROWTH",
+    "texture_strength", "untrusted_flow", "extend_into_textureless",
+]
+
+#: Structure-tensor texture (smaller eigenvalue's root, gray levels per pixel)
+#: below which 8-bit frames give flow no grip: one gray level per pixel is the
+#: quantisation step of the images themselves.
+MIN_FLOW_TEXTURE = 1.0
+
+#: Window of the structure tensor, as a share of the image diagonal.
+TEXTURE_WINDOW_FRACTION = 0.01
+
+#: A blank region joins the opening when it holds at least this share of the
+#: opening found by the flow (the far blob lies in it, not beside it).
+MIN_SHARE_OF_OPENING = 0.3
+
+#: ... and when it is at most this many times the opening's area: the flow
+#: found part of the far side, not a speck of a blank wall.
+MAX_GROWTH = 6.0
+
+
+def texture_strength(gray: np.ndarray, diag: float) -> np.ndarray:
+    """Root of the structure tensor's smaller eigenvalue, float32 (h, w), gray levels per pixel.
+
+    Parameters
+    ----------
+    gray : ndarray of uint8, shape (h, w)
+    diag : float
+        Image diagonal, pixels (sets the window).
+    """
+    img = gray.astype(np.float32)
+    gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+    gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+    window = 2 * radius_from_fraction(TEXTURE_WINDOW_FRACTION, diag) + 1
+    jxx = cv2.blur(gx * gx, (window, window))
+    jyy = cv2.blur(gy * gy, (window, window))
+    jxy = cv2.blur(gx * gy, (window, window))
+    smaller = 0.5 * (jxx + jyy - np.sqrt((jxx - jyy) ** 2 + 4.0 * jxy * jxy))
+    return np.sqrt(np.maximum(smaller, 0.0)).astype(np.float32)
+
+
+def untrusted_flow(gray: np.ndarray, diag: float) -> np.ndarray:
+    """Bool (h, w): where the image is too blank for the flow (:data:`MIN_FLOW_TEXTURE`)."""
+    return texture_strength(gray, diag) < MIN_FLOW_TEXTURE
+
+
+def extend_into_textureless(opening: np.ndarray, untrusted: np.ndarray, max_area: float) -> np.ndarray:
+    """`opening` joined with the enclosed blank regions its far blob lies in.
+
+    Parameters
+    ----------
+    opening : ndarray of bool, shape (h, w)
+        The opening found by the flow.
+    untrusted : ndarray of bool, shape (h, w)
+        :func:`untrusted_flow` of the reference.
+    max_area : float
+        Largest accepted opening, pixels.
+
+    Returns
+    -------
+    ndarray of bool, shape (h, w)
+        `opening` itself when no blank region qualifies.
+    """
+    area = int(opening.sum())
+    if area == 0 or not untrusted.any():
+        return opening
+    # Small specks of texture inside the blank far side do not split it.
+    blank = cv2.morphologyEx(untrusted.astype(np.uint8), cv2.MORPH_CLOSE, disk(1))
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(blank, connectivity=4)
+    h, w = opening.shape
+    shares = np.bincount(labels[opening], minlength=n)
+    grown = opening.copy()
+    for lab in np.nonzero(shares >= MIN_SHARE_OF_OPENING * area)[0]:
+        if lab == 0:
+            continue
+        x, y, bw, bh, size = (int(v) for v in stats[lab])
+        touches_border = x == 0 or y == 0 or x + bw == w or y + bh == h
+        if touches_border or size > MAX_GROWTH * area or size > max_area:
+            continue
+        grown |= labels == lab
+    if grown is opening or np.array_equal(grown, opening):
+        return opening
+    return fill_holes(grown)
