@@ -67,3 +67,27 @@ def test_infinite_foe_and_empty_corners_are_skipped(tmp_path):
 def test_bad_path_is_refused():
     with pytest.raises(InvalidInputError, match=r"\.rrd"):
         RerunLog("run.mcap")
+
+
+@pytest.mark.slow
+def test_detect_and_track_log_their_entities(tmp_path):
+    from typer.testing import CliRunner
+
+    from gapflyt.cli.app import app
+
+    runner = CliRunner()
+    scene = tmp_path / "scene"
+    assert runner.invoke(app, ["scene", "--seed", "1", "--out", str(scene)]).exit_code == 0
+    result = runner.invoke(app, ["detect", *sorted(str(p) for p in scene.glob("frame_*.png")),
+                                 "--rerun", str(tmp_path / "detect.rrd")])
+    assert result.exit_code in (0, 3), result.output
+    rows = _entities(tmp_path / "detect.rrd")
+    assert rows["/" + ENTITIES["image"]] == len(list(scene.glob("frame_*.png"))) and "/" + ENTITIES["xi"] in rows
+    if result.exit_code == 0:
+        assert {"/" + ENTITIES["opening"], "/" + ENTITIES["contour"]} <= set(rows)
+    result = runner.invoke(app, ["track", "--frames", "8", "--no-video", "--out", str(tmp_path / "track"),
+                                 "--rerun", str(tmp_path / "track.rrd")])
+    assert result.exit_code == 0, result.output
+    rows = _entities(tmp_path / "track.rrd")
+    assert rows["/" + ENTITIES["image"]] == 8 and rows["/" + ENTITIES["safe_point"]] >= 7
+    assert {"/" + ENTITIES[k] for k in ("foreground", "background", "foe")} <= set(rows)

@@ -34,6 +34,7 @@ from gapflyt.cli._detection_options import (
     detection_params,
     fallback_name,
 )
+from gapflyt.cli._rerun_option import RerunOption, rerun_log
 from gapflyt.cli._source_options import (
     CameraOption,
     HfovOption,
@@ -152,6 +153,7 @@ def detect(
     out_json: Annotated[Optional[Path], typer.Option(help="Write contour, centroid, median, metric size, timings, parameters, notes.")] = None,
     out_xi: Annotated[Optional[Path], typer.Option(help="Write Ξ as a colour PNG.")] = None,
     out_overlay: Annotated[Optional[Path], typer.Option(help="Write the opening drawn on the reference frame.")] = None,
+    rerun: RerunOption = None,
 ) -> None:
     """Detect the gap from the parallax in a scan (TS²P): images, a folder, a glob, a video or a bag.
 
@@ -165,6 +167,7 @@ def detect(
     from gapflyt.viz.detection import overlay_opening, xi_to_color
 
     check_output_files(out_mask=out_mask, out_json=out_json, out_xi=out_xi, out_overlay=out_overlay)
+    log = rerun_log(rerun, "gapflyt-detect")
     check_flow_name(flow)
     params = detection_params(preset, flow=flow, fallback_flow=fallback_name(fallback_flow),
                               refine=check_refine_name(refine))
@@ -176,6 +179,10 @@ def detect(
     with exit_status_on_error():
         scan = _read_scan(opened, ref_index, uptilt)
         det = detect_gap(scan.reference.image, scan.scan_images, params)
+    if log is not None:
+        with log:
+            log.scan_detection(scan.reference.image, scan.scan_images, det,
+                               [f.time_s for f in (scan.reference, *scan.scan)])
     size, why_not = _measure(det, scan, vehicle[0], margin) if det.found else (None, "no gap found")
     print_notes(opened.notes + [n for n in scan.notes if det.found or not n.startswith("no metric size")])
     found = det.found

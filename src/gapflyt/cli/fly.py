@@ -28,6 +28,7 @@ from gapflyt.cli._common import (
     progress_bar,
     write_outputs,
 )
+from gapflyt.cli._rerun_option import RerunOption, rerun_log
 
 __all__ = ["fly", "bench_fly", "fly_and_report"]
 
@@ -67,9 +68,7 @@ def fly(
     record: Annotated[Optional[Path], typer.Option(
         help="Write the flight as a ROS bag: FILE.mcap or FILE.db3 (ROS 2 bag folder) or FILE.bag (ROS 1); "
              "gapflyt replay reads it.", show_default=False)] = None,
-    rerun: Annotated[Optional[Path], typer.Option(
-        help="Log the flight to an offline rerun recording FILE.rrd (needs gapflyt[rerun]).",
-        show_default=False)] = None,
+    rerun: RerunOption = None,
 ) -> None:
     """Fly one GapFlyt mission (scan, detect, servo, traverse) in a seeded random scene.
 
@@ -112,7 +111,7 @@ def fly_and_report(flight, config, seed: int, out: Path, *, record: Path | None 
     from gapflyt.sim.harness import fly_mission
     from gapflyt.viz.flight import plot_trajectory, write_onboard_video
 
-    log = _rerun_log(rerun, "gapflyt-fly")
+    log = rerun_log(rerun, "gapflyt-fly")
     output_folder(out)
     with exit_status_on_error():
         result = fly_mission(flight, config, seed=seed, record_frames=True, record=record)
@@ -129,17 +128,6 @@ def fly_and_report(flight, config, seed: int, out: Path, *, record: Path | None 
     console.print(escape(f"wrote {video}, {figure}, {out / 'frames.csv'} and {out / 'flight.json'}"
                          + "".join(f", {p}" for p in extras)), highlight=False)
     return result
-
-
-def _rerun_log(path: Path | None, application: str):
-    """A :class:`gapflyt.viz.rerun.RerunLog` for ``--rerun`` (None without it); exits 2 without rerun-sdk."""
-    if path is None:
-        return None
-    from gapflyt.viz.rerun import RerunLog
-
-    check_output_file_option(path, "--rerun")
-    with exit_status_on_error():
-        return RerunLog(path, application)
 
 
 def _log_flight(log, result, scene) -> None:

@@ -23,7 +23,6 @@ from gapflyt._shared.formatting import format_number
 from gapflyt._shared.jsonio import write_json
 from gapflyt._shared.outputs import remove_stale
 from gapflyt.cli._common import (
-    check_output_file_option,
     check_output_folder_option,
     console,
     exit_status_on_error,
@@ -31,6 +30,7 @@ from gapflyt.cli._common import (
     output_folder,
     write_outputs,
 )
+from gapflyt.cli._rerun_option import RerunOption, rerun_log
 from gapflyt.cli._source_options import CameraOption, StartOption, StartTimeOption, StepOption, TopicOption, print_notes
 
 __all__ = ["replay"]
@@ -66,9 +66,9 @@ class _OverlayVideo:
 
 
 def replay(
-    source: Annotated[Path, typer.Argument(help="A recorded flight: a ROS 2 bag folder (or its .mcap/.db3) or a "
-                                                "ROS 1 .bag, with images and odometry (gapflyt fly --record writes one).",
-                                           show_default=False)],
+    source: Annotated[Path, typer.Argument(
+        help="A recorded flight: a ROS 2 bag folder (or its .mcap/.db3) or a ROS 1 .bag, with images and "
+             "odometry (gapflyt fly --record writes one).", show_default=False)],
     out: Annotated[Path, typer.Option(help="Folder for frames.csv, commands.csv, replay.mp4 and replay.json.")] = Path(
         "gapflyt-replay"),
     start: StartOption = None,
@@ -82,9 +82,7 @@ def replay(
         help="Odometry topic (nav_msgs/Odometry or PoseStamped) when the bag has several.", show_default=False)] = None,
     camera: CameraOption = None,
     video: Annotated[bool, typer.Option(help="Write the overlay video replay.mp4.")] = True,
-    rerun: Annotated[Optional[Path], typer.Option(
-        help="Log the replay to an offline rerun recording FILE.rrd (needs gapflyt[rerun]).",
-        show_default=False)] = None,
+    rerun: RerunOption = None,
 ) -> None:
     """Replay a recorded flight through the onboard mission: scan, detect, track, safe point, servo commands.
 
@@ -95,7 +93,7 @@ def replay(
     from gapflyt.sources import FrameSelection, load_calibration
 
     check_output_folder_option(out, "--out")
-    log = _rerun_log(rerun)
+    log = rerun_log(rerun, "gapflyt-replay")
     with exit_status_on_error():
         selection = FrameSelection(start=start, start_time_s=start_time, frames=frames, step=step)
         calibration = None if camera is None else load_calibration(camera)
@@ -107,16 +105,6 @@ def replay(
     result = _run(recording, selection, calibration if recording.document is None else None, out, video, log)
     _write_outputs(result, recording, out)
     _print_replay(result, recording, out, video)
-
-
-def _rerun_log(path: Path | None):
-    if path is None:
-        return None
-    from gapflyt.viz.rerun import RerunLog
-
-    check_output_file_option(path, "--rerun")
-    with exit_status_on_error():
-        return RerunLog(path, "gapflyt-replay")
 
 
 def _run(recording, selection, calibration, out: Path, video: bool, log):

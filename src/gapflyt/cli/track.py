@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import math
 import time
@@ -30,6 +31,7 @@ from gapflyt.cli._common import (
     output_folder,
     progress_bar,
 )
+from gapflyt.cli._rerun_option import RerunOption, rerun_log
 from gapflyt.cli._source_options import (
     CameraOption,
     HfovOption,
@@ -152,12 +154,14 @@ def _frame_rate(head, opened) -> float:
     return CAMERA_FRAME_RATE_HZ / opened.source.selection.step
 
 
-def _tracked_pictures(tracker, scan, frames, records: list, video: bool):
-    """Step `tracker` through `frames`, appending a record each; yield the overlays when `video`."""
+def _tracked_pictures(tracker, scan, frames, records: list, video: bool, log=None):
+    """Step `tracker` through `frames`, appending a record each (logged to `log`); yield the overlays when `video`."""
     from gapflyt.sources.scan import derotate_frame
     from gapflyt.viz.detection import overlay_tracking
 
     records.append(_step_record(scan.reference, tracker.last_step, False, float("nan")))
+    if log is not None:
+        log.tracking_step(scan.reference.time_s, scan.reference.index, scan.reference.image, tracker.last_step)
     if video:
         yield _even(overlay_tracking(scan.reference.image, tracker.last_step))
     previous = scan.reference.time_s
@@ -167,6 +171,8 @@ def _tracked_pictures(tracker, scan, frames, records: list, video: bool):
         t0 = time.perf_counter()
         step = tracker.step(frame.image, dt=dt if dt is not None and dt > 0 else None)
         records.append(_step_record(frame, step, derotated, (time.perf_counter() - t0) * 1e3))
+        if log is not None:
+            log.tracking_step(frame.time_s, frame.index, frame.image, step)
         previous = frame.time_s
         if video:
             yield _even(overlay_tracking(frame.image, step))
@@ -200,7 +206,7 @@ def _write_recording_outputs(out: Path, pictures, records: list, fps: float, vid
 
 
 def _track_recording(opened, out: Path, method: str, video: bool, scan_frames: int, ref_index: int,
-                     uptilt: float) -> None:
+                     uptilt: float, log=None) -> None:
     """``gapflyt track SOURCE``: detect on the first frames of a recording, then track through the rest."""
     from gapflyt.cli._source_options import camera_record, print_notes
 
@@ -210,8 +216,9 @@ def _track_recording(opened, out: Path, method: str, video: bool, scan_frames: i
     print_notes(opened.notes + [n for n in scan.notes if not n.startswith("no metric size")])
     output_folder(out)
     records: list[dict] = []
-    written = _write_recording_outputs(out, _tracked_pictures(tracker, scan, rest, records, video), records,
-                                       tracker.fps, video)
+    with log if log is not None else contextlib.nullcontext():
+        written = _write_recording_outputs(out, _tracked_pictures(tracker, scan, rest, records, video, log),
+                                           records, tracker.fps, video)
     states = [r["state"] for r in records[1:]]
     summary = {"source": opened.source.spec, "source_kind": opened.source.source_kind, "method": method,
                "reference_index": scan.reference.index, "frames_tracked": len(states),
@@ -249,6 +256,7 @@ def track(
     uptilt: UptiltOption = DEFAULT_CAMERA_UPTILT_DEG,
     width: ImageWidthOption = IMAGE_WIDTH_PX,
     height: ImageHeightOption = IMAGE_HEIGHT_PX,
+    rerun: RerunOption = None,
 ) -> None:
     """Track a gap: in a recording (SOURCE), or in a seeded random scene rendered while approaching.
 
@@ -264,6 +272,7 @@ def track(
     rendered) and OUT/summary.json. Exits 3 when detection finds no gap.
     """
     _check_methods([method])
+    log = rerun_log(rerun, "gapflyt-track")
     if sources:
         from gapflyt.cli._source_options import open_frames
 
@@ -273,12 +282,13 @@ def track(
             fail(f"--ref-index must be one of the scan's frames, 0..{scan_frames}, got {ref_index}")
         opened = open_frames(sources, start=start, start_time=start_time, frames=frames, step=step, topic=topic,
                              camera=camera, hfov=hfov)
-        _track_recording(opened, out, method, video, scan_frames, ref_index, uptilt)
+        _track_recording(opened, out, method, video, scan_frames, ref_index, uptilt, log)
         return
-    _track_rendered(seed, out, 60 if frames is None else frames, method, video, width, height)
+    _track_rendered(seed, out, 60 if frames is None else frames, method, video, width, height, log)
 
 
-def _track_rendered(seed: int, out: Path, frames: int, method: str, video: bool, width: int, height: int) -> None:
+def _track_rendered(seed: int, out: Path, frames: int, method: str, video: bool, width: int, height: int,
+                    log=None) -> None:
     """``gapflyt track`` without SOURCE: a seeded random scene, scanned, detected and approached."""
     from gapflyt.bench.track import make_tracker, render_track_sequence, run_tracker, summarize_track
     from gapflyt.viz.detection import overlay_tracking, save_mp4
@@ -296,8 +306,11 @@ def _track_rendered(seed: int, out: Path, frames: int, method: str, video: bool,
     def draw(k, step):
         if video:
             pictures.append(overlay_tracking(seq.images[k], step, seq.safe_points[k]))
+        if log is not None:
+            log.tracking_step(k / seq.fps, k, seq.images[k], step)
 
-    records = run_tracker(tracker, seq, on_step=draw)
+    with log if log is not None else contextlib.nullcontext():
+        records = run_tracker(tracker, seq, on_step=draw)
     summary = summarize_track(records, config.loss_error_fraction * math.hypot(*seq.shape))
     output_folder(out)
     csv_path = out / "track.csv"

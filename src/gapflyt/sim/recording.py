@@ -102,7 +102,8 @@ class FlightRecorder:
     def __exit__(self, exc_type, exc, tb) -> None:
         self._bag.__exit__(exc_type, exc, tb)
 
-    def start(self, config: MissionConfig, mount: CameraMount, *, record_frames: bool, extra: dict | None = None) -> None:
+    def start(self, config: MissionConfig, mount: CameraMount, *, record_frames: bool,
+              extra: dict | None = None) -> None:
         """Write the recording's settings (``/gapflyt/recording``) at time 0, before the first tick."""
         self._calibration = _calibration(mount)
         document = {"format": RECORDING_FORMAT, "mission": dataclasses.asdict(config), "mount": mount_to_dict(mount),

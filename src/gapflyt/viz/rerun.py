@@ -163,6 +163,25 @@ class RerunLog:
         self._points2d("foe", None if foe is None else [foe], _FOE_RGB, 5.0)
         self._points2d("safe_point", None if safe_point is None else [safe_point], _SAFE_RGB, 6.0)
 
+    def scan_detection(self, reference: np.ndarray, scan_images, detection, times_s=None) -> None:
+        """A detection run: the reference frame with Ξ, O and C (frame 0), then each scan frame (1, 2, ...)."""
+        times = list(times_s) if times_s is not None else [None] * (1 + len(scan_images))
+        self.at(times[0], 0)
+        self.image(reference)
+        self.detection(detection.xi, detection.opening if detection.found else None,
+                       detection.contour if detection.found else None)
+        for k, image in enumerate(scan_images, start=1):
+            self.at(times[k], k)
+            self.image(image)
+
+    def tracking_step(self, time_s: float | None, frame: int, image: np.ndarray, step) -> None:
+        """One :class:`~gapflyt.track.step.TrackStep` on its frame: the image, F/B corners, FOE and safe point."""
+        self.at(time_s, frame)
+        self.image(image)
+        fit = step.fit_foreground
+        foe = None if fit is None else (fit.foe_x, fit.foe_y)
+        self.track(step.corners_foreground, step.corners_background, foe, step.safe_point_filtered)
+
     # -- mission ----------------------------------------------------------------------------
     def mission_frame(self, output, record) -> None:
         """A delivered frame's :class:`~gapflyt.sim.flightlog.FrameOutput` and frame record (image, overlays)."""
