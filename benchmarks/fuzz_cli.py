@@ -1,0 +1,103 @@
+"""Run N generated command lines (the strategy of tests/cli/test_fuzz.py) and count what went wrong.
+
+Unlike the test, it does not stop at the first failure: it counts tracebacks
+(an exception other than SystemExit), exits other than 0/2/3, hangs (a case
+past CASE_SECONDS, stopped by SIGALRM) and cases over the memory bound, and
+writes every failing command line to the JSON.
+
+Usage::
+
+    python benchmarks/fuzz_cli.py --cases 2000 --json benchmarks/results/fuzz_cli_2000.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import signal
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests" / "cli"))
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+from test_fuzz import ALLOWED_EXITS, CASE_PEAK_MB, CASE_SECONDS, cli_cases, run_case  # noqa: E402
+
+from gapflyt._shared.jsonio import write_json  # noqa: E402
+from gapflyt.bench.record import machine_record  # noqa: E402
+
+
+class Hang(Exception):
+    """A case ran past CASE_SECONDS."""
+
+
+def _alarm(_signum, _frame):
+    raise Hang
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cases", type=int, default=2000)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", type=Path, default=None)
+    args = parser.parse_args()
+    counts = collections.Counter()
+    failures, exits, slowest = [], collections.Counter(), [0.0, None]
+    signal.signal(signal.SIGALRM, _alarm)
+    t0 = time.perf_counter()
+
+    @settings(max_examples=args.cases, deadline=None, database=None,
+              suppress_health_check=list(HealthCheck))
+    @given(data=st.data())
+    def one(data):
+        with tempfile.TemporaryDirectory() as tmp:
+            cli = data.draw(cli_cases(Path(tmp)))
+            signal.alarm(int(CASE_SECONDS))
+            try:
+                code, unexpected, seconds, peak_mb, output = run_case(cli, Path(tmp))
+            except Hang:
+                counts["hangs"] += 1
+                failures.append({"args": cli, "problem": "hang"})
+                return
+            finally:
+                signal.alarm(0)
+        counts["cases"] += 1
+        exits[code] += 1
+        if seconds > slowest[0]:
+            slowest[:] = [seconds, cli]
+        problem = None
+        if unexpected is not None or "Traceback" in output:
+            counts["tracebacks"] += 1
+            problem = f"{type(unexpected).__name__}: {unexpected}"
+        elif code not in ALLOWED_EXITS:
+            counts["bad_exits"] += 1
+            problem = f"exit {code}: {output[-300:]}"
+        elif peak_mb > CASE_PEAK_MB:
+            counts["over_memory"] += 1
+            problem = f"{peak_mb:.0f} MB"
+        if problem:
+            failures.append({"args": cli, "problem": problem})
+
+    from hypothesis import seed as hypothesis_seed
+
+    hypothesis_seed(args.seed)(one)()
+    wall = time.perf_counter() - t0
+    result = {"cases": counts["cases"] + counts["hangs"], "tracebacks": counts["tracebacks"],
+              "hangs": counts["hangs"], "bad_exits": counts["bad_exits"], "over_memory": counts["over_memory"],
+              "exits": dict(exits), "slowest_s": slowest[0], "slowest_args": slowest[1], "wall_s": wall,
+              "case_seconds": CASE_SECONDS, "case_peak_mb": CASE_PEAK_MB, "seed": args.seed,
+              "failures": failures, "machine": machine_record(),
+              "command": " ".join(["python benchmarks/fuzz_cli.py", *sys.argv[1:]])}
+    print({k: v for k, v in result.items() if k not in ("failures", "machine")})
+    for f in failures[:20]:
+        print(f)
+    if args.json:
+        write_json(args.json, result)
+
+
+if __name__ == "__main__":
+    main()
