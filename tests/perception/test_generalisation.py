@@ -22,9 +22,10 @@ from gapflyt.perception.detect import detect_gap
 INDEPENDENT = ("data", "independent-scenes")
 SCENE_B = ("data", "gapflyt-real", "scene-b")
 
-#: Today's figures (default preset): 15 of 24 scenes pass, DR 0.55, AFP 0.001;
-#: scene B IoU 0.826 with 40 px outside the window.
-MIN_INDEPENDENT_PASSED = 14
+#: Today's figures (default preset, 2026-12-15): 19 of 24 scenes pass (development
+#: half 10/12, held-out half 9/12), DR 0.75, AFP 0.004; scene B IoU 0.821 with 43 px
+#: outside the window.
+MIN_INDEPENDENT_PASSED = 18
 MAX_INDEPENDENT_AFP = 0.03
 MIN_SCENE_B_IOU = 0.78
 #: Pixels outside the window that scene B may hold: the label is drawn by hand to about ±5 px.
@@ -95,11 +96,39 @@ def test_gray_input_gives_the_colour_main_gap(shared_data, name):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="the gray conversion weights R and B differently (issue 10, point 5): "
-                          "RGB and BGR give IoU 0.88 on this scene until detection uses a channel-symmetric gray",
-                   strict=False)
 def test_channel_order_does_not_change_the_main_gap(shared_data):
     scene = load_labelled_scene(shared_data(*INDEPENDENT, "star_astronaut_over_coffee"))
     rgb = _main_opening(scene.reference, scene.scan)
     bgr = _main_opening(scene.reference[..., ::-1], [f[..., ::-1] for f in scene.scan])
     assert _iou(rgb, bgr) >= MIN_INVARIANCE_IOU
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(reason="the second gap of this scene is not yet accepted as a candidate (one opening listed, "
+                          "2026-12-15); ranking is exercised once it is", strict=False)
+def test_two_gaps_are_both_listed_and_the_main_one_leads(shared_data):
+    scene = load_labelled_scene(shared_data(*INDEPENDENT, "two_gaps_text_over_brick"))
+    det = detect_gap(scene.reference, scene.scan, max_workers=1)
+    assert det.found, det.reason
+    assert len(det.openings) >= 2
+    main = scene.gaps[scene.main_gap]
+    assert np.count_nonzero(det.openings[0].mask & main) >= 0.75 * main.sum()
+    fits = [o.vehicle_fit_px for o in det.openings]
+    assert fits == sorted(fits, reverse=True)
+    other = scene.gaps[1 - scene.main_gap]
+    assert any(np.count_nonzero(o.mask & other) >= 0.5 * other.sum() for o in det.openings[1:])
+    summary = json.loads(json.dumps(det.summary(), allow_nan=False))
+    assert len(summary["openings"]) == len(det.openings)
+
+
+@pytest.mark.slow
+def test_a_gap_cut_by_the_border_names_the_border(shared_data):
+    scene = load_labelled_scene(shared_data(*INDEPENDENT, "partial_roundrect_at_right"))
+    det = detect_gap(scene.reference, scene.scan, max_workers=1)
+    assert not det.found
+    assert "right edge" in det.reason
+    assert det.border_cut is not None and det.border_cut.edges == ("right",)
+    assert det.border_cut.move_direction == (1.0, 0.0)
+    gap = scene.gaps[scene.touching_border[0]]
+    visible = det.border_cut.visible
+    assert np.count_nonzero(visible & ~gap) <= 0.1 * visible.sum()

@@ -16,6 +16,7 @@ import functools
 import time
 from dataclasses import asdict, dataclass, field, replace
 
+import cv2
 import numpy as np
 
 from gapflyt._shared.limits import MAX_SCAN_FRAMES, check_count, check_image_size
@@ -248,17 +249,47 @@ def run_detection_benchmark(
     """
     config = check_instance(DetectionBenchConfig() if config is None else config, "config", DetectionBenchConfig)
     seeds = seed_list(first_seed, trials)
+    reference_ms = reference_flow_ms(config)
     try:
         results = run_trials(functools.partial(detection_trial, config=config), seeds, workers=workers,
                              on_result=on_result, executor=executor)
     except TrialsInterrupted as exc:
-        exc.partial = summarize_detection_trials(exc.results, seeds, config, workers)
+        exc.partial = summarize_detection_trials(exc.results, seeds, config, workers, reference_ms)
         raise
-    return summarize_detection_trials(results, seeds, config, workers)
+    return summarize_detection_trials(results, seeds, config, workers, reference_ms)
+
+
+#: The run-time reference of ``bench detect``: this many single-thread
+#: OpenCV DIS-medium flows on the benchmark's frames, measured in the same run.
+REFERENCE_FLOWS = 4
+
+
+def reference_flow_ms(config: DetectionBenchConfig, repeats: int = 3) -> float:
+    """Median wall time (ms) of :data:`REFERENCE_FLOWS` single-thread DIS-medium flows on trial 0's frames.
+
+    Detection times are reported as a ratio to it, which holds across machines.
+    """
+    _, frames, ref = render_trial_scan(0, config)
+    gray = [cv2.cvtColor(f.image, cv2.COLOR_RGB2GRAY) if f.image.ndim == 3 else f.image for f in frames]
+    others = [g for i, g in enumerate(gray) if i != ref] or gray[:1]
+    pairs = [(gray[ref], others[k % len(others)]) for k in range(REFERENCE_FLOWS)]
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            for a, b in pairs:
+                dis.calc(a, b, None)
+            times.append((time.perf_counter() - t0) * 1e3)
+    finally:
+        cv2.setNumThreads(threads)
+    return float(np.median(times))
 
 
 def summarize_detection_trials(results: list[dict], seeds: list[int], config: DetectionBenchConfig,
-                               workers: int) -> dict:
+                               workers: int, reference_ms: float | None = None) -> dict:
     """The benchmark's JSON object from the trials done, which may be fewer than `seeds` (an interrupt).
 
     ``partial`` says whether every seed ran; ``seeds_done`` lists those that
@@ -275,6 +306,10 @@ def summarize_detection_trials(results: list[dict], seeds: list[int], config: De
         "seeds": seeds,
         "seeds_done": [r["seed"] for r in results],
         "median_ms": float(np.median([r["ms"] for r in results])) if results else None,
+        "reference_ms": reference_ms,
+        "reference": f"{REFERENCE_FLOWS} single-thread OpenCV DIS-medium flows on the benchmark's frames",
+        "ratio_to_reference": float(np.median([r["ms"] for r in results])) / reference_ms
+        if results and reference_ms else None,
         "dr": stats.dr if stats else None,
         "afn": stats.afn if stats else None,
         "afp": stats.afp if stats else None,
