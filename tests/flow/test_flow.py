@@ -212,7 +212,8 @@ def test_invalid_frames_raise(textured_pair, bad, message):
 @pytest.mark.skipif("rlof" not in available_methods(), reason="rlof not in this OpenCV build")
 def test_too_small_frames_refused_before_opencv():
     # OpenCV's dense RLOF hangs on frames this small; we must refuse them.
-    tiny = np.random.default_rng(0).integers(0, 256, (20, 200), dtype=np.uint8)
+    # 20 x 100: too small, but within the aspect-ratio limit that is checked first.
+    tiny = np.random.default_rng(0).integers(0, 256, (20, 100), dtype=np.uint8)
     with pytest.raises(InvalidInputError, match="at least 48 px"):
         compute_flow(tiny, tiny, method="rlof")
 

@@ -184,12 +184,38 @@ def bench_table(
             print(flow_table_markdown(r))
 
 
+def _bench_stereo(methods) -> dict:
+    """Flow EPE and Ξ edge precision/recall on the Middlebury motorcycle pair; prints and returns them."""
+    from gapflyt.bench.stereo import run_stereo_checks
+
+    with exit_status_on_error():
+        result = run_stereo_checks(methods=methods)
+    h, w = result["size"]
+    table = Table(title=escape(f"Flow accuracy on {result['pair']} ({w}x{h}, flow = -disparity)"))
+    for col in ("Method", "EPE (px)", "> 3 px", "Time (ms)"):
+        table.add_column(col)
+    for r in result["epe"]:
+        table.add_row(escape(r["method"]), f"{r['epe_px']:.3f}", f"{100 * r['bad_3px']:.1f} %", f"{r['ms']:.1f}")
+    console.print(table)
+    xi = result["xi_edges"]
+    console.print(escape(
+        f"Ξ contour edges vs depth edges (jump > {xi['jump']:.0%} of the median disparity, matched within "
+        f"{xi['tolerance_px']:.1f} px): precision {xi['precision']:.3f}, recall {xi['recall']:.3f} at Otsu's "
+        f"threshold; best of the sweep: precision {xi['best_sweep']['precision']:.3f}, recall "
+        f"{xi['best_sweep']['recall']:.3f} (Ξ percentile {xi['best_sweep']['percentile']:.0f})"), highlight=False)
+    return result
+
+
 def bench_flow(
     data_dir: Annotated[Path, typer.Option(help="Folder with FlyingChairs pairN_img0/1.ppm and pairN_flow.flo.")] = Path("../shared/data/flyingchairs-samples"),
     methods: Annotated[Optional[list[str]], typer.Option("--method", help="Backend to measure (repeat); all available by default.")] = None,
+    stereo: Annotated[bool, typer.Option(
+        "--stereo/--no-stereo", help="Also measure on the real Middlebury stereo pair shipped with scikit-image: "
+                                     "EPE against its disparity (tvl1 only when named) and Ξ's depth-edge "
+                                     "precision/recall.")] = True,
     json_path: JsonOutOption = None,
 ) -> None:
-    """End-point error of every flow backend on FlyingChairs samples."""
+    """End-point error of every flow backend on FlyingChairs samples and on a real Middlebury stereo pair."""
     from gapflyt.flow.accuracy import flyingchairs_epe
 
     for m in methods or []:
@@ -203,7 +229,9 @@ def bench_flow(
     for r in rows:
         table.add_row(escape(r["method"]), str(r["pair"]), f"{r['epe_px']:.3f}", f"{r['ms']:.1f}")
     console.print(table)
+    stereo_result = _bench_stereo(methods or None) if stereo else None
     if json_path:
         from gapflyt.bench.record import machine_record
 
-        write_json(json_path, {"rows": rows, "machine": machine_record()})
+        write_json(json_path, {"rows": rows, "machine": machine_record(),
+                               **({"stereo": stereo_result} if stereo_result else {})})

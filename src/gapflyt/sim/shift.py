@@ -205,7 +205,8 @@ def _draw_gaps(rng: np.random.Generator, expect: str) -> tuple[tuple, tuple, boo
     count = 1
     if expect == "gap" and rng.random() < P_SEVERAL_GAPS:
         count = int(rng.integers(2, 4))
-    small = count == 1 and rng.random() < P_SMALL_GAP
+    # A cut gap is never small: too little of it would stay in view.
+    small = count == 1 and rng.random() < P_SMALL_GAP and expect == "gap"
     width_range = MULTI_GAP_WIDTH_RANGE if count > 1 else SMALL_GAP_WIDTH_RANGE if small else GAP_WIDTH_RANGE
     shapes = tuple(str(ALL_GAP_SHAPES[int(i)]) for i in rng.integers(len(ALL_GAP_SHAPES), size=count))
     widths = tuple(float(w) for w in rng.uniform(*width_range, size=count))
