@@ -215,6 +215,10 @@ def scene(
     n_frames: ScanFramesOption = 4,
     width: ImageWidthOption = IMAGE_WIDTH_PX,
     height: ImageHeightOption = IMAGE_HEIGHT_PX,
+    suite: Annotated[str, typer.Option(
+        help="'default': a random scene of bench detect; 'shift': a trial of bench detect --suite shift, "
+             "written in the labelled-scene format that bench dataset reads (--n-frames does not apply).")
+    ] = "default",
 ) -> None:
     """Render a seeded random scene's scan: frames (PNG), G (PNG mask) and scene.json."""
     from gapflyt import sim
@@ -224,6 +228,15 @@ def scene(
     check_count_option(n_frames, "--n-frames", 1, MAX_SCAN_FRAMES)
     check_size_options(width, height)
     check_output_folder_option(out, "--out")
+    if suite not in ("default", "shift"):
+        fail(f"--suite must be default or shift, got {suite!r}")
+    if suite == "shift":
+        from gapflyt.bench.shift import export_shift_scene
+
+        with exit_status_on_error():
+            export_shift_scene(seed, out, width, height)
+        console.print(escape(f"wrote shift trial {seed} (frames, gap masks, scene.json) to {out}"))
+        return
     with exit_status_on_error():
         config = DetectionBenchConfig(image_width=width, image_height=height, n_frames=n_frames)
         scene_obj, frames, ref_index = render_trial_scan(seed, config)
