@@ -1,15 +1,17 @@
 """Scene renderer with exact ground truth for active-scan gap detection.
 
-A scene is a textured foreground wall with a hole (the gap) in front of a
-textured background wall. :func:`render` draws it from a :class:`Pose` of a
+A scene is a textured foreground wall with a hole (the gap; several, or
+none, are allowed) in front of a textured background wall. :func:`render` draws it from a :class:`Pose` of a
 :class:`PinholeCamera` with the exact gap mask, depth and (:func:`true_flow`)
 optical flow. :func:`scan_poses` and :func:`render_scan` produce an active
 scan, :func:`simulate_scan` the paper's, :func:`write_scene_files` stores it;
-:func:`random_scene` draws seeded scenes for the benchmarks.
+:func:`random_scene` draws seeded scenes for the benchmarks, and
+:func:`render_shift_scan` the ``shift`` suite's trials under settings the
+detector was never tuned on.
 
 Modules, bottom up: ``shapes``, ``textures``, ``scene`` (walls and gaps),
 ``projection`` (wall homography, closed-form depth), ``gap_coverage``,
-``texturing``, ``relief``, ``render``, ``scan``, ``random_scenes``,
+``texturing``, ``relief``, ``render``, ``scan``, ``random_scenes``, ``shift``,
 ``approach``, ``flight``, ``io``, ``oracle``; the vehicle's ``dynamics``,
 ``sensors`` and ``judge`` sit on top of them.
 
@@ -42,16 +44,22 @@ from gapflyt.sim.scene import (
 )
 from gapflyt.sim.sensors import OnboardCamera
 from gapflyt.sim.shapes import GAP_SHAPES, make_gap_shape
+from gapflyt.sim.shift import ShiftScan, ShiftSettings, draw_shift_settings, render_shift_scan
 from gapflyt.sim.textures import (
+    HELD_OUT_TEXTURES,
+    LOW_SIGNAL_TEXTURES,
     PHOTO_TEXTURES,
     PROCEDURAL_TEXTURES,
     RANDOM_SCENE_TEXTURES,
     TEXTURES,
+    TUNING_TEXTURES,
     Texture,
     load_texture,
 )
 
 __all__ = [
+    "HELD_OUT_TEXTURES", "LOW_SIGNAL_TEXTURES", "ShiftScan", "ShiftSettings", "TUNING_TEXTURES",
+    "draw_shift_settings", "render_shift_scan",
     "CONTROL_ABSTRACTIONS", "OnboardCamera", "Quadrotor", "R_WORLD_FROM_SIM",
     "DIAGONAL_XZ", "GAP_SHAPES", "PHOTO_TEXTURES", "PROCEDURAL_TEXTURES", "RANDOM_SCENE_TEXTURES",
     "Relief", "TEXTURES", "Effects", "PinholeCamera", "Pose", "RenderedFrame", "Scene", "SceneFiles", "Texture",
