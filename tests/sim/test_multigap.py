@@ -73,3 +73,17 @@ def test_overlapping_gaps_are_refused():
         scene.foreground.set_holes([big, affinity.translate(big, 0.1, 0.0)])
     with pytest.raises(InvalidInputError, match="overlap"):
         sim.Wall.facing_camera(2.0, "brick", hole=MultiPolygon([big, affinity.translate(big, 0.6, 0.0)]))
+
+
+@pytest.mark.slow
+def test_relief_keeps_each_gap_apart():
+    # The relief moves the outlines by their parallax; every pixel of the opening still goes to one gap.
+    scene, small, big = _two_gap_scene()
+    camera, pose = sim.scan_camera(192, 128), sim.Pose.looking_forward()
+    flat = sim.render(scene, camera, pose)
+    bumpy = sim.render(scene, camera, pose, relief=sim.Relief(0.08, 0.3, seed=1))
+    assert np.any(bumpy.gap_mask & ~flat.gap_mask)  # the relief did move the outlines
+    a, b = bumpy.gap_masks
+    assert not np.any(a & b) and np.array_equal(a | b, bumpy.gap_mask)
+    for rough, exact in zip(bumpy.gap_masks, flat.gap_masks):
+        assert np.count_nonzero(rough & exact) / np.count_nonzero(rough | exact) > 0.8
