@@ -130,7 +130,8 @@ def run_shift_benchmark(trials: int = len(SHIFT_REPORT_SEEDS), first_seed: int =
     split = ("report" if set(seeds) <= set(SHIFT_REPORT_SEEDS) else
              "tuning" if set(seeds) <= set(SHIFT_TUNING_SEEDS) else "mixed")
     return {
-        "method": method_label(d.flow, d.refine, d.fallback_flow),
+        # The suite in the label, so that tables of several results tell it from the default benchmark.
+        "method": f"{method_label(d.flow, d.refine, d.fallback_flow)} [{SUITE_NAME} suite, {split} seeds]",
         "suite": SUITE_NAME, "split": split, "trials": trials, "seeds": seeds,
         "median_ms": totals.pop("median_ms"),
         "dr": totals.pop("dr"), "afn": totals.pop("afn"), "afp": totals.pop("afp"),
