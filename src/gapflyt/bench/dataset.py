@@ -50,7 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from gapflyt._shared.imagefiles import read_image
-from gapflyt.bench.executor import run_trials
+from gapflyt.bench.executor import TrialsInterrupted, run_trials
 from gapflyt.bench.record import machine_record
 from gapflyt.errors import InvalidInputError
 from gapflyt.perception.detect import DetectionParams, detect_gap
@@ -409,11 +409,21 @@ def run_dataset_benchmark(root, params: DetectionParams | None = None, *, worker
     for folder in folders:  # fail on a malformed scene before any detection runs
         load_labelled_scene(folder)
     trial = functools.partial(_scene_trial, folders=folders, params=params)
-    rows = run_trials(trial, list(range(len(folders))), workers=workers, on_result=on_result)
-    out = summarise(rows)
-    out.update(rows=rows, dataset=str(Path(root)), params=_params_record(params), workers=workers,
-               machine=machine_record())
-    return out
+
+    def record(rows: list[dict]) -> dict:
+        out = summarise(rows)
+        # trials/trials_requested: the keys every interrupted benchmark reports (see gapflyt.bench.executor).
+        out.update(rows=rows, dataset=str(Path(root)), trials=len(rows), trials_requested=len(folders),
+                   partial=len(rows) < len(folders),
+                   params=_params_record(params), workers=workers, machine=machine_record())
+        return out
+
+    try:
+        rows = run_trials(trial, list(range(len(folders))), workers=workers, on_result=on_result)
+    except TrialsInterrupted as exc:
+        exc.partial = record(exc.results)
+        raise
+    return record(rows)
 
 
 def _params_record(params: DetectionParams) -> dict:

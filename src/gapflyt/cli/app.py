@@ -7,6 +7,7 @@ Each command group lives in its own module, which never imports this one:
 ``gapflyt.cli.report``  ``report``
 ``gapflyt.cli.track``   ``track``, ``bench track``
 ``gapflyt.cli.bench``   ``bench detect``, ``bench table``, ``bench flow``
+``gapflyt.cli.dataset`` ``bench dataset``
 ``gapflyt.cli.vehicle`` ``hil``, ``bench hil``, the real-vehicle path of ``fly --vehicle``
 ``gapflyt.cli.bag``     ``bag info``
 ``gapflyt.cli.reading`` ``bench read``
@@ -20,7 +21,7 @@ from __future__ import annotations
 
 import typer
 
-from gapflyt.cli import bag, bench, detect, fly, reading, report, track, vehicle
+from gapflyt.cli import bag, bench, dataset, detect, fly, reading, report, track, vehicle
 from gapflyt.cli._common import EXIT_BAD_INPUT, EXIT_NO_GAP, EXIT_OK
 from gapflyt.cli.replay import replay
 
@@ -41,7 +42,8 @@ app.add_typer(bag.bag_app, name="bag")
 for command in (detect.detect, detect.scene, detect.demo, fly.fly, vehicle.hil, report.report, track.track):
     app.command()(command)
 app.command()(replay)
-for name, command in (("detect", bench.bench_detect), ("table", bench.bench_table), ("flow", bench.bench_flow),
+for name, command in (("detect", bench.bench_detect), ("dataset", dataset.bench_dataset), ("table", bench.bench_table),
+                      ("flow", bench.bench_flow),
                       ("fly", fly.bench_fly), ("track", track.bench_track), ("hil", vehicle.bench_hil),
                       ("read", reading.bench_read)):
     bench_app.command(name)(command)

@@ -1,0 +1,79 @@
+"""``gapflyt bench dataset``: score detection on any folder of labelled scenes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.markup import escape
+from rich.table import Table
+
+from gapflyt._shared.formatting import format_number
+from gapflyt._shared.jsonio import write_json
+from gapflyt.cli._common import (
+    JsonOutOption,
+    check_output_file_option,
+    check_workers_option,
+    console,
+    exit_on_interrupt,
+    exit_status_on_error,
+    progress_bar,
+)
+from gapflyt.cli._detection_options import PresetOption, detection_params
+
+__all__ = ["bench_dataset"]
+
+_EXIT_NAMES = {0: "found", 2: "bad input", 3: "no gap"}
+
+
+def _fraction(value) -> str:
+    return "–" if value is None else format_number(value, 3)
+
+
+def _print_rows(rows: list[dict]) -> None:
+    table = Table(title="Labelled scenes")
+    for column in ("scene", "expect", "exit", "coverage", "outside px", "IoU", "ms", "pass"):
+        table.add_column(column, justify="left" if column in ("scene", "expect", "exit") else "right")
+    for r in rows:
+        table.add_row(escape(r["name"]), r["expect"], _EXIT_NAMES.get(r["exit_class"], str(r["exit_class"])),
+                      _fraction(r["coverage"]), str(r["outside_px"]), _fraction(r["iou"]),
+                      format_number(r["ms"], 1), "yes" if r["passed"] else "NO")
+    console.print(table)
+
+
+def _print_totals(result: dict) -> None:
+    console.print(
+        f"passed {result['passed']}/{result['scenes']}; gap scenes ({result['gap_scenes']}): "
+        f"DR {_fraction(result['dr'])}, AFN {_fraction(result['afn'])}, AFP {_fraction(result['afp'])}; "
+        f"no gap right {result['none_correct']}/{result['none_scenes']}; "
+        f"partial right {result['partial_correct']}/{result['partial_scenes']}", highlight=False)
+    m = result["machine"]
+    console.print(escape(f"{result['dataset']}; {m['machine']}; gapflyt {m['gapflyt']}, OpenCV {m['opencv']}; "
+                         f"{m['date']}"), highlight=False)
+
+
+def bench_dataset(
+    folder: Annotated[Path, typer.Argument(help="A folder of labelled scenes (scene.json each; optional "
+                                                "index.json), or one scene folder.")],
+    preset: PresetOption = None,
+    workers: Annotated[int, typer.Option(help="Parallel worker processes.")] = 1,
+    json_path: JsonOutOption = None,
+) -> None:
+    """Detection on labelled scenes from anywhere: per scene and DR, AFN, AFP, 'no gap' and 'partial' answers."""
+    from gapflyt.bench.dataset import list_scenes, run_dataset_benchmark
+
+    check_workers_option(workers)
+    check_output_file_option(json_path, "--json")
+    params = detection_params(preset)
+    with exit_status_on_error():
+        total = len(list_scenes(folder))
+    with exit_on_interrupt(json_path), progress_bar(f"{folder.name or folder}", total) as advance, \
+            exit_status_on_error():
+        result = run_dataset_benchmark(folder, params, workers=workers, on_result=advance)
+    _print_rows(result["rows"])
+    _print_totals(result)
+    if preset is not None:
+        result["preset"] = preset
+    if json_path:
+        write_json(json_path, result)
