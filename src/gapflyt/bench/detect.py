@@ -201,6 +201,7 @@ def detection_trial(seed: int, config: DetectionBenchConfig) -> dict:
         }
     score = score_detection(reference.gap_mask, det.opening)
     return {
+        **_interleaved_reference(seed, frames, ref_index),
         "seed": seed,
         "shape": scene.shape,
         "found": det.found,
@@ -264,12 +265,40 @@ def run_detection_benchmark(
 REFERENCE_FLOWS = 4
 
 
+#: Every this many seeds a trial also times the reference on its own frames,
+#: inside the worker, right after its detection: the ratio then compares times
+#: taken under the same load (a pool of busy workers on a shared machine), which
+#: a reference timed alone before the trials is not.
+REFERENCE_EVERY = 5
+
+
+def _interleaved_reference(seed: int, frames, ref_index: int) -> dict:
+    """``{"reference_ms": ...}`` for the seeds that time the reference (:data:`REFERENCE_EVERY`), else ``{}``."""
+    if seed % REFERENCE_EVERY:
+        return {}
+    return {"reference_ms": reference_flow_ms_on(frames, ref_index, repeats=1)}
+
+
 def reference_flow_ms(config: DetectionBenchConfig, repeats: int = 3) -> float:
     """Median wall time (ms) of :data:`REFERENCE_FLOWS` single-thread DIS-medium flows on trial 0's frames.
 
     Detection times are reported as a ratio to it, which holds across machines.
     """
     _, frames, ref = render_trial_scan(0, config)
+    return reference_flow_ms_on(frames, ref, repeats)
+
+
+def reference_flow_ms_on(frames, ref: int, repeats: int = 3) -> float:
+    """Median wall time (ms) of :data:`REFERENCE_FLOWS` single-thread DIS-medium flows, reference to the others.
+
+    Parameters
+    ----------
+    frames : list of gapflyt.sim.RenderedFrame
+        A trial's scan; ``frames[ref]`` is the reference.
+    ref : int
+    repeats : int
+        Timed repetitions of the four flows; the median is returned.
+    """
     gray = [cv2.cvtColor(f.image, cv2.COLOR_RGB2GRAY) if f.image.ndim == 3 else f.image for f in frames]
     others = [g for i, g in enumerate(gray) if i != ref] or gray[:1]
     pairs = [(gray[ref], others[k % len(others)]) for k in range(REFERENCE_FLOWS)]
@@ -286,6 +315,29 @@ def reference_flow_ms(config: DetectionBenchConfig, repeats: int = 3) -> float:
     finally:
         cv2.setNumThreads(threads)
     return float(np.median(times))
+
+
+def _timing_summary(results: list[dict], alone_ms: float | None) -> dict:
+    """Median detection time and its ratio to the reference timed in the workers (and to the one timed alone).
+
+    ``reference_ms`` is the median of the references the trials timed
+    (:data:`REFERENCE_EVERY`); when no trial timed one (a short run), the
+    reference timed alone before the trials stands in.
+    """
+    median = float(np.median([r["ms"] for r in results])) if results else None
+    in_workers = [r["reference_ms"] for r in results if "reference_ms" in r]
+    reference = float(np.median(in_workers)) if in_workers else alone_ms
+    return {
+        "median_ms": median,
+        "reference_ms": reference,
+        "reference": f"{REFERENCE_FLOWS} single-thread OpenCV DIS-medium flows on the benchmark's frames, timed "
+                     + (f"inside the workers on {len(in_workers)} trials (every {REFERENCE_EVERY}th seed)"
+                        if in_workers else "alone before the trials"),
+        "reference_timings": len(in_workers),
+        "ratio_to_reference": median / reference if median is not None and reference else None,
+        "reference_alone_ms": alone_ms,
+        "ratio_to_reference_alone": median / alone_ms if median is not None and alone_ms else None,
+    }
 
 
 def summarize_detection_trials(results: list[dict], seeds: list[int], config: DetectionBenchConfig,
@@ -305,11 +357,7 @@ def summarize_detection_trials(results: list[dict], seeds: list[int], config: De
         "trials_requested": len(seeds),
         "seeds": seeds,
         "seeds_done": [r["seed"] for r in results],
-        "median_ms": float(np.median([r["ms"] for r in results])) if results else None,
-        "reference_ms": reference_ms,
-        "reference": f"{REFERENCE_FLOWS} single-thread OpenCV DIS-medium flows on the benchmark's frames",
-        "ratio_to_reference": float(np.median([r["ms"] for r in results])) / reference_ms
-        if results and reference_ms else None,
+        **_timing_summary(results, reference_ms),
         "dr": stats.dr if stats else None,
         "afn": stats.afn if stats else None,
         "afp": stats.afp if stats else None,
