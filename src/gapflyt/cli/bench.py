@@ -117,6 +117,11 @@ def bench_detect(
         )
     finish(result)
     _print_detection_rows([result], f"TS²P detection, {trials} trials, {width}×{height}, N={n_frames}")
+    if result["ratio_to_reference"] is not None:
+        console.print(escape(f"run time {result['ratio_to_reference']:.2f}× the reference ({result['median_ms']:.0f} ms "
+                             f"/ {result['reference_ms']:.0f} ms: {result['reference']}); "
+                             f"{result['ratio_to_reference_alone']:.2f}× the reference timed alone "
+                             f"({result['reference_alone_ms']:.0f} ms)"), highlight=False)
     m = result["machine"]
     console.print(escape(f"seeds {first_seed}..{first_seed + trials - 1}; {m['machine']}; gapflyt {m['gapflyt']}, "
                          f"OpenCV {m['opencv']}; {m['date']}"), highlight=False)
