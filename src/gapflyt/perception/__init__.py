@@ -12,7 +12,8 @@
 ``given_flow``  detection from flows computed elsewhere (e.g. FlowNet2 files)
 """
 
-from gapflyt.perception.detect import Detection, DetectionParams, detect_gap
+from gapflyt.perception.detect import Detection, detect_gap
+from gapflyt.perception.params import DETECTION_PRESETS, DetectionParams
 from gapflyt.perception.metrics import score_detection
 
-__all__ = ["Detection", "DetectionParams", "detect_gap", "score_detection"]
+__all__ = ["DETECTION_PRESETS", "Detection", "DetectionParams", "detect_gap", "score_detection"]
