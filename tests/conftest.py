@@ -42,3 +42,19 @@ def shared_data():
 def scan_frames():
     """``scan_frames(scene, n_frames=4, ..., seed=0)``: (reference frame, list of other images) of a rendered scan."""
     return _render_scan_frames
+
+
+#: Test files that fly or talk to a peer process in real time (wall-clock rates, latencies, timeouts).
+#: They are marked ``realtime`` (and ``slow``) here, by path, so that the README's test command can run
+#: them on their own, after the parallel run: a real-time loop starved of CPU by the other tests fails
+#: for reasons that have nothing to do with the code.
+REALTIME_TEST_FILES = ("hil/test_hil_mission.py", "links/test_links_mavlink.py", "links/test_links_tello.py",
+                       "cli/test_interrupts.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        path = Path(str(item.fspath)).as_posix()
+        if any(path.endswith(name) for name in REALTIME_TEST_FILES):
+            item.add_marker(pytest.mark.realtime)
+            item.add_marker(pytest.mark.slow)
