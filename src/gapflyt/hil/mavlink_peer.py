@@ -32,6 +32,7 @@ from gapflyt.links.mavlink_protocol import (
     load_mavutil,
 )
 from gapflyt.links.messages import Z_DOWN_TO_Z_UP
+from gapflyt.links.video import frame_datagrams
 from gapflyt.vehicle.state import VehicleState
 
 __all__ = ["MavlinkPeer", "MavlinkPeerConfig"]
@@ -111,6 +112,7 @@ class MavlinkPeer(LoopbackPeer):
         self.armed = self._guided = False
         self._custom_main_mode = _PX4_POSCTL
         self._boot_s = self.state.time_s
+        self._video_frames = 0
 
     @property
     def ports(self) -> dict[str, int]:
@@ -217,7 +219,13 @@ class MavlinkPeer(LoopbackPeer):
 
     def send_video(self, data: bytes) -> None:
         if self.config.video_port is not None:
-            self.send(self.sock, data, (self.config.peer.host, self.config.video_port))
+            self.send(self.video_socket, data, (self.config.peer.host, self.config.video_port))
+
+    def send_frame(self, data: bytes, key: bool, state: VehicleState) -> None:
+        """The frame on gapflyt's framed video channel, stamped with its capture time on the boot clock."""
+        self._video_frames += 1
+        for piece in frame_datagrams(data, self._video_frames, key, state.time_s - self._boot_s):
+            self.send_video(piece)
 
     def send_state(self, state: VehicleState) -> None:
         m = self.mav

@@ -80,6 +80,8 @@ class HilConfig:
         The mission's forward speed, m/s.
     latency_ms, jitter_ms, loss : float
         Impairment of every datagram, both ways (:class:`~gapflyt.links.NetemConfig`).
+    video_loss : float or None
+        Loss on the video channel alone (None: `loss`), to tell video and control losses apart.
     cut_state_after_s : float or None
         Stop the peer's state stream this long after the mission's start
         (the stale-state test); None: never.
@@ -101,6 +103,7 @@ class HilConfig:
     latency_ms: float = 0.0
     jitter_ms: float = 0.0
     loss: float = 0.0
+    video_loss: float | None = None
     cut_state_after_s: float | None = None
     autopilot: str = "px4"
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
@@ -112,6 +115,7 @@ class HilConfig:
         check_integer(self.seed, "seed", 0)
         check_real(self.speed_mps, "speed_mps", 0.0, 10.0, low_open=True)
         NetemConfig(self.latency_ms, self.jitter_ms, self.loss, self.seed)  # validates the impairment
+        check_real(self.video_loss, "video_loss", 0.0, 1.0, high_open=True, allow_none=True)
         check_real(self.cut_state_after_s, "cut_state_after_s", 0.0, allow_none=True)
         check_choice(self.autopilot, "autopilot", ("px4", "ardupilot"))
         check_real(self.takeoff_height_m, "takeoff_height_m", 0.2, 10.0)
@@ -120,6 +124,13 @@ class HilConfig:
     @property
     def netem(self) -> NetemConfig:
         return NetemConfig(self.latency_ms, self.jitter_ms, self.loss, self.seed)
+
+    @property
+    def video_netem(self) -> NetemConfig | None:
+        """The video channel's impairment when its loss differs (None: :attr:`netem`)."""
+        if self.video_loss is None:
+            return None
+        return NetemConfig(self.latency_ms, self.jitter_ms, self.video_loss, self.seed + 1)
 
 
 @dataclass(eq=False)
@@ -161,7 +172,7 @@ class HilResult:
 
 def _peer_settings(config: HilConfig, mount: CameraMount) -> PeerConfig:
     return PeerConfig(physics_rate_hz=100.0, state_rate_hz=30.0, video_rate_hz=mount.frame_rate_hz,
-                      netem=config.netem, takeoff_height_m=config.takeoff_height_m, climb_speed_mps=1.0,
+                      netem=config.netem, video_netem=config.video_netem, takeoff_height_m=config.takeoff_height_m, climb_speed_mps=1.0,
                       setpoint_timeout_s=0.5 if config.vehicle == "mavlink" else None)
 
 

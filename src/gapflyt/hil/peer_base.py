@@ -23,6 +23,7 @@ from gapflyt.hil.hooks import DynamicsStep, Renderer, first_order_dynamics
 from gapflyt.hil.video import H264Encoder, datagrams
 from gapflyt.links.messages import HOVER, VelocityCommand
 from gapflyt.links.netem import NetemConfig, NetemSocket
+from gapflyt.links.video import KEY_FRAME_REQUEST
 from gapflyt.vehicle.state import VehicleState
 
 __all__ = ["FLIGHT_MODES", "LoopbackPeer", "PeerConfig"]
@@ -49,6 +50,8 @@ class PeerConfig:
         Video frames per second, Hz (0: no video).
     netem : NetemConfig
         Impairment of every datagram the peer sends or receives.
+    video_netem : NetemConfig or None
+        Impairment of the video channel (None: `netem`), to tell the effects of video and control losses apart.
     takeoff_height_m : float
         Height a take-off climbs to when the command does not say, metres (> 0).
     climb_speed_mps : float
@@ -63,6 +66,7 @@ class PeerConfig:
     state_rate_hz: float = 30.0
     video_rate_hz: float = 0.0
     netem: NetemConfig = field(default_factory=NetemConfig)
+    video_netem: NetemConfig | None = None
     takeoff_height_m: float = 1.0
     climb_speed_mps: float = 1.0
     setpoint_timeout_s: float | None = None
@@ -73,8 +77,10 @@ class PeerConfig:
         object.__setattr__(self, "video_rate_hz", check_real(self.video_rate_hz, "video_rate_hz", 0.0, 60.0))
         object.__setattr__(self, "setpoint_timeout_s", check_real(self.setpoint_timeout_s, "setpoint_timeout_s", 0.0,
                                                                   low_open=True, allow_none=True))
-        if not isinstance(self.netem, NetemConfig):
-            raise InvalidInputError(f"netem must be a NetemConfig, got {type(self.netem).__name__}")
+        for name in ("netem", "video_netem"):
+            value = getattr(self, name)
+            if not isinstance(value, NetemConfig) and not (name == "video_netem" and value is None):
+                raise InvalidInputError(f"{name} must be a NetemConfig, got {type(value).__name__}")
 
 
 class LoopbackPeer:
@@ -106,13 +112,17 @@ class LoopbackPeer:
         self._sockets: list[NetemSocket] = []
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
+        #: The video channel's socket (its own port, as a Tello's and a companion's streamer have), or None.
+        self.video_socket = None
+        if config.video_rate_hz > 0 and renderer is not None:
+            self.video_socket = self.open_socket(netem=config.video_netem or config.netem)
 
     # -------------------------------------------------------------- sockets
-    def open_socket(self, port: int = 0) -> NetemSocket:
-        """A UDP socket on the peer's host, behind the configured impairment."""
+    def open_socket(self, port: int = 0, netem: NetemConfig | None = None) -> NetemSocket:
+        """A UDP socket on the peer's host, behind `netem` (default: the configured impairment)."""
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.bind((self.peer_config.host, port))
-        wrapped = NetemSocket(sock, self.peer_config.netem)
+        wrapped = NetemSocket(sock, netem if netem is not None else self.peer_config.netem)
         self._sockets.append(wrapped)
         return wrapped
 
@@ -132,15 +142,18 @@ class LoopbackPeer:
             thread = threading.Thread(target=target, daemon=True, name=f"peer-{target.__name__}")
             thread.start()
             self._threads.append(thread)
-        if self.peer_config.video_rate_hz > 0 and self._renderer is not None:
-            thread = threading.Thread(target=self._video_loop, daemon=True, name="peer-video")
-            thread.start()
-            self._threads.append(thread)
+        if self.video_socket is not None:
+            for target in (self._video_loop, self._video_request_loop):
+                thread = threading.Thread(target=target, daemon=True, name=f"peer-{target.__name__}")
+                thread.start()
+                self._threads.append(thread)
 
     def close(self) -> None:
         self._stop.set()
         for thread in self._threads:
             thread.join(timeout=1.0)
+        if self.video_socket is not None:
+            self.video_socket.close()
 
     # ---------------------------------------------------------------- records
     def record(self, kind: str, *values) -> None:
@@ -228,11 +241,30 @@ class LoopbackPeer:
 
     def _video_loop(self) -> None:
         for _ in self._ticks(self.peer_config.video_rate_hz):
-            image = self._renderer(self.state)
+            state = self.state  # the exposure's state: the frame is stamped with its time
+            image = self._renderer(state)
             if self._encoder is None:
                 self._encoder = H264Encoder(image.shape[1], image.shape[0], self.peer_config.video_rate_hz)
-            for piece in datagrams(self._encoder.encode(image)):
-                self.send_video(piece)
+            data = self._encoder.encode(image)
+            if data:
+                self.send_frame(data, self._encoder.last_was_key, state)
+
+    def _video_request_loop(self) -> None:
+        """Key frame requests from the receiver (gapflyt's framed channel; a Tello's receiver sends none)."""
+        while not self._stop.is_set():
+            received = self.video_socket.recvfrom(0.1)
+            if received is not None and received[0] == KEY_FRAME_REQUEST:
+                self.request_key_frame()
+
+    def request_key_frame(self) -> None:
+        """A receiver lost video data: the next frame is a key frame."""
+        if self._encoder is not None:
+            self._encoder.request_key_frame()
+
+    def send_frame(self, data: bytes, key: bool, state: VehicleState) -> None:
+        """Send one encoded frame of `state` (default: raw H.264 in Tello-sized datagrams, :meth:`send_video`)."""
+        for piece in datagrams(data):
+            self.send_video(piece)
 
     def _ticks(self, rate_hz: float):
         period, next_tick = 1.0 / rate_hz, time.monotonic()

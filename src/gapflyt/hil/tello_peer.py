@@ -178,4 +178,4 @@ class TelloPeer(LoopbackPeer):
 
     def send_video(self, data: bytes) -> None:
         if self._client_ip is not None and self._streaming_video:
-            self.send(self._out, data, (self._client_ip, self._ports["video"]))
+            self.send(self.video_socket, data, (self._client_ip, self._ports["video"]))

@@ -38,6 +38,13 @@ class H264Encoder:
         self._codec.gop_size = int(key_frame_interval)
         self._codec.options = {"preset": "ultrafast", "tune": "zerolatency"}
         self._index = 0
+        self._key_wanted = False
+        #: True when the last encoded frame is a key frame (decodes on its own).
+        self.last_was_key = False
+
+    def request_key_frame(self) -> None:
+        """Make the next frame a key frame (a receiver lost data and asked for one)."""
+        self._key_wanted = True
 
     def encode(self, image: np.ndarray) -> bytes:
         """The bytes of one RGB uint8 (H, W, 3) frame (may be empty while the encoder buffers)."""
@@ -46,7 +53,12 @@ class H264Encoder:
         frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="rgb24").reformat(format="yuv420p")
         frame.pts = self._index
         self._index += 1
-        data = b"".join(bytes(packet) for packet in self._codec.encode(frame))
+        if self._key_wanted:
+            frame.pict_type = av.video.frame.PictureType.I
+            self._key_wanted = False
+        packets = self._codec.encode(frame)
+        self.last_was_key = any(packet.is_keyframe for packet in packets)
+        data = b"".join(bytes(packet) for packet in packets)
         return data + ACCESS_UNIT_DELIMITER if data else data
 
 

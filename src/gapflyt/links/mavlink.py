@@ -44,7 +44,7 @@ from gapflyt.links.mavlink_protocol import (
     setpoint_fields,
 )
 from gapflyt.links.messages import Z_DOWN_TO_Z_UP, StateEstimate, VelocityCommand, aircraft_rotation
-from gapflyt.links.video import H264UdpReceiver
+from gapflyt.links.video import FramedH264Receiver
 from gapflyt.vehicle.airframe import BEBOP2_TX2_BODY, BEBOP2_TX2_MASS_KG
 
 __all__ = ["DEFAULT_MAVLINK_SPEC", "MavlinkConfig", "MavlinkOdometry", "MavlinkVehicle"]
@@ -189,6 +189,7 @@ class MavlinkVehicle(LinkedVehicle):
     """
 
     link_name = "mavlink"
+    frames_timed_at_capture = True  # the framed video channel stamps each frame at its capture
 
     def __init__(self, config: MavlinkConfig | None = None, stream: StreamConfig | None = None,
                  failsafe: FailsafeConfig | None = None, spec: VehicleSpec = DEFAULT_MAVLINK_SPEC, *,
@@ -210,7 +211,7 @@ class MavlinkVehicle(LinkedVehicle):
         self._last_heartbeat_sent_s = -math.inf
         self._stop_receiving = threading.Event()
         self._receiver: threading.Thread | None = None
-        self._video: H264UdpReceiver | None = None
+        self._video: FramedH264Receiver | None = None
         #: The bound port of the camera stream (after :meth:`open_port`), or None.
         self.video_port: int | None = None
 
@@ -221,7 +222,8 @@ class MavlinkVehicle(LinkedVehicle):
             self._conn = self._mavutil.mavlink_connection(self.config.url, source_system=self.config.source_system,
                                                           source_component=self.config.source_component)
         if self.config.video_port is not None and self._video is None:
-            self._video = H264UdpReceiver(self.config.video_host, self.config.video_port, self._deliver_frame).start()
+            self._video = FramedH264Receiver(self.config.video_host, self.config.video_port,
+                                             self._deliver_vehicle_timed_frame).start()
             self.video_port = self._video.port
         port = getattr(self._conn, "port", None)
         return port.getsockname() if self.config.url.startswith("udpin:") and port is not None else None

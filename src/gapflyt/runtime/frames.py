@@ -17,9 +17,11 @@ from __future__ import annotations
 
 import bisect
 import math
+import threading
 from collections import deque
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from gapflyt._shared.validation import check_real
 from gapflyt.errors import InvalidInputError
@@ -78,35 +80,51 @@ class EstimateHistory:
     def __init__(self, span_s: float = 2.0):
         self.span_s = check_real(span_s, "span_s", 0.0, low_open=True)
         self._states: deque[VehicleState] = deque()
+        self._lock = threading.Lock()  # the control thread adds, the perception thread looks up
 
     def add(self, state: VehicleState) -> None:
         """Append `state` (newer than the last one; older ones are ignored)."""
-        if self._states and state.time_s <= self._states[-1].time_s:
-            return
-        self._states.append(state)
-        while self._states and self._states[0].time_s < state.time_s - self.span_s:
-            self._states.popleft()
+        with self._lock:
+            if self._states and state.time_s <= self._states[-1].time_s:
+                return
+            self._states.append(state)
+            while self._states and self._states[0].time_s < state.time_s - self.span_s:
+                self._states.popleft()
+
+    @property
+    def newest_time_s(self) -> float:
+        """Time of the newest state, seconds (-inf when empty)."""
+        with self._lock:
+            return self._states[-1].time_s if self._states else -math.inf
 
     def __len__(self) -> int:
         return len(self._states)
 
     def at(self, time_s: float) -> VehicleState | None:
-        """The state at `time_s`: position and velocity interpolated linearly, attitude of the nearer neighbour.
+        """The state at `time_s`: position, velocity and body rates interpolated linearly, attitude spherically.
 
         Before the first state the first is returned, after the last the last
         (never extrapolated); None when the history is empty.
         """
-        if not self._states:
+        with self._lock:
+            states = list(self._states)
+        if not states:
             return None
-        times = [s.time_s for s in self._states]
+        times = [s.time_s for s in states]
         i = bisect.bisect_left(times, time_s)
         if i == 0:
-            return self._states[0]
+            return states[0]
         if i == len(times):
-            return self._states[-1]
-        a, b = self._states[i - 1], self._states[i]
+            return states[-1]
+        a, b = states[i - 1], states[i]
         w = (time_s - a.time_s) / (b.time_s - a.time_s)
-        near = a if w < 0.5 else b
         return VehicleState(time_s=float(time_s), position=a.position + w * (b.position - a.position),
-                            velocity=a.velocity + w * (b.velocity - a.velocity), rotation=near.rotation.copy(),
-                            body_rates=near.body_rates.copy())
+                            velocity=a.velocity + w * (b.velocity - a.velocity),
+                            rotation=_slerp(a.rotation, b.rotation, w),
+                            body_rates=a.body_rates + w * (b.body_rates - a.body_rates))
+
+
+def _slerp(r0: np.ndarray, r1: np.ndarray, w: float) -> np.ndarray:
+    """The rotation `w` of the way from `r0` to `r1` (3, 3) along the shortest arc (the attitude between two samples)."""
+    delta = Rotation.from_matrix(r0.T @ r1).as_rotvec()
+    return r0 @ Rotation.from_rotvec(w * delta).as_matrix()

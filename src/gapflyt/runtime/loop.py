@@ -42,7 +42,8 @@ from gapflyt.mission.state_machine import GapFlytMission
 from gapflyt.mission.status import ExitStatus, MissionPhase
 from gapflyt.runtime.config import RuntimeConfig
 from gapflyt.runtime.frames import EstimateHistory, MissionFrame
-from gapflyt.vehicle.camera_mount import CameraFrame
+from gapflyt.runtime.perception import FrameFeeder
+from gapflyt.runtime.timing import LoopTiming
 
 __all__ = ["FAILSAFE_STATUS", "MissionRuntime", "RuntimeResult", "failsafe_status"]
 
@@ -57,6 +58,9 @@ FAILSAFE_STATUS = {
 }
 #: Longest wait for a failsafe's landing command to go out, seconds.
 LANDING_WAIT_S = 5.0
+#: During a scan, the vehicle hovers once the mission has been busy with a frame this many control periods
+#: (the scan's analysis; an ordinary scan frame takes microseconds).
+BUSY_HOVER_PERIODS = 1.5
 #: How often `stop_when` is asked, seconds.
 STOP_CHECK_PERIOD_S = 0.2
 
@@ -104,6 +108,7 @@ class RuntimeResult:
     stale_ticks: int
     times_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
     positions: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    timing: dict = field(default_factory=dict)
 
     def summary(self) -> dict:
         """JSON-ready figures (no trajectory)."""
@@ -112,6 +117,7 @@ class RuntimeResult:
             "mission_time_s": self.mission_time_s, "scans": self.scans, "redetections": self.redetections,
             "frames_received": self.frames_received, "frames_used": self.frames_used,
             "stale_ticks": self.stale_ticks, "phases": [[t, p.value] for t, p in self.phase_times_s],
+            "timing": self.timing,
             "failsafe_events": [{"reason": e.reason.value, "action": e.action.value, "time_s": e.time_s,
                                  "detail": e.detail} for e in self.failsafe_events],
         }
@@ -123,10 +129,11 @@ class _Run:
     def __init__(self, frame: MissionFrame | None):
         self.frame = frame
         self.history = EstimateHistory()
-        self.last_frame_index = -1
-        self.frames_received = self.frames_used = self.stale_ticks = 0
+        self.stale_ticks = self.busy_ticks = 0
         self.times: list[float] = []
         self.positions: list[np.ndarray] = []
+        self.timing = LoopTiming()
+        self.feeder: FrameFeeder | None = None
 
 
 class MissionRuntime:
@@ -195,17 +202,28 @@ class MissionRuntime:
         raise LinkError(f"no fresh state estimate within {self.vehicle.stream.connect_timeout_s:g} s of the take-off")
 
     def _fly(self, run: _Run) -> tuple[ExitStatus, str]:
+        run.feeder = FrameFeeder(self.vehicle, self.mission, run.frame, run.history, self.config.video_delay_s,
+                                 run.timing, after_frame=lambda: self._send_command(run, time.monotonic())).start()
+        try:
+            return self._control_loop(run)
+        finally:
+            run.feeder.stop()
+
+    def _control_loop(self, run: _Run) -> tuple[ExitStatus, str]:
         next_tick = next_check = time.monotonic()
         while True:
             now = time.monotonic()
             event = self.vehicle.active_failsafe
             if event is not None:
                 return failsafe_status(event), event.detail
+            if run.feeder.error is not None:
+                raise run.feeder.error
             if self.stop_when is not None and now >= next_check:
                 next_check = now + STOP_CHECK_PERIOD_S
                 verdict = self.stop_when()
                 if verdict is not None:
                     return verdict, "stopped by the referee"
+            run.timing.tick(now)
             ended = self._tick(run, now)
             if ended is not None:
                 return ended
@@ -213,43 +231,50 @@ class MissionRuntime:
             time.sleep(max(0.0, next_tick - time.monotonic()))
             next_tick = max(next_tick, time.monotonic() - self.period_s)  # a slow tick does not start a burst
 
+    def _fresh(self, now: float):
+        """The latest estimate if it is fresh, else None."""
+        estimate = self.vehicle.state()
+        if estimate is None or estimate.age_s(now) > self.vehicle.failsafe_config.stale_state_s:
+            return None
+        return estimate
+
     def _tick(self, run: _Run, now: float) -> tuple[ExitStatus, str] | None:
-        """One tick; returns (status, detail) when the mission has ended."""
+        """One control tick; returns (status, detail) when the mission has ended."""
         vehicle, mission = self.vehicle, self.mission
-        estimate = vehicle.state()
-        if estimate is None or estimate.age_s(now) > vehicle.failsafe_config.stale_state_s:
+        estimate = self._fresh(now)
+        if estimate is None:
             run.stale_ticks += 1
             vehicle.hover()  # never fly on stale state
             return None
+        run.feeder.pull_estimates()  # every estimate, for the frames' pairing
         state = run.frame.state(estimate)
-        run.history.add(state)
         run.times.append(state.time_s)
         run.positions.append(state.position)
-        mission.update(state)
-        self._feed_frame(run)
-        if mission.status is not None:
-            return mission.status, "the mission ended itself"
-        if self._traversed(state):
-            return ExitStatus.TRAVERSED, f"{self.config.traversed_margin_m:g} m beyond the tracked wall plane"
-        if state.time_s > self.time_limit_s:
-            return ExitStatus.TIMEOUT, f"no end within {self.time_limit_s:g} s"
-        vehicle.send_world_velocity(run.frame.to_odometry(mission.command["cmd_v"]))
+        if not run.feeder.lock.acquire(blocking=False):
+            # The mission is busy with a frame: keep the set-points flowing; hover while a scan is analysed.
+            run.busy_ticks += 1
+            if mission.phase is MissionPhase.SCAN and now - run.feeder.busy_since_s > BUSY_HOVER_PERIODS * self.period_s:
+                vehicle.hover()
+            return None
+        try:
+            mission.update(state)
+            if mission.status is not None:
+                return mission.status, "the mission ended itself"
+            if self._traversed(state):
+                return ExitStatus.TRAVERSED, f"{self.config.traversed_margin_m:g} m beyond the tracked wall plane"
+            if state.time_s > self.time_limit_s:
+                return ExitStatus.TIMEOUT, f"no end within {self.time_limit_s:g} s"
+            self._send_command(run, now)
+        finally:
+            run.feeder.lock.release()
         return None
 
-    def _feed_frame(self, run: _Run) -> None:
-        frame = self.vehicle.latest_frame()
-        if frame is None or frame.index == run.last_frame_index:
+    def _send_command(self, run: _Run, now: float) -> None:
+        """Send the mission's command (with the mission lock held), unless the state is stale."""
+        if self._fresh(now) is None:
+            self.vehicle.hover()
             return
-        run.frames_received += frame.index - run.last_frame_index if run.last_frame_index >= 0 else 1
-        run.last_frame_index = frame.index
-        if not self.mission.wants_frame:
-            return
-        exposure_s = run.frame.time(frame.time_s - self.config.video_delay_s)
-        paired = run.history.at(exposure_s)
-        if paired is None:
-            return
-        run.frames_used += 1
-        self.mission.on_frame(CameraFrame(frame.index, paired.time_s, frame.image), paired)
+        self.vehicle.send_world_velocity(run.frame.to_odometry(self.mission.command["cmd_v"]))
 
     def _traversed(self, state) -> bool:
         mission = self.mission
@@ -280,7 +305,9 @@ class MissionRuntime:
             status=status, detail=detail,
             mission_time_s=0.0 if run.frame is None else run.frame.time(time.monotonic()),
             failsafe_events=self.vehicle.failsafe_events, phase_times_s=list(mission.phase_times),
-            scans=mission.scans, redetections=mission.redetections, frames_received=run.frames_received,
-            frames_used=run.frames_used, stale_ticks=run.stale_ticks, times_s=np.asarray(run.times),
-            positions=np.asarray(run.positions).reshape(-1, 3),
+            scans=mission.scans, redetections=mission.redetections,
+            frames_received=0 if run.feeder is None else run.feeder.frames_received,
+            frames_used=0 if run.feeder is None else run.feeder.frames_used, stale_ticks=run.stale_ticks,
+            times_s=np.asarray(run.times), positions=np.asarray(run.positions).reshape(-1, 3),
+            timing={**run.timing.summary(), "busy_ticks": run.busy_ticks},
         )

@@ -1,0 +1,141 @@
+"""The perception thread of the real-time loop: camera frames to the mission as they arrive, off the control thread.
+
+On the vehicle, TS²P on a finished scan takes a few hundred milliseconds
+(more on a loaded computer) while the link wants set-points at 20 Hz or
+more and the failsafes must keep watching. So frames go to the mission in
+a thread of their own (:class:`FrameFeeder`): it wakes on each new frame
+(never polls a frame late), pairs it with the estimate of its capture
+(:class:`~gapflyt.runtime.frames.EstimateHistory`) and calls
+``mission.on_frame`` under the mission's lock. The control thread takes
+the lock only without waiting: while the mission is busy with a frame, it
+keeps the command flowing, and hovers while a scan is analysed (the
+simulated mission's clock stands still then: its vehicle does not drift
+along the scan either).
+
+A frame that arrives while the mission is busy is not queued: the newest
+frame is the one wanted next (the tracker bridges the gap); the number
+skipped is counted (:class:`~gapflyt.runtime.timing.LoopTiming`).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+
+from gapflyt.links.linked_vehicle import LinkedVehicle
+from gapflyt.mission.state_machine import GapFlytMission
+from gapflyt.runtime.frames import EstimateHistory, MissionFrame
+from gapflyt.runtime.timing import LoopTiming
+from gapflyt.vehicle.camera_mount import CameraFrame
+
+__all__ = ["FrameFeeder"]
+
+#: How long the thread waits for a frame before it looks at its stop flag again, seconds.
+FRAME_WAIT_S = 0.05
+#: Longest wait for the estimate of a frame's capture to arrive (it may trail the frame a little), seconds.
+ESTIMATE_WAIT_S = 0.06
+#: Step of that wait, seconds.
+ESTIMATE_POLL_S = 0.002
+
+
+class FrameFeeder:
+    """Feed camera frames to `mission` in a thread (see the module notes).
+
+    Parameters
+    ----------
+    vehicle : LinkedVehicle
+    mission : GapFlytMission
+    frame : MissionFrame
+        Odometry to mission frame and clock.
+    history : EstimateHistory
+        Estimates in the mission frame (filled by the control thread; thread-safe).
+    video_delay_s : float
+        Capture-to-arrival time of frames timed by their arrival, seconds
+        (frames that carry their capture time are not shifted).
+    timing : LoopTiming
+    after_frame : callable
+        ``after_frame()``, called under the mission lock after each frame the
+        mission used (sends its new command at once).
+    """
+
+    def __init__(self, vehicle: LinkedVehicle, mission: GapFlytMission, frame: MissionFrame, history: EstimateHistory,
+                 video_delay_s: float, timing: LoopTiming, after_frame: Callable[[], None]):
+        self.vehicle, self.mission, self.frame, self.history = vehicle, mission, frame, history
+        self.video_delay_s = float(video_delay_s)
+        self.timing = timing
+        self.after_frame = after_frame
+        #: Held while the mission runs (frames here, ticks in the control thread).
+        self.lock = threading.Lock()
+        self.frames_received = self.frames_used = 0
+        #: When the mission began its current frame (monotonic clock), seconds.
+        self.busy_since_s = float("inf")
+        self.error: BaseException | None = None
+        self._last_index = -1
+        self._last_estimate_s = -float("inf")
+        self._pull_lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="mission-frames", daemon=True)
+
+    def start(self) -> "FrameFeeder":
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive() and self._thread is not threading.current_thread():
+            self._thread.join(timeout=5.0)
+
+    def pull_estimates(self) -> None:
+        """Move the estimates the link has received since the last call into the history (either thread)."""
+        with self._pull_lock:
+            for estimate in self.vehicle.estimates_since(self._last_estimate_s):
+                self.history.add(self.frame.state(estimate))
+                self._last_estimate_s = estimate.received_s
+
+    def _paired(self, capture_s: float):
+        """The estimate at `capture_s` (mission time), waiting briefly for one at or after it to arrive."""
+        deadline = time.monotonic() + ESTIMATE_WAIT_S
+        self.pull_estimates()
+        while self.history.newest_time_s < capture_s and time.monotonic() < deadline and not self._stop.is_set():
+            time.sleep(ESTIMATE_POLL_S)
+            self.pull_estimates()
+        return self.history.at(capture_s)
+
+    @property
+    def busy(self) -> bool:
+        """True while the mission is working on a frame."""
+        return self.lock.locked()
+
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                frame = self.vehicle.wait_frame(self._last_index, FRAME_WAIT_S)
+                if frame is not None:
+                    self._take(frame)
+        except BaseException as exc:  # handed to the control thread, which ends the flight with it
+            self.error = exc
+
+    def _take(self, frame: CameraFrame) -> None:
+        new = frame.index - self._last_index if self._last_index >= 0 else 1
+        self.frames_received += new
+        self.timing.frames_skipped += new - 1
+        self._last_index = frame.index
+        capture_s = self.frame.time(frame.time_s - (0.0 if self.vehicle.frames_timed_at_capture else self.video_delay_s))
+        paired = self._paired(capture_s)
+        with self.lock:
+            mission = self.mission
+            if self._stop.is_set() or mission.estimate is None or mission.status is not None \
+                    or not mission.wants_frame:
+                return
+            if paired is None:
+                return
+            self.frames_used += 1
+            phase = mission.phase.value
+            start = self.busy_since_s = time.monotonic()
+            try:
+                mission.on_frame(CameraFrame(frame.index, paired.time_s, frame.image), paired)
+            finally:
+                self.busy_since_s = float("inf")
+            self.timing.frame_used(self.frame.time(start) - capture_s, time.monotonic() - start, phase)
+            self.after_frame()
