@@ -108,3 +108,23 @@ def test_framed_receiver_drops_damage_asks_for_a_key_frame_and_keeps_capture_tim
     assert receiver.key_requests >= 1 and receiver.frames_dropped == len(set(range(30)) - set(index))
     for i, image in index.items():  # every frame delivered is sound, and carries its own capture time
         assert _error(image, images[i]) < 4.0, i
+
+
+def test_reception_puts_vehicle_stamps_on_the_local_clock_and_wakes_a_waiter():
+    from gapflyt.links.messages import StateEstimate
+    from gapflyt.links.reception import Reception
+
+    reception = Reception()
+    assert reception.wait_frame(-1, 0.01) is None
+    # Estimates stamped 5.00, 5.01, ... on the vehicle's clock arrive 0.04 s (link) later on a clock offset by 100 s.
+    for i in range(40):
+        t = 5.0 + 0.01 * i
+        reception.add_estimate(StateEstimate(received_s=100.0 + t + 0.04 + (0.002 if i % 7 == 0 else 0.0),
+                                             position=np.zeros(3), velocity=np.zeros(3), rotation=np.eye(3),
+                                             vehicle_time_s=t))
+    assert reception.local_time(5.2) == pytest.approx(105.24, abs=1e-9)
+    assert [e.vehicle_time_s for e in reception.estimates_since(105.4)] == pytest.approx([5.37, 5.38, 5.39])
+    threading.Timer(0.05, reception.add_frame, (np.zeros((2, 2, 3), np.uint8), 1.5)).start()
+    frame = reception.wait_frame(-1, 2.0)
+    assert frame is not None and frame.index == 0 and frame.time_s == 1.5
+    assert reception.wait_frame(0, 0.01) is None

@@ -51,6 +51,7 @@ from gapflyt.links.failsafe import (
 )
 from gapflyt.links.kinematics import FirstOrderVelocity
 from gapflyt.links.messages import HOVER, LinkState, StateEstimate, VelocityCommand, yaw_rotation
+from gapflyt.links.reception import Reception
 from gapflyt.vehicle.body import ClearanceEllipsoid
 from gapflyt.vehicle.camera_mount import CameraFrame
 from gapflyt.vehicle.interface import VehicleInterface
@@ -61,10 +62,6 @@ __all__ = ["LinkedVehicle", "StreamConfig", "VehicleSpec", "first_order_speed_up
 MIN_COMMAND_RATE_HZ = 20.0
 #: Fraction of a speed change after which the autopilot counts as having reached the speed.
 REACHED_FRACTION = 0.98
-#: Estimates kept for :meth:`LinkedVehicle.estimates_since` (a few seconds of a 30-250 Hz stream).
-ESTIMATE_BUFFER_LENGTH = 1024
-#: Estimates whose arrival-minus-stamp offsets map a frame's capture stamp onto the local clock.
-CLOCK_OFFSET_ESTIMATES = 30
 
 
 def first_order_speed_up_distance_m(time_constant_s: float, speed_mps: float, from_speed_mps: float = 0.0) -> float:
@@ -165,11 +162,8 @@ class LinkedVehicle(VehicleInterface):
         self._lock = threading.RLock()
         self._latch = FailsafeLatch(self.failsafe_config)
         self._estimate: StateEstimate | None = None
-        # Every estimate of the last seconds: frames are paired with the one of their capture.
-        self._estimates: deque[StateEstimate] = deque(maxlen=ESTIMATE_BUFFER_LENGTH)
-        self._frame: CameraFrame | None = None
-        self._frame_ready = threading.Condition()
-        self._frame_count = 0
+        #: The estimates of the last seconds and the latest frame (:meth:`Reception.wait_frame` waits for the next).
+        self.reception = Reception()
         self._last_state_s = self._last_received_s = -math.inf
         self._latest_command = HOVER
         self._last_sent_s = -math.inf
@@ -317,20 +311,7 @@ class LinkedVehicle(VehicleInterface):
 
     def latest_frame(self) -> CameraFrame | None:
         """The latest decoded camera frame (timed by its capture where the link says, else by its arrival), or None."""
-        return self._frame
-
-    def wait_frame(self, after_index: int, timeout_s: float) -> CameraFrame | None:
-        """The latest frame once one newer than `after_index` has arrived; None after `timeout_s` seconds without."""
-        with self._frame_ready:
-            self._frame_ready.wait_for(lambda: self._frame is not None and self._frame.index > after_index,
-                                       timeout=timeout_s)
-            frame = self._frame
-        return frame if frame is not None and frame.index > after_index else None
-
-    def estimates_since(self, time_s: float) -> list[StateEstimate]:
-        """Every buffered estimate received after `time_s` (monotonic clock), oldest first."""
-        with self._lock:
-            return [e for e in self._estimates if e.received_s > time_s]
+        return self.reception.frame
 
     @property
     def link_state(self) -> LinkState:
@@ -364,32 +345,12 @@ class LinkedVehicle(VehicleInterface):
     def _deliver_estimate(self, estimate: StateEstimate) -> None:
         with self._lock:
             self._estimate = estimate
-            self._estimates.append(estimate)
+            self.reception.add_estimate(estimate)
             self._last_state_s = self._last_received_s = max(self._last_received_s, estimate.received_s)
 
     def _note_received(self, time_s: float) -> None:
         with self._lock:
             self._last_received_s = max(self._last_received_s, time_s)
-
-    def _deliver_vehicle_timed_frame(self, image: np.ndarray, vehicle_time_s: float) -> None:
-        """Deliver a frame stamped at its capture on the vehicle's clock (the clock of the estimates' stamps).
-
-        The stamp goes onto the local clock with the median offset between
-        the arrival and the stamp of the last estimates, so the frame's time
-        is when the estimate of its capture arrived: pairing it with that
-        estimate cancels the link's latency exactly.
-        """
-        with self._lock:
-            offsets = [e.received_s - e.vehicle_time_s for e in list(self._estimates)[-CLOCK_OFFSET_ESTIMATES:]
-                       if math.isfinite(e.vehicle_time_s)]
-        time_s = vehicle_time_s + float(np.median(offsets)) if offsets else time.monotonic()
-        self._deliver_frame(image, time_s)
-
-    def _deliver_frame(self, image: np.ndarray, time_s: float) -> None:
-        with self._frame_ready:
-            self._frame = CameraFrame(index=self._frame_count, time_s=time_s, image=image)
-            self._frame_count += 1
-            self._frame_ready.notify_all()
 
     # ------------------------------------------------------------- the stream
     def _run(self) -> None:

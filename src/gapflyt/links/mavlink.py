@@ -223,10 +223,14 @@ class MavlinkVehicle(LinkedVehicle):
                                                           source_component=self.config.source_component)
         if self.config.video_port is not None and self._video is None:
             self._video = FramedH264Receiver(self.config.video_host, self.config.video_port,
-                                             self._deliver_vehicle_timed_frame).start()
+                                             self._deliver_stamped_frame).start()
             self.video_port = self._video.port
         port = getattr(self._conn, "port", None)
         return port.getsockname() if self.config.url.startswith("udpin:") and port is not None else None
+
+    def _deliver_stamped_frame(self, image: np.ndarray, capture_s: float) -> None:
+        """A frame stamped at its capture on the autopilot's boot clock, the clock of its state messages."""
+        self.reception.add_frame(image, self.reception.local_time(capture_s))
 
     def _open(self, timeout_s: float) -> None:
         self.open_port()

@@ -334,7 +334,7 @@ class TelloVehicle(LinkedVehicle):
         if self._transport is None:
             backend = TelloUdpTransport if self.config.backend == "udp" else DjitellopyTransport
             self._transport = backend(self.config)
-        self._transport.open(self._on_state, self._deliver_frame)
+        self._transport.open(self._on_state, self.reception.add_frame)
         self._expect_ok("command", timeout_s)
         ports = (getattr(self._transport, "state_port", STATE_PORT), getattr(self._transport, "video_port", None))
         if ports[0] != STATE_PORT or ports[1] not in (None, VIDEO_PORT):

@@ -89,7 +89,7 @@ class FrameFeeder:
     def pull_estimates(self) -> None:
         """Move the estimates the link has received since the last call into the history (either thread)."""
         with self._pull_lock:
-            for estimate in self.vehicle.estimates_since(self._last_estimate_s):
+            for estimate in self.vehicle.reception.estimates_since(self._last_estimate_s):
                 self.history.add(self.frame.state(estimate))
                 self._last_estimate_s = estimate.received_s
 
@@ -110,7 +110,7 @@ class FrameFeeder:
     def _run(self) -> None:
         try:
             while not self._stop.is_set():
-                frame = self.vehicle.wait_frame(self._last_index, FRAME_WAIT_S)
+                frame = self.vehicle.reception.wait_frame(self._last_index, FRAME_WAIT_S)
                 if frame is not None:
                     self._take(frame)
         except BaseException as exc:  # handed to the control thread, which ends the flight with it
