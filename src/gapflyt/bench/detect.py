@@ -231,8 +231,12 @@ def run_detection_benchmark(
     workers: int = 1,
     on_result=None,
     executor: str | None = None,
+    done: dict | None = None,
 ) -> dict:
     """Run the benchmark; returns the JSON object the CLI prints and writes.
+
+    `done` holds trials by seed that ran before (``--resume``, see
+    :func:`gapflyt.bench.resume.load_resume`); they are not run again.
 
     `executor` is that of :func:`.executor.run_trials` (default: local processes).
 
@@ -253,7 +257,7 @@ def run_detection_benchmark(
     reference_ms = reference_flow_ms(config)
     try:
         results = run_trials(functools.partial(detection_trial, config=config), seeds, workers=workers,
-                             on_result=on_result, executor=executor)
+                             on_result=on_result, executor=executor, done=done)
     except TrialsInterrupted as exc:
         exc.partial = summarize_detection_trials(exc.results, seeds, config, workers, reference_ms)
         raise

@@ -34,7 +34,7 @@ import contextlib
 import multiprocessing
 import os
 import signal
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from gapflyt._shared.limits import MAX_TRIALS, check_count, check_workers
@@ -236,6 +236,7 @@ def run_trials(
     workers: int = 1,
     on_result: Callable[[dict], None] | None = None,
     executor: str | None = None,
+    done: Mapping[int, dict] | None = None,
 ) -> list[dict]:
     """Run ``trial(seed)`` for every seed; results come back in seed order.
 
@@ -253,6 +254,9 @@ def run_trials(
         Called with each result as it arrives (e.g. to advance a progress bar).
     executor : {"local", "ray"}, optional
         Default: :func:`default_executor`.
+    done : mapping of int to dict, optional
+        Results of seeds that ran before (``--resume``): they are taken as
+        they are, reported to `on_result`, and not run again.
 
     Returns
     -------
@@ -284,8 +288,13 @@ def run_trials(
         if on_result:
             on_result(result)
 
+    for seed in seeds:
+        if done and seed in done:
+            deliver(seed, done[seed])
+    todo = [s for s in seeds if s not in results]
     try:
-        (_run_ray if name == "ray" else _run_local)(trial, seeds, workers, deliver)
+        if todo:
+            (_run_ray if name == "ray" else _run_local)(trial, todo, workers, deliver)
     except KeyboardInterrupt as exc:
         done = [s for s in seeds if s in results]
         raise TrialsInterrupted([results[s] for s in done], done, seeds) from exc

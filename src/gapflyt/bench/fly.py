@@ -87,8 +87,11 @@ def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[f
 
 
 def run_flight_benchmark(trials: int = 150, first_seed: int = 0, config: FlightBenchConfig | None = None,
-                         workers: int = 1, on_result=None) -> dict:
+                         workers: int = 1, on_result=None, done: dict | None = None) -> dict:
     """Run the benchmark; the JSON object the CLI prints and writes.
+
+    `done` holds trials by seed that ran before (``--resume``, see
+    :func:`gapflyt.bench.resume.load_resume`); they are not run again.
 
     Keys: ``trials``, ``speed_mps``, ``seeds``, ``success_rate``, ``ci95``,
     ``failures`` ({cause: count}), ``realtime_factor`` (simulated over
@@ -103,7 +106,7 @@ def run_flight_benchmark(trials: int = 150, first_seed: int = 0, config: FlightB
     t0 = time.perf_counter()
     try:
         results = run_trials(functools.partial(flight_trial, config=config), seeds, workers=workers,
-                             on_result=on_result)
+                             on_result=on_result, done=done)
     except TrialsInterrupted as exc:
         exc.partial = summarize_flight_trials(exc.results, seeds, config, time.perf_counter() - t0)
         raise

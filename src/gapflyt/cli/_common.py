@@ -222,3 +222,18 @@ def progress_bar(description: str, total: int) -> Iterator[Callable[[object], No
     with Progress(*columns, console=err_console) as progress:
         task = progress.add_task(escape(description), total=total)
         yield lambda _result=None: progress.advance(task)
+
+
+ResumeOption = Annotated[Optional[Path], typer.Option(
+    "--resume", help="Continue from the JSON an interrupted run of the same benchmark wrote: its trials are kept, "
+                     "only the missing seeds run.", show_default=False)]
+
+
+def resumed_trials(path: Path | None, seeds, config: dict, *, speed_mps: float | None = None) -> dict:
+    """The finished trials of ``--resume PATH`` by seed ({} without one); exit 2 for a file that does not fit."""
+    if path is None:
+        return {}
+    from gapflyt.bench.resume import load_resume
+
+    with exit_status_on_error():
+        return load_resume(path, seeds=seeds, config=config, speed_mps=speed_mps)

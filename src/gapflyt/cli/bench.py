@@ -17,6 +17,7 @@ from gapflyt.cli._common import (
     ImageHeightOption,
     ImageWidthOption,
     JsonOutOption,
+    ResumeOption,
     check_count_option,
     check_output_file_option,
     check_seed_option,
@@ -27,6 +28,7 @@ from gapflyt.cli._common import (
     exit_status_on_error,
     fail,
     progress_bar,
+    resumed_trials,
 )
 from gapflyt.cli._detection_options import (
     FallbackFlowOption,
@@ -75,6 +77,7 @@ def bench_detect(
     n_frames: ScanFramesOption = 4,
     workers: Annotated[int, typer.Option(help="Parallel worker processes (timings are cleanest with 1).")] = 1,
     json_path: JsonOutOption = None,
+    resume: ResumeOption = None,
 ) -> None:
     """TS²P on seeded random scenes: run time, DR, AFN, AFP (the paper's Table II)."""
     from gapflyt.bench.detect import ORACLE_FLOW, DetectionBenchConfig, run_detection_benchmark
@@ -93,6 +96,8 @@ def bench_detect(
     oracle = preset is None and flow == ORACLE_FLOW
     explicit = dict(fallback_flow=fallback, refine=refine_method, **({} if oracle else {"flow": flow}))
     if suite == "shift":
+        if resume is not None:
+            fail("--resume applies to the default suite (the shift suite's trials are quick to rerun)")
         if oracle:
             fail("--flow oracle is not available with --suite shift (its frames are degraded after rendering)")
         _bench_shift(trials, first_seed, detection_params(preset, **explicit), preset, (width, height), workers,
@@ -102,6 +107,7 @@ def bench_detect(
     with exit_status_on_error():
         config = DetectionBenchConfig(detection=params, oracle_flow=oracle, image_width=width, image_height=height,
                                       n_frames=n_frames)
+    done = resumed_trials(resume, list(range(first_seed, first_seed + trials)), config.describe())
     t0 = time.perf_counter()
 
     def finish(result: dict) -> dict:
@@ -113,7 +119,7 @@ def bench_detect(
 
     with exit_on_interrupt(json_path, finish), progress_bar(f"{config.flow} {width}×{height}", trials) as advance:
         result = run_detection_benchmark(
-            trials=trials, first_seed=first_seed, config=config, workers=workers, on_result=advance,
+            trials=trials, first_seed=first_seed, config=config, workers=workers, on_result=advance, done=done,
         )
     finish(result)
     _print_detection_rows([result], f"TS²P detection, {trials} trials, {width}×{height}, N={n_frames}")

@@ -15,6 +15,7 @@ from gapflyt._shared.limits import MAX_TRIALS
 from gapflyt.cli._common import (
     EXIT_MISSION_FAILED,
     JsonOutOption,
+    ResumeOption,
     check_count_option,
     check_output_file_option,
     check_output_folder_option,
@@ -26,6 +27,7 @@ from gapflyt.cli._common import (
     fail,
     output_folder,
     progress_bar,
+    resumed_trials,
     write_outputs,
 )
 from gapflyt.cli._rerun_option import RerunOption, rerun_log
@@ -175,6 +177,7 @@ def bench_fly(
     json_path: JsonOutOption = None,
     exposure_ms: Annotated[float, typer.Option(help="Camera exposure, ms: motion blur (0: off).")] = 0.0,
     readout_ms: Annotated[float, typer.Option(help="Rolling-shutter readout, ms (0: global shutter).")] = 0.0,
+    resume: ResumeOption = None,
 ) -> None:
     """Whole missions on seeded random scenes: success rate (95 % Wilson CI), failures by cause, real-time factor."""
     from gapflyt.bench.fly import FlightBenchConfig, run_flight_benchmark
@@ -185,6 +188,8 @@ def bench_fly(
     check_workers_option(workers)
     check_output_file_option(json_path, "--json")
     configs = [FlightBenchConfig(mission=_mission_config(v, exposure_ms, readout_ms)) for v in speed or [2.5]]
+    seeds = list(range(first_seed, first_seed + trials))
+    finished = [resumed_trials(resume, seeds, c.describe(), speed_mps=c.mission.forward_speed_mps) for c in configs]
     results = []
 
     def sweep_so_far(partial: dict) -> dict:
@@ -192,9 +197,10 @@ def bench_fly(
         return done[0] if len(done) == 1 else {"sweep": done, "partial": True, "machine": partial["machine"]}
 
     with exit_on_interrupt(json_path, sweep_so_far):
-        for config in configs:
+        for config, done in zip(configs, finished):
             with progress_bar(f"fly {config.mission.forward_speed_mps:g} m/s", trials) as advance:
-                results.append(run_flight_benchmark(trials, first_seed, config, workers, on_result=advance))
+                results.append(run_flight_benchmark(trials, first_seed, config, workers, on_result=advance,
+                                                    done=done))
     _print_bench(results)
     m = results[0]["machine"]
     console.print(escape(f"seeds {first_seed}..{first_seed + trials - 1}; {m['machine']}; {workers} worker(s); "
