@@ -9,7 +9,7 @@ from gapflyt.bench.detect import (
 )
 from gapflyt.flow.backends import compute_flow
 from gapflyt.perception.detect import DetectionParams, detect_gap
-from gapflyt.perception.frames import as_scan_image
+from gapflyt.perception.frames import as_scan_image, match_exposure
 from gapflyt.perception.given_flow import detect_gap_from_flows
 
 
@@ -20,9 +20,11 @@ def _scan(height, width):
 
 def test_given_flows_reproduce_the_backend():
     reference, others = _scan(192, 288)
-    # Detection's gray is the channels' mean (RGB/BGR alike): the given flows are computed on it too.
+    # Detection's gray is the channels' mean (RGB/BGR alike), each scan frame brought to the
+    # reference's exposure: the given flows are computed on them too.
     gray = as_scan_image(reference, "reference")[0]
-    flows = [compute_flow(gray, as_scan_image(f, "frame")[0], method="dis-ultrafast") for f in others]
+    flows = [compute_flow(gray, match_exposure(gray, as_scan_image(f, "frame")[0])[0], method="dis-ultrafast")
+             for f in others]
     direct = detect_gap(reference, others, DetectionParams(flow="dis-ultrafast", refine=False))
     given = detect_gap_from_flows(reference, others, flows, DetectionParams(refine=False), name="dis")
     assert np.array_equal(direct.opening, given.opening)

@@ -11,7 +11,7 @@ import pytest
 from gapflyt import sim
 from gapflyt.errors import InvalidInputError, NoMotionError, NoTextureError
 from gapflyt.perception.detect import DetectionParams, detect_gap
-from gapflyt.perception.frames import texture_level
+from gapflyt.perception.frames import match_exposure, texture_level
 
 #: Two results for the same frames in another form must agree this well (issue 10, point 5).
 MIN_INVARIANCE_IOU = 0.95
@@ -152,3 +152,28 @@ def test_any_frame_can_be_the_reference():
         det = detect_gap(frames[ref].image, [f.image for i, f in enumerate(frames) if i != ref], max_workers=1)
         assert det.found, f"reference {ref}: {det.reason}"
         assert _coverage(det, frames[ref].gap_mask) >= MIN_COVERAGE, f"reference {ref}"
+
+
+def test_match_exposure_recovers_a_gain_and_offset_between_shifted_views(scan):
+    ref, others = scan
+    gray = cv2.cvtColor(ref.image, cv2.COLOR_RGB2GRAY) if ref.image.ndim == 3 else ref.image
+    shifted = cv2.cvtColor(others[-1], cv2.COLOR_RGB2GRAY) if others[-1].ndim == 3 else others[-1]
+    darker = cv2.convertScaleAbs(shifted, alpha=0.9, beta=-4.0)
+    matched, gain, offset = match_exposure(gray, darker)
+    # The inverse of 0.9 x - 4 is 1.111 x + 4.44; the views differ by the scan's motion.
+    assert gain == pytest.approx(1 / 0.9, abs=0.03) and offset == pytest.approx(4.0 / 0.9, abs=3.0)
+    assert np.mean(cv2.absdiff(matched, shifted)) < 1.5
+    same, gain, offset = match_exposure(gray, shifted)
+    assert same is shifted and (gain, offset) == (1.0, 0.0)  # no exposure change: the frame itself
+
+
+@pytest.mark.slow
+def test_an_exposure_change_between_frames_gives_the_same_main_gap(scan):
+    ref, others = scan
+    reference, truth = ref.image, ref.gap_mask
+    plain = detect_gap(reference, others)
+    changed = [cv2.convertScaleAbs(f, alpha=g, beta=0.0) for f, g in zip(others, (1.15, 0.85, 1.12, 0.88))]
+    exposed = detect_gap(reference, changed)
+    # Measured: coverage 0.92, IoU 0.97; without the exposure matching 0.84 and 0.88.
+    assert plain.found and exposed.found and _coverage(exposed, truth) >= 0.88
+    assert _iou(plain.opening, exposed.opening) >= 0.93

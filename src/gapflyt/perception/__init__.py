@@ -13,7 +13,7 @@
 """
 
 from gapflyt.perception.detect import Detection, detect_gap
-from gapflyt.perception.params import DETECTION_PRESETS, DetectionParams
 from gapflyt.perception.metrics import score_detection
+from gapflyt.perception.params import DETECTION_PRESETS, DetectionParams
 
 __all__ = ["DETECTION_PRESETS", "Detection", "DetectionParams", "detect_gap", "score_detection"]

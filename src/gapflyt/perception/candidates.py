@@ -26,6 +26,7 @@ import numpy as np
 
 from gapflyt._shared.imaging import image_percentile
 from gapflyt.geometry.morphology import disk, fill_holes, radius_from_fraction, signed_distance
+from gapflyt.perception.parallax import xi_from_depth_proxy
 from gapflyt.perception.params import DetectionParams
 
 __all__ = [
@@ -285,6 +286,14 @@ def choose_opening(
 ) -> CandidateChoice:
     """Every accepted candidate of the edge and level sources, grown and filled, one per gap.
 
+    When the farthest region in view runs out of the image (the far side
+    seen past the wall's edge, or a gap cut by the border) and no clear
+    opening was found, the search runs again with the depth proxy capped at
+    the farthest level seen elsewhere: the levels and edge thresholds of the
+    first search are shares of the far side's depth, and a region past the
+    wall's edge, often much farther or without flow at all, would otherwise
+    set them so high that a gap fully in view falls below every level.
+
     Parameters
     ----------
     depth_proxy, xi : ndarray of float32, shape (h, w)
@@ -299,6 +308,24 @@ def choose_opening(
     CandidateChoice
         Also the largest candidate rejected only for touching the image border.
     """
+    first = _search(depth_proxy, xi, params, diag, upsampled)
+    if first.border_cut is None or any(c >= CLEAR_DEPTH_CONTRAST for c in first.contrasts):
+        return first
+    elsewhere = ~cv2.dilate(first.border_cut.astype(np.uint8), disk(max(2, round(0.02 * diag)))).astype(bool)
+    if elsewhere.mean() < 0.5:
+        return first
+    ceiling = float(np.percentile(depth_proxy[elsewhere], 99.5))
+    capped = np.minimum(depth_proxy, np.float32(ceiling))
+    second = _search(capped, xi_from_depth_proxy(capped), params, diag, upsampled)
+    if not any(c >= CLEAR_DEPTH_CONTRAST for c in second.contrasts):
+        return first
+    second.border_cut, second.border_contrast = first.border_cut, first.border_contrast
+    return second
+
+
+def _search(depth_proxy: np.ndarray, xi: np.ndarray, params: DetectionParams, diag: float,
+            upsampled: bool) -> CandidateChoice:
+    """One pass of :func:`choose_opening` over the candidate sources, levels relative to `depth_proxy`'s far side."""
     span = far_side_span(depth_proxy)
     levels = params.level_fractions + (params.upsampled_level_fractions if upsampled else ())
     sources = [edge_candidates(depth_proxy, xi, span, params, diag)]

@@ -29,7 +29,7 @@ from gapflyt.perception.parallax import photometric_weights
 
 __all__ = [
     "ScanImages", "frame_list", "channel_mean_gray", "as_scan_image", "texture_level", "check_texture",
-    "flow_scale", "prepare_scan", "resize_image", "resize_mask", "select_frames",
+    "EXPOSURE_QUANTILES_PCT", "match_exposure", "flow_scale", "prepare_scan", "resize_image", "resize_mask", "select_frames",
 ]
 
 
@@ -168,6 +168,64 @@ def check_texture(gray: np.ndarray, min_texture: float, name: str, short_side_px
         )
 
 
+#: Gray-level quantiles (percent) whose pairs fit a scan frame's exposure to
+#: the reference's (:func:`match_exposure`); the tails are left out, where
+#: clipping and the content entering the view dominate.
+EXPOSURE_QUANTILES_PCT = tuple(range(5, 96, 5))
+
+
+def match_exposure(reference: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """`frame` with the gain and offset that bring its gray levels to the reference's.
+
+    Brightness-constancy flows (DIS, Farnebäck, ...) read a change of
+    exposure between two frames as motion, and the photometric checks read
+    it as a mismatch. The two frames of a scan see nearly the same surfaces,
+    so their gray-level distributions differ mainly by the exposure: the
+    line fitted through their quantile pairs is the gain and offset, robust
+    to the motion (it needs no correspondence) and to the few pixels that
+    enter or leave the view.
+
+    Parameters
+    ----------
+    reference, frame : ndarray of uint8, shape (H, W)
+
+    Returns
+    -------
+    matched : ndarray of uint8, shape (H, W)
+        `frame` itself when the fitted mapping moves no gray level of its
+        range by a whole level, else the mapped frame (saturated to 0–255).
+    gain, offset : float
+        The fitted mapping ``matched ≈ gain · frame + offset``.
+    """
+    ref_part, frame_part = _overlap(reference, frame)
+    q_frame = np.percentile(frame_part, EXPOSURE_QUANTILES_PCT).astype(np.float64)
+    q_ref = np.percentile(ref_part, EXPOSURE_QUANTILES_PCT).astype(np.float64)
+    if np.ptp(q_frame) < 1.0:
+        return frame, 1.0, 0.0  # a blank frame: nothing to fit
+    gain, offset = np.polyfit(q_frame, q_ref, 1)
+    ends = np.array([q_frame[0], q_frame[-1]])
+    if np.max(np.abs(gain * ends + offset - ends)) < 1.0:
+        return frame, 1.0, 0.0
+    return cv2.convertScaleAbs(frame, alpha=float(gain), beta=float(offset)), float(gain), float(offset)
+
+
+def _overlap(reference: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The parts of the two frames that see the same surfaces under their dominant shift.
+
+    The shift is the phase correlation's peak (the near wall's motion, which
+    fills most of the view); what entered or left the view is cut off, so
+    the two parts' gray levels differ by the exposure alone.
+    """
+    (dx, dy), _ = cv2.phaseCorrelate(reference.astype(np.float32), frame.astype(np.float32))
+    h, w = reference.shape
+    sx, sy = int(round(dx)), int(round(dy))
+    if abs(sx) >= w // 2 or abs(sy) >= h // 2:
+        return reference, frame
+    ref_part = reference[max(0, -sy):h - max(0, sy), max(0, -sx):w - max(0, sx)]
+    frame_part = frame[max(0, sy):h - max(0, -sy), max(0, sx):w - max(0, -sx)]
+    return ref_part, frame_part
+
+
 def flow_scale(shape: tuple[int, int], analysis_short_side_px: int, flow_at_analysis_size: bool) -> float:
     """Scale from the input size to the flow's size.
 
@@ -232,7 +290,7 @@ def prepare_scan(
     if not textured:
         check_texture(grays[0], min_texture, "every scan frame" if len(grays) > 1 else names[0], analysis_short_side_px)
     notes = [f"{names[k]} left out: no texture to match to the reference" for k in range(len(grays)) if k not in textured]
-    grays = [grays[k] for k in textured]
+    grays = [match_exposure(ref_gray, grays[k])[0] for k in textured]
     h, w = ref_gray.shape
     scale = flow_scale((h, w), analysis_short_side_px, flow_at_analysis_size)
     if scale != 1.0:

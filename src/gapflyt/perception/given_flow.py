@@ -19,9 +19,14 @@ import cv2
 import numpy as np
 
 from gapflyt.errors import InvalidInputError
-from gapflyt.perception.frames import as_scan_image
+from gapflyt.perception.frames import as_scan_image, match_exposure
 
-__all__ = ["GivenFlows", "detect_gap_from_flows"]
+__all__ = ["SAME_FRAME_MEAN_ABS_DIFF", "GivenFlows", "detect_gap_from_flows"]
+
+#: A frame handed to :meth:`GivenFlows.calc` is the given one when, both
+#: brought to the reference's exposure, they differ by at most this mean
+#: absolute gray level (rounding of the resize and the exposure mapping).
+SAME_FRAME_MEAN_ABS_DIFF = 1.0
 
 
 class GivenFlows:
@@ -67,14 +72,23 @@ class GivenFlows:
 
     def calc(self, gray0: np.ndarray, gray1: np.ndarray) -> np.ndarray:
         h, w = gray1.shape
-        for gray, flow in zip(self._grays, self._flows):
-            candidate = gray if gray.shape == (h, w) else cv2.resize(gray, (w, h), interpolation=cv2.INTER_LINEAR)
-            if np.array_equal(candidate, gray1):
-                if flow.shape[:2] == (h, w):
-                    return flow
-                scale = np.array([w / flow.shape[1], h / flow.shape[0]], np.float32)
-                return cv2.resize(flow, (w, h), interpolation=cv2.INTER_LINEAR) * scale
-        raise InvalidInputError(f"{self.name}: no flow was given for one of the frames")
+        candidates = [gray if gray.shape == (h, w) else cv2.resize(gray, (w, h), interpolation=cv2.INTER_LINEAR)
+                      for gray in self._grays]
+        match = next((k for k, c in enumerate(candidates) if np.array_equal(c, gray1)), None)
+        if match is None:
+            # Detection brought the frame's exposure to the reference's
+            # (perception.frames.match_exposure), after resizing or before it:
+            # the same frame then differs from the one given by rounding only.
+            errors = [float(np.mean(cv2.absdiff(match_exposure(gray0, c)[0], gray1))) for c in candidates]
+            best = int(np.argmin(errors))
+            if errors[best] > SAME_FRAME_MEAN_ABS_DIFF:
+                raise InvalidInputError(f"{self.name}: no flow was given for one of the frames")
+            match = best
+        flow = self._flows[match]
+        if flow.shape[:2] == (h, w):
+            return flow
+        scale = np.array([w / flow.shape[1], h / flow.shape[0]], np.float32)
+        return cv2.resize(flow, (w, h), interpolation=cv2.INTER_LINEAR) * scale
 
 
 def detect_gap_from_flows(reference, frames: Sequence, flows: Sequence[np.ndarray], params=None, *,
