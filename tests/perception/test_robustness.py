@@ -154,17 +154,17 @@ def test_any_frame_can_be_the_reference():
         assert _coverage(det, frames[ref].gap_mask) >= MIN_COVERAGE, f"reference {ref}"
 
 
-def test_match_exposure_recovers_a_gain_and_offset_between_shifted_views(scan):
+def test_match_exposure_recovers_a_gain_between_shifted_views(scan):
     ref, others = scan
     gray = cv2.cvtColor(ref.image, cv2.COLOR_RGB2GRAY) if ref.image.ndim == 3 else ref.image
     shifted = cv2.cvtColor(others[-1], cv2.COLOR_RGB2GRAY) if others[-1].ndim == 3 else others[-1]
-    darker = cv2.convertScaleAbs(shifted, alpha=0.9, beta=-4.0)
-    matched, gain, offset = match_exposure(gray, darker)
-    # The inverse of 0.9 x - 4 is 1.111 x + 4.44; the views differ by the scan's motion.
-    assert gain == pytest.approx(1 / 0.9, abs=0.03) and offset == pytest.approx(4.0 / 0.9, abs=3.0)
+    darker = cv2.convertScaleAbs(shifted, alpha=0.9, beta=0.0)
+    matched, gain = match_exposure(gray, darker)
+    # The views differ by the scan's motion, the exposure by the gain 0.9.
+    assert gain == pytest.approx(1 / 0.9, abs=0.03)
     assert np.mean(cv2.absdiff(matched, shifted)) < 1.5
-    same, gain, offset = match_exposure(gray, shifted)
-    assert same is shifted and (gain, offset) == (1.0, 0.0)  # no exposure change: the frame itself
+    same, gain = match_exposure(gray, shifted)
+    assert same is shifted and gain == 1.0  # no exposure change: the frame itself
 
 
 @pytest.mark.slow

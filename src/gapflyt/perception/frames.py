@@ -29,7 +29,7 @@ from gapflyt.perception.parallax import photometric_weights
 
 __all__ = [
     "ScanImages", "frame_list", "channel_mean_gray", "as_scan_image", "texture_level", "check_texture",
-    "EXPOSURE_QUANTILES_PCT", "match_exposure", "flow_scale", "prepare_scan", "resize_image", "resize_mask", "select_frames",
+    "EXPOSURE_QUANTILES_PCT", "MIN_EXPOSURE_LEVEL", "MIN_GAIN_CONSISTENCY", "match_exposure", "flow_scale", "prepare_scan", "resize_image", "resize_mask", "select_frames",
 ]
 
 
@@ -173,17 +173,27 @@ def check_texture(gray: np.ndarray, min_texture: float, name: str, short_side_px
 #: clipping and the content entering the view dominate.
 EXPOSURE_QUANTILES_PCT = tuple(range(5, 96, 5))
 
+#: Gray level below which a quantile is left out of the exposure fit.
+MIN_EXPOSURE_LEVEL = 16.0
 
-def match_exposure(reference: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray, float, float]:
-    """`frame` with the gain and offset that bring its gray levels to the reference's.
+#: A gain is applied only when it departs from 1 by this many times the
+#: median absolute deviation of the quantile ratios: measured on the shift
+#: suite's tuning seeds, true exposure changes give 3.6–20, scans without one
+#: (parallax, forward motion, the real Bebop frames) at most 1.6.
+MIN_GAIN_CONSISTENCY = 3.0
+
+
+def match_exposure(reference: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray, float]:
+    """`frame` with the exposure gain that brings its gray levels to the reference's.
 
     Brightness-constancy flows (DIS, Farnebäck, ...) read a change of
     exposure between two frames as motion, and the photometric checks read
-    it as a mismatch. The two frames of a scan see nearly the same surfaces,
-    so their gray-level distributions differ mainly by the exposure: the
-    line fitted through their quantile pairs is the gain and offset, robust
-    to the motion (it needs no correspondence) and to the few pixels that
-    enter or leave the view.
+    it as a mismatch. A camera's exposure (shutter time, analogue gain)
+    scales the light it records: the change is a gain. The two frames of a
+    scan see nearly the same surfaces, so the ratio of their gray-level
+    quantiles, taken where they overlap under the dominant shift, is that
+    gain; its median over the quantiles is robust to the parallax and to
+    the few surfaces that differ.
 
     Parameters
     ----------
@@ -192,21 +202,29 @@ def match_exposure(reference: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray
     Returns
     -------
     matched : ndarray of uint8, shape (H, W)
-        `frame` itself when the fitted mapping moves no gray level of its
-        range by a whole level, else the mapped frame (saturated to 0–255).
-    gain, offset : float
-        The fitted mapping ``matched ≈ gain · frame + offset``.
+        `frame` itself when the gain moves no gray level of its range by a
+        whole level or the quantiles do not agree on it
+        (:data:`MIN_GAIN_CONSISTENCY`), else the frame times the gain
+        (saturated to 0–255).
+    gain : float
+        ``matched ≈ gain · frame`` (1 when left as it is).
     """
     ref_part, frame_part = _overlap(reference, frame)
     q_frame = np.percentile(frame_part, EXPOSURE_QUANTILES_PCT).astype(np.float64)
     q_ref = np.percentile(ref_part, EXPOSURE_QUANTILES_PCT).astype(np.float64)
-    if np.ptp(q_frame) < 1.0:
-        return frame, 1.0, 0.0  # a blank frame: nothing to fit
-    gain, offset = np.polyfit(q_frame, q_ref, 1)
-    ends = np.array([q_frame[0], q_frame[-1]])
-    if np.max(np.abs(gain * ends + offset - ends)) < 1.0:
-        return frame, 1.0, 0.0
-    return cv2.convertScaleAbs(frame, alpha=float(gain), beta=float(offset)), float(gain), float(offset)
+    # Dark levels carry the sensor's noise and black level more than the exposure.
+    lit = q_frame >= MIN_EXPOSURE_LEVEL
+    if np.count_nonzero(lit) < len(q_frame) // 2:
+        return frame, 1.0  # a dark frame: too little light to fit a gain on
+    ratios = q_ref[lit] / q_frame[lit]
+    gain = float(np.median(ratios))
+    spread = float(np.median(np.abs(ratios - gain)))
+    # A change of exposure scales every level alike; different content (the
+    # parallax of a forward motion, surfaces entering the view) scatters the
+    # ratios instead, and is no reason to touch the frame.
+    if abs(gain - 1.0) * q_frame[-1] < 1.0 or abs(gain - 1.0) < MIN_GAIN_CONSISTENCY * spread:
+        return frame, 1.0
+    return cv2.convertScaleAbs(frame, alpha=gain, beta=0.0), gain
 
 
 def _overlap(reference: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
