@@ -122,9 +122,13 @@ def test_reception_puts_vehicle_stamps_on_the_local_clock_and_wakes_a_waiter():
         reception.add_estimate(StateEstimate(received_s=100.0 + t + 0.04 + (0.002 if i % 7 == 0 else 0.0),
                                              position=np.zeros(3), velocity=np.zeros(3), rotation=np.eye(3),
                                              vehicle_time_s=t))
+    # A stamp maps onto the arrival of the estimate stamped so: interpolated between two, extrapolated beyond.
     assert reception.local_time(5.2) == pytest.approx(105.24, abs=1e-9)
+    assert reception.local_time(5.205) == pytest.approx(105.246, abs=1e-9)  # the one at 5.21 came 2 ms late
+    assert reception.local_time(6.0) == pytest.approx(106.04, abs=1e-9)
+    assert reception.newest_stamp_s() == pytest.approx(5.39)
     assert [e.vehicle_time_s for e in reception.estimates_since(105.4)] == pytest.approx([5.37, 5.38, 5.39])
-    threading.Timer(0.05, reception.add_frame, (np.zeros((2, 2, 3), np.uint8), 1.5)).start()
+    threading.Timer(0.05, reception.add_frame, (np.zeros((2, 2, 3), np.uint8), 1.5), {"stamp_s": 5.1}).start()
     frame = reception.wait_frame(-1, 2.0)
-    assert frame is not None and frame.index == 0 and frame.time_s == 1.5
+    assert frame is not None and frame.index == 0 and frame.time_s == 1.5 and reception.stamp(0) == 5.1
     assert reception.wait_frame(0, 0.01) is None

@@ -146,9 +146,6 @@ class LinkedVehicle(VehicleInterface):
 
     #: Name used in logs and dry-run lines.
     link_name = "link"
-    #: True when the link times each camera frame at its capture (the vehicle's stamp on the local clock);
-    #: False: by its arrival, and the flight code takes the video's delay off.
-    frames_timed_at_capture = False
 
     def __init__(self, spec: VehicleSpec, stream: StreamConfig | None = None,
                  failsafe: FailsafeConfig | None = None, *, dry_run: bool = False, echo=None):

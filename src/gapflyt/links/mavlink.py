@@ -189,7 +189,6 @@ class MavlinkVehicle(LinkedVehicle):
     """
 
     link_name = "mavlink"
-    frames_timed_at_capture = True  # the framed video channel stamps each frame at its capture
 
     def __init__(self, config: MavlinkConfig | None = None, stream: StreamConfig | None = None,
                  failsafe: FailsafeConfig | None = None, spec: VehicleSpec = DEFAULT_MAVLINK_SPEC, *,
@@ -230,7 +229,7 @@ class MavlinkVehicle(LinkedVehicle):
 
     def _deliver_stamped_frame(self, image: np.ndarray, capture_s: float) -> None:
         """A frame stamped at its capture on the autopilot's boot clock, the clock of its state messages."""
-        self.reception.add_frame(image, self.reception.local_time(capture_s))
+        self.reception.add_frame(image, self.reception.local_time(capture_s), stamp_s=capture_s)
 
     def _open(self, timeout_s: float) -> None:
         self.open_port()

@@ -3,12 +3,14 @@
 :class:`Reception` keeps every state estimate of the last few seconds (a
 camera frame is paired with the estimate of its capture, which is rarely
 the latest one) and the latest decoded frame, with a condition to wait on
-for the next one. A frame stamped on the vehicle's clock goes onto the
-local clock through the estimates' own stamps (:meth:`Reception.local_time`).
+for the next one. A frame stamped on the vehicle's clock keeps its stamp
+(:meth:`Reception.stamp`), which goes onto the local clock through the
+estimates' own stamps (:meth:`Reception.local_time`).
 """
 
 from __future__ import annotations
 
+import bisect
 import math
 import threading
 import time
@@ -19,12 +21,12 @@ import numpy as np
 from gapflyt.links.messages import StateEstimate
 from gapflyt.vehicle.camera_mount import CameraFrame
 
-__all__ = ["CLOCK_OFFSET_ESTIMATES", "ESTIMATE_BUFFER_LENGTH", "Reception"]
+__all__ = ["ESTIMATE_BUFFER_LENGTH", "Reception"]
 
 #: Estimates kept (a few seconds of a 30-250 Hz stream).
 ESTIMATE_BUFFER_LENGTH = 1024
-#: Estimates whose arrival-minus-stamp offsets map a frame's capture stamp onto the local clock.
-CLOCK_OFFSET_ESTIMATES = 30
+#: Frames whose capture stamps are kept for :meth:`Reception.stamp`.
+STAMPS_KEPT = 64
 
 
 class Reception:
@@ -36,6 +38,7 @@ class Reception:
         self._frame: CameraFrame | None = None
         self._frame_ready = threading.Condition()
         self._frame_count = 0
+        self._stamps: dict[int, float] = {}
 
     def add_estimate(self, estimate: StateEstimate) -> None:
         with self._lock:
@@ -46,24 +49,49 @@ class Reception:
         with self._lock:
             return [e for e in self._estimates if e.received_s > time_s]
 
+    def newest_stamp_s(self) -> float:
+        """The vehicle's stamp of the newest stamped estimate, seconds (-inf: none)."""
+        with self._lock:
+            for e in reversed(self._estimates):
+                if math.isfinite(e.vehicle_time_s):
+                    return e.vehicle_time_s
+        return -math.inf
+
     def local_time(self, vehicle_time_s: float) -> float:
         """A time on the vehicle's clock (the estimates' stamps) on the local monotonic clock, seconds.
 
-        It adds the median offset between arrival and stamp of the last
-        estimates, so a frame's capture maps to the arrival of the estimate
-        of its capture: pairing them cancels the link's latency. Without
-        stamped estimates: now.
+        It is the arrival time of the estimate stamped `vehicle_time_s`,
+        interpolated between the estimates stamped around it (beyond them:
+        the nearest one's arrival-minus-stamp offset added). A frame's
+        capture stamp so maps onto the arrival of the estimate of its
+        capture, and pairing them by arrival time is exact whatever the
+        link's latency and either clock's hiccups. Without stamped estimates: now.
         """
         with self._lock:
-            recent = list(self._estimates)[-CLOCK_OFFSET_ESTIMATES:]
-        offsets = [e.received_s - e.vehicle_time_s for e in recent if math.isfinite(e.vehicle_time_s)]
-        return vehicle_time_s + float(np.median(offsets)) if offsets else time.monotonic()
+            stamped = [(e.vehicle_time_s, e.received_s) for e in self._estimates if math.isfinite(e.vehicle_time_s)]
+        if not stamped:
+            return time.monotonic()
+        stamps = [t for t, _ in stamped]
+        i = bisect.bisect_left(stamps, vehicle_time_s)
+        if i == 0 or i == len(stamped):
+            t, received = stamped[0 if i == 0 else -1]
+            return received + (vehicle_time_s - t)
+        (t0, r0), (t1, r1) = stamped[i - 1], stamped[i]
+        return r0 if t1 <= t0 else r0 + (vehicle_time_s - t0) / (t1 - t0) * (r1 - r0)
 
-    def add_frame(self, image: np.ndarray, time_s: float) -> None:
+    def add_frame(self, image: np.ndarray, time_s: float, stamp_s: float | None = None) -> None:
+        """A new latest frame at `time_s` (local clock), with its capture stamp on the vehicle's clock if it has one."""
         with self._frame_ready:
             self._frame = CameraFrame(index=self._frame_count, time_s=time_s, image=image)
+            if stamp_s is not None:
+                self._stamps[self._frame_count] = float(stamp_s)
+                self._stamps.pop(self._frame_count - STAMPS_KEPT, None)
             self._frame_count += 1
             self._frame_ready.notify_all()
+
+    def stamp(self, index: int) -> float | None:
+        """The capture stamp (vehicle's clock, seconds) of frame `index`, or None."""
+        return self._stamps.get(index)
 
     @property
     def frame(self) -> CameraFrame | None:

@@ -94,6 +94,9 @@ class H264Decoder:
         import av.logging
 
         self._codec = av.CodecContext.create("h264", "r")
+        # One thread: its error messages come from the calling thread, where the capture below hears them
+        # (a 576x384 picture decodes in a few milliseconds).
+        self._codec.thread_count = 1
         # The decoder's error messages are the only sign of a damaged picture: let them through to the capture.
         if av.logging.get_level() is None or av.logging.get_level() > av.logging.ERROR:
             av.logging.set_level(av.logging.ERROR)

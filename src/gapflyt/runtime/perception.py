@@ -51,8 +51,7 @@ class FrameFeeder:
     history : EstimateHistory
         Estimates in the mission frame (filled by the control thread; thread-safe).
     video_delay_s : float
-        Capture-to-arrival time of frames timed by their arrival, seconds
-        (frames that carry their capture time are not shifted).
+        Capture-to-arrival time of frames without a capture stamp, seconds.
     timing : LoopTiming
     after_frame : callable
         ``after_frame()``, called under the mission lock after each frame the
@@ -93,14 +92,20 @@ class FrameFeeder:
                 self.history.add(self.frame.state(estimate))
                 self._last_estimate_s = estimate.received_s
 
-    def _paired(self, capture_s: float):
-        """The estimate at `capture_s` (mission time), waiting briefly for one at or after it to arrive."""
+    def _capture_time(self, frame: CameraFrame) -> float:
+        """Mission time of `frame`'s capture: by its stamp on the vehicle's clock, else its arrival less the delay.
+
+        A stamped frame waits briefly for the estimate of its capture (it may
+        trail the frame a little), so that its stamp maps between two estimates.
+        """
+        reception = self.vehicle.reception
+        stamp = reception.stamp(frame.index)
+        if stamp is None:
+            return self.frame.time(frame.time_s - self.video_delay_s)
         deadline = time.monotonic() + ESTIMATE_WAIT_S
-        self.pull_estimates()
-        while self.history.newest_time_s < capture_s and time.monotonic() < deadline and not self._stop.is_set():
+        while reception.newest_stamp_s() < stamp and time.monotonic() < deadline and not self._stop.is_set():
             time.sleep(ESTIMATE_POLL_S)
-            self.pull_estimates()
-        return self.history.at(capture_s)
+        return self.frame.time(reception.local_time(stamp))
 
     @property
     def busy(self) -> bool:
@@ -121,8 +126,9 @@ class FrameFeeder:
         self.frames_received += new
         self.timing.frames_skipped += new - 1
         self._last_index = frame.index
-        capture_s = self.frame.time(frame.time_s - (0.0 if self.vehicle.frames_timed_at_capture else self.video_delay_s))
-        paired = self._paired(capture_s)
+        capture_s = self._capture_time(frame)
+        self.pull_estimates()
+        paired = self.history.at(capture_s)
         with self.lock:
             mission = self.mission
             if self._stop.is_set() or mission.estimate is None or mission.status is not None \
