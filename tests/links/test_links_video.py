@@ -36,8 +36,9 @@ def _error(a: np.ndarray, b: np.ndarray) -> float:
 
 def test_frame_datagrams_round_trip_and_refuse_foreign_data():
     data = bytes(range(256)) * 20
-    pieces = frame_datagrams(data, 7, True, 12.345678, size=600)
+    pieces = frame_datagrams(data, 7, True, 12.345678, size=600, copies=1)
     assert all(len(p) <= 600 for p in pieces)
+    assert frame_datagrams(data, 7, True, 12.345678, size=600, copies=2) == pieces + pieces
     parsed = [parse_frame_datagram(p) for p in pieces]
     assert {p[0] for p in parsed} == {7} and [p[1] for p in parsed] == list(range(len(pieces)))
     assert all(p[2] == len(pieces) and p[3] for p in parsed)
@@ -95,13 +96,15 @@ def test_framed_receiver_drops_damage_asks_for_a_key_frame_and_keeps_capture_tim
     requests: list[int] = []
     stop = threading.Event()
     try:
-        _send_stream(sender, receiver.port, images, {(8, 0)}, requests, stop)
+        # Both copies of frame 8's one datagram are lost; one of the two copies of frame 20's first piece is.
+        _send_stream(sender, receiver.port, images, {(8, 0), (8, 1), (20, 0)}, requests, stop)
         time.sleep(0.2)
     finally:
         receiver.close()
         sender.close()
     index = {round((t - 100.0) * 30.0): image for image, t in got}
-    # Frame 8 lost a piece: it and the P-frames after it are dropped until the key frame the receiver asked for.
+    # Frame 8 is lost: it and the P-frames after it are dropped until the key frame the receiver asked for;
+    # frame 20 comes through on the copy.
     assert requests and 9 <= requests[0] <= 12
     assert 8 not in index and all(i in index for i in range(8))
     assert all(i in index for i in range(requests[0], 30))

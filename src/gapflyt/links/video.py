@@ -17,7 +17,11 @@ frame flag and the capture time on the vehicle's clock. The receiver decodes
 whole frames only, drops every frame from a loss to the next whole key
 frame, and asks the sender for a key frame at once (``KEY_FRAME_REQUEST``,
 as RTP's picture loss indication does), so a loss costs a few frames, not a
-group of pictures; frames keep their capture time.
+group of pictures; frames keep their capture time. The sender sends every
+datagram ``FRAMED_COPIES`` times, the copies after the whole frame (the
+simplest forward error correction: a piece is lost only when every copy
+is, 0.04 % of them at 2 % loss, so a 30-datagram key frame arrives whole
+99 % of the time instead of 55 %); the receiver keeps the first copy.
 """
 
 from __future__ import annotations
@@ -40,6 +44,8 @@ FRAMED_DATAGRAM_BYTES = 1460
 #: Header of a framed datagram: magic, frame number, piece, pieces, flags, capture time (µs, the vehicle's clock).
 FRAME_HEADER = struct.Struct(">4sIHHBQ")
 FRAME_MAGIC = b"GFV1"
+#: Copies of each datagram the framed channel's sender sends (see the module notes).
+FRAMED_COPIES = 2
 #: Flag of a key frame's datagrams.
 KEY_FRAME_FLAG = 1
 #: What the receiver sends back to the stream's source to ask for a key frame now.
@@ -49,8 +55,8 @@ KEY_REQUEST_PERIOD_S = 0.05
 
 
 def frame_datagrams(data: bytes, frame_number: int, key: bool, capture_s: float,
-                    size: int = FRAMED_DATAGRAM_BYTES) -> list[bytes]:
-    """One encoded frame as framed datagrams of at most `size` bytes (header included).
+                    size: int = FRAMED_DATAGRAM_BYTES, copies: int = FRAMED_COPIES) -> list[bytes]:
+    """One encoded frame as framed datagrams of at most `size` bytes (header included), in the order to send them.
 
     Parameters
     ----------
@@ -62,12 +68,15 @@ def frame_datagrams(data: bytes, frame_number: int, key: bool, capture_s: float,
         The frame decodes on its own (IDR).
     capture_s : float
         Capture time on the vehicle's clock (the one its state messages are stamped with), seconds (>= 0).
+    copies : int
+        Times each datagram is sent (>= 1): the whole frame once, then again.
     """
     chunk = size - FRAME_HEADER.size
     pieces = [data[i:i + chunk] for i in range(0, len(data), chunk)] or [b""]
     stamp = int(round(max(0.0, capture_s) * 1e6))
-    return [FRAME_HEADER.pack(FRAME_MAGIC, frame_number & 0xFFFFFFFF, i, len(pieces), KEY_FRAME_FLAG if key else 0,
+    once = [FRAME_HEADER.pack(FRAME_MAGIC, frame_number & 0xFFFFFFFF, i, len(pieces), KEY_FRAME_FLAG if key else 0,
                               stamp) + piece for i, piece in enumerate(pieces)]
+    return once * max(1, int(copies))
 
 
 def parse_frame_datagram(datagram: bytes) -> tuple[int, int, int, bool, float, bytes] | None:
@@ -240,7 +249,7 @@ class FramedH264Receiver:
         if self._next is not None and (number - self._next) % 2**32 >= 2**31:
             return  # a piece of a frame already delivered or given up
         frame = self._pending.setdefault(number, {"pieces": {}, "count": pieces, "key": key, "capture_s": capture_s})
-        frame["pieces"][piece] = payload
+        frame["pieces"].setdefault(piece, payload)  # a copy of a piece already here changes nothing
         if len(frame["pieces"]) < frame["count"]:
             return
         del self._pending[number]

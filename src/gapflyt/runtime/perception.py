@@ -14,7 +14,12 @@ along the scan either).
 
 A frame that arrives while the mission is busy is not queued: the newest
 frame is the one wanted next (the tracker bridges the gap); the number
-skipped is counted (:class:`~gapflyt.runtime.timing.LoopTiming`).
+skipped is counted (:class:`~gapflyt.runtime.timing.LoopTiming`). When no
+frame comes for ``MISSING_FRAME_PERIODS`` frame periods while the mission
+servos (video lost or dropped as damaged), the mission is told so once a
+period (``on_frame(None, estimate)``, as the simulated mission is when a
+frame cannot be taken): it stops the forward motion and the lateral
+correction of the last frame instead of flying on with them.
 """
 
 from __future__ import annotations
@@ -25,14 +30,15 @@ from collections.abc import Callable
 
 from gapflyt.links.linked_vehicle import LinkedVehicle
 from gapflyt.mission.state_machine import GapFlytMission
+from gapflyt.mission.status import SERVO_PHASES
 from gapflyt.runtime.frames import EstimateHistory, MissionFrame
 from gapflyt.runtime.timing import LoopTiming
 from gapflyt.vehicle.camera_mount import CameraFrame
 
 __all__ = ["FrameFeeder"]
 
-#: How long the thread waits for a frame before it looks at its stop flag again, seconds.
-FRAME_WAIT_S = 0.05
+#: Frame periods without a frame after which the servoing mission is told that none came.
+MISSING_FRAME_PERIODS = 2.0
 #: Longest wait for the estimate of a frame's capture to arrive (it may trail the frame a little), seconds.
 ESTIMATE_WAIT_S = 0.06
 #: Step of that wait, seconds.
@@ -60,6 +66,7 @@ class FrameFeeder:
 
     def __init__(self, vehicle: LinkedVehicle, mission: GapFlytMission, frame: MissionFrame, history: EstimateHistory,
                  video_delay_s: float, timing: LoopTiming, after_frame: Callable[[], None]):
+        self.frame_period_s = 1.0 / mission.mount.frame_rate_hz
         self.vehicle, self.mission, self.frame, self.history = vehicle, mission, frame, history
         self.video_delay_s = float(video_delay_s)
         self.timing = timing
@@ -114,12 +121,30 @@ class FrameFeeder:
 
     def _run(self) -> None:
         try:
+            last_s = time.monotonic()
             while not self._stop.is_set():
-                frame = self.vehicle.reception.wait_frame(self._last_index, FRAME_WAIT_S)
+                frame = self.vehicle.reception.wait_frame(self._last_index, self.frame_period_s)
+                now = time.monotonic()
                 if frame is not None:
                     self._take(frame)
+                    last_s = now
+                elif now - last_s > MISSING_FRAME_PERIODS * self.frame_period_s:
+                    self._missing()
+                    last_s = now - (MISSING_FRAME_PERIODS - 1.0) * self.frame_period_s  # again in one period
         except BaseException as exc:  # handed to the control thread, which ends the flight with it
             self.error = exc
+
+    def _missing(self) -> None:
+        """No frame came: tell the servoing mission, with the latest estimate."""
+        self.pull_estimates()
+        latest = self.history.at(self.history.newest_time_s)
+        with self.lock:
+            mission = self.mission
+            if latest is None or mission.status is not None or mission.phase not in SERVO_PHASES:
+                return
+            self.timing.frames_missing += 1
+            mission.on_frame(None, latest)
+            self.after_frame()
 
     def _take(self, frame: CameraFrame) -> None:
         new = frame.index - self._last_index if self._last_index >= 0 else 1

@@ -7,8 +7,9 @@ now and then; these figures say how much (:class:`LoopTiming`, in
 * the control period: intervals between the loop's ticks (its jitter, the longest gap);
 * the frame age at use: from a frame's capture (its pairing time) to the
   moment the mission was handed it;
-* the frame work: how long the mission took on each frame, by phase, and
-  how many frames arrived but were never handed over (newer ones came first).
+* the frame work: how long the mission took on each frame, by phase; how
+  many frames arrived but were never handed over (newer ones came first);
+  how often the servoing mission was told that no frame came (video gaps).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ class LoopTiming:
         self.frame_ages_s: list[float] = []
         self.frame_work_s: dict[str, list[float]] = defaultdict(list)
         self.frames_skipped = 0
-        self.frames_dropped = 0
+        self.frames_missing = 0
 
     def tick(self, now_s: float) -> None:
         """Note the start of a control tick."""
@@ -57,5 +58,5 @@ class LoopTiming:
             "control_period": _percentiles_ms(self.tick_intervals_s),
             "frame_age": _percentiles_ms(self.frame_ages_s),
             "frame_work": {phase: _percentiles_ms(v) for phase, v in self.frame_work_s.items()},
-            "frames_skipped": self.frames_skipped, "frames_dropped": self.frames_dropped,
+            "frames_skipped": self.frames_skipped, "frames_missing": self.frames_missing,
         }
