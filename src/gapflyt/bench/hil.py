@@ -89,10 +89,11 @@ def summarize_hil_trials(results: list[dict], config: HilConfig, wall_s: float) 
 def measure_stick_gain(levels_pct=(20, 40, 60, 80), hold_s: float = 3.0) -> dict:
     """Step responses of the loopback Tello (rotorpy behind the SDK): the m/s → stick % gain and the time constant.
 
-    For each stick level the forward stick steps from 0 and is held
+    For each stick level the pitch stick steps from 0 and is held
     `hold_s`; the steady speed is the mean of the last second; the time
     constant is the time to 63 % of it. The gain is the least-squares slope
-    of stick percent over steady speed.
+    of stick percent over steady speed. The steps fly backwards, away from
+    the scene's wall (a forward step of a few metres would end on it).
     """
     from gapflyt.hil.peer_base import PeerConfig
     from gapflyt.hil.peer_process import PeerProcess
@@ -112,11 +113,11 @@ def measure_stick_gain(levels_pct=(20, 40, 60, 80), hold_s: float = 3.0) -> dict
                 vehicle.hover()
                 time.sleep(0.5)
                 t0 = time.monotonic()
-                vehicle.send_velocity(level / vehicle.config.stick_gain_pct_per_mps, 0.0, 0.0)
+                vehicle.send_velocity(-level / vehicle.config.stick_gain_pct_per_mps, 0.0, 0.0)
                 samples = []
                 while time.monotonic() - t0 < hold_s:
                     estimate = vehicle.state()
-                    samples.append((time.monotonic() - t0, float(estimate.velocity @ estimate.rotation[:, 0])))
+                    samples.append((time.monotonic() - t0, -float(estimate.velocity @ estimate.rotation[:, 0])))
                     time.sleep(0.01)
                 vehicle.hover()
                 vehicle.land()
