@@ -43,7 +43,6 @@ from gapflyt.links.tello_protocol import (
     STATE_PORT,
     TELLO_ADDRESS,
     TELLO_DIMENSIONS_M,
-    TELLO_FULL_STICK_SPEED_MPS,
     TELLO_FULL_STICK_YAW_RATE_RADPS,
     TELLO_MASS_KG,
     VIDEO_PORT,
@@ -56,12 +55,17 @@ from gapflyt.links.tello_protocol import (
 from gapflyt.links.video import H264UdpReceiver
 from gapflyt.vehicle.body import ClearanceEllipsoid
 
-__all__ = ["TELLO_SPEC", "DjitellopyTransport", "TelloConfig", "TelloOdometry", "TelloTransport",
+__all__ = ["MEASURED_STICK_GAIN_PCT_PER_MPS", "TELLO_SPEC", "DjitellopyTransport", "TelloConfig", "TelloOdometry", "TelloTransport",
            "TelloUdpTransport", "TelloVehicle"]
 
 #: What the flight code knows of a Tello (the velocity time constant is nominal, to be measured).
 TELLO_SPEC = VehicleSpec(mass_kg=TELLO_MASS_KG, body=ClearanceEllipsoid.from_dimensions(*TELLO_DIMENSIONS_M),
                          velocity_time_constant_s=0.3)
+#: Stick percent per m/s measured on the loopback Tello (rotorpy Bebop 2 model behind the SDK, 12 deg tilt limit):
+#: least-squares slope of backward step responses at 20/40/60/80 % held 3 s (steady 0.600/1.197/1.793/2.382 m/s;
+#: 63 % times 0.30/0.50/0.68/0.86 s, tilt-limited), ``gapflyt.bench.hil.measure_stick_gain``, 2026-12-15.
+#: A real Tello's gain differs: measure it with the same steps on the vehicle.
+MEASURED_STICK_GAIN_PCT_PER_MPS = 33.5
 #: A failsafe or emergency command is sent this many times without waiting for answers.
 UNANSWERED_REPEATS = 3
 
@@ -83,7 +87,8 @@ class TelloConfig:
         other than 8890 and 11111 are requested with ``port``, which a
         non-EDU Tello may refuse). ``video_port`` None: no video.
     stick_gain_pct_per_mps : float
-        Stick percent per m/s (> 0); default: the inverse of the nominal full-stick speed.
+        Stick percent per m/s (> 0); default: measured on the loopback Tello
+        (:data:`MEASURED_STICK_GAIN_PCT_PER_MPS`, the nominal full-stick speed's inverse is 33.3).
     yaw_gain_pct_per_radps : float
         Yaw stick percent per rad/s (> 0).
     stick_limit_pct : int
@@ -101,7 +106,7 @@ class TelloConfig:
     local_host: str = "0.0.0.0"
     state_port: int = STATE_PORT
     video_port: int | None = VIDEO_PORT
-    stick_gain_pct_per_mps: float = 100.0 / TELLO_FULL_STICK_SPEED_MPS
+    stick_gain_pct_per_mps: float = MEASURED_STICK_GAIN_PCT_PER_MPS
     yaw_gain_pct_per_radps: float = 100.0 / TELLO_FULL_STICK_YAW_RATE_RADPS
     stick_limit_pct: int = 100
     retries: int = 1
