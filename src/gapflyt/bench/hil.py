@@ -72,7 +72,8 @@ def summarize_hil_trials(results: list[dict], config: HilConfig, wall_s: float) 
         "failsafe_triggers": {"by_reason": dict(reasons), "trials_with_failsafe": with_failsafe,
                               "rate": with_failsafe / n if n else None},
         "median_cmd_latency_ms": statistics.median(latencies) if latencies else None,
-        "cmd_latency_samples": len(latencies), "wall_s": wall_s, "machine": machine_record(),
+        "cmd_latency_samples": len(latencies), "loop_timing": _loop_timing(results),
+        "wall_s": wall_s, "machine": machine_record(),
         "per_trial": [{k: v for k, v in r.items() if k != "cmd_latencies_ms"} for r in results],
     }
     if config.cut_state_after_s is not None:
@@ -84,6 +85,29 @@ def summarize_hil_trials(results: list[dict], config: HilConfig, wall_s: float) 
             "continued_on_stale_state": sum(s is None or s > STOP_LIMIT_S for s in stops),
         }
     return summary
+
+
+def _loop_timing(results: list[dict]) -> dict:
+    """Over the trials: the real-time loop's control period (longest, 95th percentile), frame age and scan analysis."""
+    def values(path):
+        out = []
+        for r in results:
+            v = r["runtime"].get("timing", {})
+            for key in path:
+                v = v.get(key) if isinstance(v, dict) else None
+            if v is not None:
+                out.append(float(v))
+        return out
+
+    def median(path):
+        v = values(path)
+        return statistics.median(v) if v else None
+
+    return {"control_period_p95_ms_median": median(("control_period", "p95_ms")),
+            "control_period_max_ms_max": max(values(("control_period", "max_ms")), default=None),
+            "frame_age_median_ms_median": median(("frame_age", "median_ms")),
+            "scan_analysis_max_ms_median": median(("frame_work", "active scan", "max_ms")),
+            "frames_skipped_median": median(("frames_skipped",)), "frames_missing_median": median(("frames_missing",))}
 
 
 def measure_stick_gain(levels_pct=(20, 40, 60, 80), hold_s: float = 3.0) -> dict:

@@ -37,8 +37,9 @@ from gapflyt.vehicle.camera_mount import CameraFrame
 
 __all__ = ["FrameFeeder"]
 
-#: Frame periods without a frame after which the servoing mission is told that none came.
-MISSING_FRAME_PERIODS = 2.0
+#: Frame periods without a frame after which the servoing mission is told that none came (until then the
+#: last command holds: 0.1 s at 30 Hz, a few centimetres of lateral drift at most).
+MISSING_FRAME_PERIODS = 3.0
 #: Longest wait for the estimate of a frame's capture to arrive (it may trail the frame a little), seconds.
 ESTIMATE_WAIT_S = 0.06
 #: Step of that wait, seconds.
