@@ -1,0 +1,83 @@
+"""The perception thread's pairing of stamped frames, and the control tick while the mission is busy with a frame."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from gapflyt.control.visual_servo import make_visual_servo
+from gapflyt.links import FailsafeConfig, StateEstimate, TelloVehicle
+from gapflyt.links.messages import yaw_rotation
+from gapflyt.mission.config import MissionConfig
+from gapflyt.mission.state_machine import GapFlytMission
+from gapflyt.mission.status import MissionPhase
+from gapflyt.runtime import EstimateHistory, MissionFrame, MissionRuntime, RuntimeConfig
+from gapflyt.runtime.loop import _Run
+from gapflyt.runtime.perception import FrameFeeder
+from gapflyt.runtime.timing import LoopTiming
+from gapflyt.vehicle.camera_mount import CameraMount
+
+#: The vehicle's clock runs 100 s behind the local one; the link adds 40 ms (and 5 ms more to every third datagram).
+CLOCK_OFFSET_S, LATENCY_S = 100.0, 0.04
+
+
+def _estimate(vehicle_time_s: float) -> StateEstimate:
+    """Flying along +x at 1 m/s from x = 0 at vehicle time 0, heading +x; received over the link."""
+    late = 0.005 if round(vehicle_time_s * 100) % 3 == 0 else 0.0
+    return StateEstimate(received_s=CLOCK_OFFSET_S + vehicle_time_s + LATENCY_S + late,
+                         position=np.array([vehicle_time_s, 0.0, 1.0]), velocity=np.array([1.0, 0.0, 0.0]),
+                         rotation=yaw_rotation(0.0), vehicle_time_s=vehicle_time_s)
+
+
+def _parts():
+    vehicle = TelloVehicle(dry_run=True, echo=lambda line: None, failsafe=FailsafeConfig())
+    mission = GapFlytMission(MissionConfig(hover_s=0.2), vehicle, CameraMount(),
+                             make_visual_servo("cmd_vel", vehicle.mass_kg, 12.0))
+    return vehicle, mission
+
+
+def test_a_stamped_frame_is_paired_with_the_estimate_of_its_capture_whatever_the_latency():
+    vehicle, mission = _parts()
+    for i in range(60):  # 30 Hz, vehicle time 0 .. 1.97 s
+        vehicle.reception.add_estimate(_estimate(i / 30.0))
+    frame_m = MissionFrame(_estimate(0.0))
+    feeder = FrameFeeder(vehicle, mission, frame_m, EstimateHistory(), 0.033, LoopTiming(), after_frame=lambda: None)
+    feeder.pull_estimates()
+    # A frame captured at vehicle time 1.2345 s arrives much later (render, encode, link, decode).
+    vehicle.reception.add_frame(np.zeros((4, 4, 3), np.uint8), time.monotonic(), stamp_s=1.2345)
+    frame = vehicle.reception.frame
+    paired = feeder.history.at(feeder._capture_time(frame))
+    # Mission frame: the start heading (+x) is +y, so the flight along odometry x is along mission y.
+    assert paired.position[1] == pytest.approx(1.2345, abs=1e-3)
+    assert paired.position[0] == pytest.approx(0.0, abs=1e-9)
+    # Without a stamp the frame is paired by its arrival less the declared delay.
+    vehicle.reception.add_frame(np.zeros((4, 4, 3), np.uint8), CLOCK_OFFSET_S + 1.0 + LATENCY_S + 0.033)
+    unstamped = vehicle.reception.frame
+    assert feeder.history.at(feeder._capture_time(unstamped)).position[1] == pytest.approx(1.0, abs=6e-3)
+
+
+@pytest.mark.slow
+def test_the_control_tick_hovers_while_a_scan_is_analysed_and_scans_otherwise():
+    vehicle, mission = _parts()
+    runtime = MissionRuntime(vehicle, mission, RuntimeConfig())
+    vehicle.connect()  # dry run: a first-order model answers the commands
+    try:
+        run = _Run(MissionFrame(vehicle.state()))
+        run.feeder = FrameFeeder(vehicle, mission, run.frame, run.history, 0.0, run.timing, after_frame=lambda: None)
+        assert runtime._tick(run, time.monotonic()) is None
+        time.sleep(0.25)  # past hover_s: the next tick starts the scan
+        runtime._tick(run, time.monotonic())
+        assert mission.phase is MissionPhase.SCAN
+        assert vehicle.sent_commands()[-1][1].speed_mps > 0.1
+        # The perception thread holds the mission for longer than 1.5 periods (a scan's analysis): hover.
+        with run.feeder.lock:
+            run.feeder.busy_since_s = time.monotonic() - 0.2
+            runtime._tick(run, time.monotonic())
+            assert vehicle.sent_commands()[-1][1].speed_mps == 0.0
+            assert run.busy_ticks == 1
+        runtime._tick(run, time.monotonic())  # free again: the scan goes on
+        assert vehicle.sent_commands()[-1][1].speed_mps > 0.1
+    finally:
+        vehicle.close()
