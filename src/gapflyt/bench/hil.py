@@ -22,9 +22,12 @@ from gapflyt.bench.executor import run_trials, seed_list
 from gapflyt.bench.fly import wilson_interval
 from gapflyt.bench.record import machine_record
 from gapflyt.hil.mission import HilConfig, fly_hil_mission
+from gapflyt.links.errors import LinkError
 
-__all__ = ["STOP_LIMIT_S", "hil_trial", "measure_stick_gain", "run_hil_benchmark", "summarize_hil_trials"]
+__all__ = ["LAUNCH_FAILED", "STOP_LIMIT_S", "hil_trial", "measure_stick_gain", "run_hil_benchmark", "summarize_hil_trials"]
 
+#: The status of a trial whose vehicle would not connect or launch (a LinkError before the mission).
+LAUNCH_FAILED = "LAUNCH_FAILED"
 #: A flight with its state stream cut must hover or land within this time, seconds.
 STOP_LIMIT_S = 0.5
 
@@ -34,7 +37,12 @@ def hil_trial(seed: int, config: HilConfig) -> dict:
     from dataclasses import replace
 
     t0 = time.perf_counter()
-    result = fly_hil_mission(replace(config, seed=seed))
+    try:
+        result = fly_hil_mission(replace(config, seed=seed))
+    except LinkError as exc:  # the vehicle would not launch over the impaired link: a failed trial, not a crash
+        return {"seed": seed, "wall_s": time.perf_counter() - t0, "status": LAUNCH_FAILED, "reason": str(exc),
+                "success": False, "runtime": {"failsafe_events": [], "timing": {}}, "peer": None,
+                "median_cmd_latency_ms": None, "stopped_after_cut_s": None, "cmd_latencies_ms": []}
     return {"seed": seed, "wall_s": time.perf_counter() - t0, **result.summary(),
             "cmd_latencies_ms": result.cmd_latencies_ms}
 

@@ -113,6 +113,7 @@ class MavlinkPeer(LoopbackPeer):
         self._custom_main_mode = _PX4_POSCTL
         self._boot_s = self.state.time_s
         self._video_frames = 0
+        self._last_result: tuple[int | None, int | None] = (None, None)
 
     @property
     def ports(self) -> dict[str, int]:
@@ -158,7 +159,14 @@ class MavlinkPeer(LoopbackPeer):
             self.record("command_long", msg.command, msg.confirmation, *params)
             if msg.command in self.config.silent:
                 return
-            result = self._m.MAV_RESULT_DENIED if msg.command in self.config.refuse else self._command(msg.command, params)
+            if msg.confirmation > 0 and self._last_result[0] == msg.command:
+                # A retransmission (its first ACK was lost): the command protocol answers it again, not re-runs it.
+                result = self._last_result[1]
+            elif msg.command in self.config.refuse:
+                result = self._m.MAV_RESULT_DENIED
+            else:
+                result = self._command(msg.command, params)
+            self._last_result = (msg.command, result)
             self.mav.command_ack_send(msg.command, result)
         elif kind == "HEARTBEAT":
             self.record("heartbeat", msg.type, msg.autopilot)
