@@ -63,7 +63,10 @@ class MissionConfig:
     max_scans : int
         Scans per detection before giving up (>= 1).
     min_confidence : float
-        Detections below this confidence, in [0, 1], count as failed.
+        Detections below this confidence, in [0, 1], count as failed. The
+        confidence is calibrated (:mod:`gapflyt.perception.confidence`): the
+        probability that the opening is right, so 0.5 refuses openings that
+        are more likely wrong than right.
     fit_margin_m : float
         Clearance required on every side of the vehicle when judging the gap's size, metres (>= 0).
     align_tolerance_m : float

@@ -44,14 +44,15 @@ import cv2
 import numpy as np
 
 from gapflyt._shared.imaging import image_median
-from gapflyt.errors import InvalidInputError
+from gapflyt.errors import InvalidInputError, NoMotionError
 from gapflyt.perception.candidates import CLEAR_DEPTH_CONTRAST, CandidateChoice, choose_opening, contour_of
-from gapflyt.perception.confidence import confidence_from_contrast
+from gapflyt.perception.confidence import OpeningEvidence, confidence_from_evidence
 from gapflyt.perception.flows import AnalysisScan, at_analysis_size, check_motion, scan_flows
-from gapflyt.perception.frames import ScanImages, prepare_scan, resize_image, resize_mask, select_frames
+from gapflyt.perception.frames import ScanImages, prepare_scan, resize_image, resize_mask, select_frames, texture_level
 from gapflyt.perception.openings import BorderCut, border_cut_of, rank_openings
 from gapflyt.perception.parallax import (
     depth_proxy_from_flow,
+    photometric_weights,
     relative_inverse_depth,
     stacked_flow_magnitude,
     xi_from_depth_proxy,
@@ -98,16 +99,19 @@ class Opening:
         Median depth proxy inside over that of its rim, minus one.
     confidence : float
         Calibrated probability that the opening is right
-        (:func:`gapflyt.perception.confidence.confidence_from_contrast`).
+        (:func:`gapflyt.perception.confidence.confidence_from_evidence`).
     vehicle_fit_px : float or None
         Major semi-axis of the largest vehicle ellipse inside it, pixels at
         the analysis size (None when it is the only opening, which needs no ranking).
+    evidence : OpeningEvidence or None
+        What the confidence was computed from.
     """
 
     mask: np.ndarray
     depth_contrast: float
     confidence: float
     vehicle_fit_px: float | None
+    evidence: OpeningEvidence | None = None
 
     def summary(self) -> dict:
         ys, xs = np.nonzero(self.mask)
@@ -119,6 +123,7 @@ class Opening:
             "depth_contrast": round(float(self.depth_contrast), 4),
             "confidence": round(float(self.confidence), 4),
             "vehicle_fit_px": None if self.vehicle_fit_px is None else round(float(self.vehicle_fit_px), 3),
+            "evidence": None if self.evidence is None else self.evidence.summary(),
         }
 
 
@@ -217,6 +222,7 @@ class Detection:
             "median_xy": self.median_point,
             "confidence": round(float(self.confidence), 4),
             "depth_contrast": round(float(self.depth_contrast), 4),
+            "evidence": self.openings[0].evidence.summary() if self.openings and self.openings[0].evidence else None,
             "openings": [o.summary() for o in self.openings],
             "border_cut": self.border_cut.summary() if self.border_cut is not None else None,
             "notes": list(self.notes),
@@ -312,22 +318,30 @@ class _Stack:
     frames_used: list[int]  # frames kept in the stack
     depth_proxy: np.ndarray
     xi: np.ndarray
+    flow_quality: float  # mean photometric weight of the stacked frames' flows, in [0, 1]
 
 
 def _ms_since(t: float) -> float:
     return (time.perf_counter() - t) * 1e3
 
 
-def _moving_frames(analysis: AnalysisScan, to_input_px: float, min_motion_px: float) -> list[int]:
+def _moving_frames(analysis: AnalysisScan, to_input_px: float, min_motion_px: float,
+                   min_scan_motion_px: float) -> list[int]:
     """Indices of the frames whose median flow reaches `min_motion_px` input pixels.
 
     Raises
     ------
     NoMotionError
-        When no frame moved.
+        When no frame moved, or none by `min_scan_motion_px` analysis pixels.
     """
     medians = [image_median(cv2.magnitude(f[..., 0], f[..., 1])) for f in analysis.flows]
     check_motion(medians, to_input_px, min_motion_px)
+    if max(medians) < min_scan_motion_px:
+        raise NoMotionError(
+            f"too little motion for the parallax to be trusted: the scan frames moved at most "
+            f"{max(medians) * to_input_px:.2f} px ({max(medians):.2f} px of {min(analysis.shape)} on the short side "
+            f"< {min_scan_motion_px}); the camera must translate further during the scan"
+        )
     return [k for k, m in enumerate(medians) if m * to_input_px >= min_motion_px]
 
 
@@ -344,7 +358,15 @@ def _parallax_stage(analysis: AnalysisScan, params: DetectionParams) -> _Stack:
         parallax = relative_inverse_depth([analysis.flows[k] for k in used], weights, params.parallax_model)
     sigma = max(0.0, params.smoothing_fraction * analysis.diagonal_px)
     depth_proxy = depth_proxy_from_flow(parallax, smoothing_px=sigma)
-    return _Stack(mean_mag, medians, used, depth_proxy, xi_from_depth_proxy(depth_proxy))
+    quality = _flow_quality(analysis, used, weights)
+    return _Stack(mean_mag, medians, used, depth_proxy, xi_from_depth_proxy(depth_proxy), quality)
+
+
+def _flow_quality(analysis: AnalysisScan, used: list[int], weights) -> float:
+    """Mean photometric weight of the stacked frames' flows: how well they map the reference onto each frame."""
+    if weights is None:
+        weights = [photometric_weights(analysis.reference, analysis.frames[k], analysis.flows[k]) for k in used]
+    return float(np.mean([w.mean() for w in weights]))
 
 
 def _refinement_inputs(scan: ScanImages, flows: list, analysis: AnalysisScan, params: DetectionParams):
@@ -436,13 +458,25 @@ def _maps(stack: _Stack, analysis: AnalysisScan, input_shape, to_input_px: float
     return xi, depth_proxy, magnitude
 
 
-def _outcome(choice: CandidateChoice, found: _Openings, input_shape) -> tuple[list[Opening], list, BorderCut | None,
-                                                                            str]:
+def _scan_evidence(analysis: AnalysisScan, stack: _Stack, params: DetectionParams) -> dict:
+    """The evidence every opening of the scan shares (:class:`OpeningEvidence` less contrast and area)."""
+    return {
+        "motion_px": max(stack.medians[k] for k in stack.frames_used),
+        "texture": texture_level(analysis.reference, params.analysis_short_side_px),
+        "n_frames": len(stack.frames_used),
+        "flow_quality": stack.flow_quality,
+    }
+
+
+def _outcome(choice: CandidateChoice, found: _Openings, input_shape, scan_evidence: dict
+             ) -> tuple[list[Opening], list, BorderCut | None, str]:
     """(ranked openings, their unrefined masks, border cut, reason) at the input size."""
     h, w = input_shape
     masks = [resize_mask(m, (w, h)) for m in found.masks]
     order, fits = rank_openings(masks)
-    openings = [Opening(masks[k], found.contrasts[k], confidence_from_contrast(found.contrasts[k]), fits[k])
+    evidence = [OpeningEvidence(depth_contrast=float(c), area_fraction=float(m.mean()), n_openings=len(masks),
+                                **scan_evidence) for m, c in zip(masks, found.contrasts)]
+    openings = [Opening(masks[k], found.contrasts[k], confidence_from_evidence(evidence[k]), fits[k], evidence[k])
                 for k in order]
     unrefined = [resize_mask(found.unrefined[k], (w, h)) for k in order]
     cut = None
@@ -481,7 +515,7 @@ def _detect_once(reference, frames, flow, params: DetectionParams, max_workers: 
     analysis = at_analysis_size(scan.reference, scan.frames, flows, params.analysis_short_side_px)
     # Flow magnitudes in input pixels (the flow ran rescaled, the analysis shrunk).
     to_input_px = 1.0 / (scan.scale * analysis.shrink)
-    moving = _moving_frames(analysis, to_input_px, params.min_motion_px)
+    moving = _moving_frames(analysis, to_input_px, params.min_motion_px, params.min_scan_motion_px)
     notes = list(scan.notes) + [f"scan frame {scan.frame_numbers[k]} left out: no motion against the reference"
                                 for k in range(len(flows)) if k not in moving]
     numbers = [scan.frame_numbers[k] for k in moving]
@@ -500,7 +534,8 @@ def _detect_once(reference, frames, flow, params: DetectionParams, max_workers: 
     t = time.perf_counter()
     found = _final_openings(choice, scan, flows, analysis, stack, params, record)
     timings["refine"] = _ms_since(t)
-    openings, unrefined, cut, reason = _outcome(choice, found, scan.input_shape)
+    openings, unrefined, cut, reason = _outcome(choice, found, scan.input_shape,
+                                                _scan_evidence(analysis, stack, params))
     timings["total"] = _ms_since(t0)
     h, w = scan.input_shape
     empty = np.zeros((h, w), bool)

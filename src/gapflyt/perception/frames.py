@@ -29,7 +29,7 @@ from gapflyt.perception.parallax import photometric_weights
 
 __all__ = [
     "ScanImages", "frame_list", "channel_mean_gray", "as_scan_image", "texture_level", "check_texture",
-    "EXPOSURE_QUANTILES_PCT", "MIN_EXPOSURE_LEVEL", "MIN_GAIN_CONSISTENCY", "match_exposure", "flow_scale", "prepare_scan", "resize_image", "resize_mask", "select_frames",
+    "EXPOSURE_QUANTILES_PCT", "MIN_EXPOSURE_LEVEL", "MIN_GAIN_CONSISTENCY", "MIN_MATCHED_FLOW_QUALITY", "match_exposure", "flow_scale", "prepare_scan", "resize_image", "resize_mask", "select_frames",
 ]
 
 
@@ -336,6 +336,13 @@ def resize_mask(mask: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return resampled >= 0.5
 
 
+#: Mean photometric weight below which a frame's flow has not matched it to
+#: the reference (independent noise frames give 0.08–0.29; the benchmarks'
+#: scans at least 0.55, the independent scenes at least 0.46): such a frame is
+#: not a view of the same scene and is left out.
+MIN_MATCHED_FLOW_QUALITY = 0.35
+
+
 def select_frames(
     reference: np.ndarray,
     frames: Sequence[np.ndarray],
@@ -349,7 +356,8 @@ def select_frames(
     A frame whose flow fails over much of the image (too large a
     displacement, motion blur) would only add noise to the stack: frames whose
     mean photometric weight (:func:`gapflyt.perception.parallax.photometric_weights`)
-    is below `min_relative_quality` times the best frame's are left out.
+    is below `min_relative_quality` times the best frame's, or below
+    :data:`MIN_MATCHED_FLOW_QUALITY` (not matched at all), are left out.
 
     Parameters
     ----------
@@ -367,11 +375,20 @@ def select_frames(
     used : list of int
         Indices of the kept frames, ascending.
     weights : list of ndarray of float32, shape (h, w), or None
+
+    Raises
+    ------
+    InvalidInputError
+        When no frame can be matched to the reference.
     """
-    if not weighting and min_relative_quality <= 0:
-        return list(range(len(frames))), None
     weights = [photometric_weights(reference, g, f) for g, f in zip(frames, flows)]
     quality = [float(wk.mean()) for wk in weights]
+    matched = [k for k, q in enumerate(quality) if q >= MIN_MATCHED_FLOW_QUALITY]
+    if not matched:
+        raise InvalidInputError(
+            f"no scan frame can be matched to the reference: the best flow maps {max(quality):.0%} of it onto "
+            f"its frame (< {MIN_MATCHED_FLOW_QUALITY:.0%}); the frames must show the same scene from nearby poses"
+        )
     best_quality = max(quality)
-    used = [k for k, q in enumerate(quality) if q >= min_relative_quality * best_quality]
+    used = [k for k in matched if quality[k] >= min_relative_quality * best_quality]
     return used, ([weights[k] for k in used] if weighting else None)

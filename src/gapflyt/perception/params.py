@@ -38,6 +38,7 @@ _INTERVALS = {
     "min_solidity": (0.0, 1.0),
     "min_depth_contrast": (0.0, None),
     "min_motion_px": (0.0, None),
+    "min_scan_motion_px": (0.0, None),
     "min_texture": (0.0, None),
     "min_relative_frame_quality": (0.0, 1.0),
 }
@@ -91,6 +92,14 @@ class DetectionParams:
     min_motion_px : float
         At least 0: median flow magnitude, pixels, below which a frame is said
         to show no motion.
+    min_scan_motion_px : float
+        At least 0: the frame that moved most must show a median flow of at
+        least this many pixels at the analysis size (short side
+        `analysis_short_side_px`, so it is a share of the image); below it,
+        as in a hover, the parallax is within the flow's noise and no gap is
+        reported (:class:`~gapflyt.errors.NoMotionError`). At 0.5 px of 192 a
+        rendered scan still gives the gap about half of the time, at 0.25 px
+        rarely, and the benchmarks' scans move 2.6 px and more.
     min_texture : float
         At least 0: smallest accepted standard deviation of the reference
         frame's Laplacian (gray levels); below it the frame is called
@@ -169,6 +178,7 @@ class DetectionParams:
     min_depth_contrast: float = 0.15
     border_margin_px: int = 1
     min_motion_px: float = 0.15
+    min_scan_motion_px: float = 0.5
     min_texture: float = 2.0
     analysis_short_side_px: int = 192
     parallax_model: str = "translation"
