@@ -98,9 +98,8 @@ def test_fast_mission_backs_off_for_its_run_up():
 
 @pytest.mark.parametrize("field, value", [
     ("run_up_margin_m", -0.1), ("max_back_off_m", float("nan")), ("back_off_speed_mps", 0.0),
-    ("exposure_s", -0.001), ("readout_s", float("inf")),
 ])
-def test_run_up_and_camera_settings_are_checked(field, value):
+def test_run_up_settings_are_checked(field, value):
     from gapflyt.errors import InvalidInputError
 
     with pytest.raises(InvalidInputError, match=field):
@@ -113,13 +112,33 @@ def test_run_up_and_camera_settings_are_checked(field, value):
     ("min_confidence", 1.5), ("fit_margin_m", -0.01), ("align_tolerance_m", 0.0), ("align_frames", 0),
     ("align_timeout_s", -1.0), ("run_up", "yes"), ("commit_distance_m", 0.0), ("lost_frames", 0),
     ("max_redetections", -1), ("hold_s", float("inf")), ("time_limit_s", 0.0), ("max_tilt_deg", 80.0),
-    ("physics_rate_hz", 20.0), ("detection", "dis-medium"), ("noise_sigma", -2.0),
+    ("detection", "dis-medium"),
 ])
 def test_every_mission_setting_is_checked(field, value):
     from gapflyt.errors import InvalidInputError
 
     with pytest.raises(InvalidInputError, match=field):
         MissionConfig(**{field: value})
+
+
+@pytest.mark.parametrize("field, value", [
+    ("physics_rate_hz", 20.0), ("noise_sigma", -2.0), ("exposure_s", -0.001), ("readout_s", float("inf")),
+])
+def test_every_simulation_setting_is_checked(field, value):
+    from gapflyt.errors import InvalidInputError
+    from gapflyt.sim.settings import SimulationSettings
+
+    with pytest.raises(InvalidInputError, match=field):
+        SimulationSettings(**{field: value})
+
+
+def test_the_mission_config_holds_no_simulator_settings():
+    """What the simulator adds lives in SimulationSettings, not in the onboard mission's config."""
+    from dataclasses import fields
+
+    from gapflyt.sim.settings import SimulationSettings
+
+    assert not {f.name for f in fields(SimulationSettings)} & {f.name for f in fields(MissionConfig)}
 
 
 class _FakeVehicle(VehicleInterface):

@@ -22,6 +22,7 @@ from gapflyt.bench.record import machine_record
 from gapflyt.mission.config import MissionConfig
 from gapflyt.sim.flight import FlightScene, FlightSceneParams, random_flight_scene
 from gapflyt.sim.harness import fly_mission
+from gapflyt.sim.settings import SimulationSettings
 from gapflyt.sim.shapes import GAP_SHAPES
 from gapflyt.vehicle.airframe import BEBOP2_TX2_BODY
 from gapflyt.vehicle.camera_mount import CameraMount
@@ -37,6 +38,8 @@ class FlightBenchConfig:
     Attributes
     ----------
     mission : MissionConfig
+    simulation : SimulationSettings
+        Physics rate and the onboard camera's noise, blur and rolling shutter.
     shapes : tuple of str
         Gap shapes drawn from.
     tolerance_range_m : (float, float)
@@ -46,12 +49,14 @@ class FlightBenchConfig:
     """
 
     mission: MissionConfig = field(default_factory=MissionConfig)
+    simulation: SimulationSettings = field(default_factory=SimulationSettings)
     shapes: tuple[str, ...] = GAP_SHAPES
     tolerance_range_m: tuple[float, float] = (0.05, 0.30)
     tight_fraction: float = 0.25
 
     def __post_init__(self):
         check_instance(self.mission, "mission", MissionConfig)
+        check_instance(self.simulation, "simulation", SimulationSettings)
 
     def describe(self) -> dict:
         return dataclasses.asdict(self)
@@ -71,7 +76,7 @@ def flight_scene(seed: int, config: FlightBenchConfig | None = None, mount: Came
 def flight_trial(seed: int, config: FlightBenchConfig) -> dict:
     """Fly trial `seed`; a JSON-ready record of the outcome."""
     flight = flight_scene(seed, config)
-    result = fly_mission(flight, config.mission, seed=seed)
+    result = fly_mission(flight, config.mission, seed=seed, simulation=config.simulation)
     return {"seed": seed, "shape": flight.scene.shape, "tolerance_m": flight.tolerance_m, **result.summary()}
 
 

@@ -35,22 +35,30 @@ from gapflyt.cli._rerun_option import RerunOption, rerun_log
 __all__ = ["fly", "bench_fly", "fly_and_report"]
 
 
-def _mission_config(speed: float, exposure_ms: float = 0.0, readout_ms: float = 0.0):
-    """The MissionConfig of the options; bad values exit 2 with the option's name and unit."""
-    from gapflyt._shared.validation import check_real
-    from gapflyt.constants import CAMERA_FRAME_RATE_HZ
+def _mission_config(speed: float):
+    """The MissionConfig of the options; a bad speed exits 2 naming ``--speed``."""
     from gapflyt.errors import InvalidInputError
     from gapflyt.mission.config import MissionConfig
+
+    with exit_status_on_error():
+        try:
+            return MissionConfig(forward_speed_mps=speed)
+        except InvalidInputError as exc:
+            raise InvalidInputError(str(exc).replace("forward_speed_mps", "--speed (m/s)")) from exc
+
+
+def _simulation_settings(exposure_ms: float = 0.0, readout_ms: float = 0.0):
+    """The simulated camera of the options; bad values exit 2 with the option's name and unit."""
+    from gapflyt._shared.validation import check_real
+    from gapflyt.constants import CAMERA_FRAME_RATE_HZ
+    from gapflyt.sim.settings import SimulationSettings
 
     # Exposure and readout both happen within one frame interval of the camera.
     frame_ms = 1e3 / CAMERA_FRAME_RATE_HZ
     with exit_status_on_error():
         check_real(exposure_ms, f"--exposure-ms (at most one frame, {frame_ms:.1f} ms)", 0.0, frame_ms)
         check_real(readout_ms, f"--readout-ms (at most one frame, {frame_ms:.1f} ms)", 0.0, frame_ms)
-        try:
-            return MissionConfig(forward_speed_mps=speed, exposure_s=exposure_ms / 1e3, readout_s=readout_ms / 1e3)
-        except InvalidInputError as exc:
-            raise InvalidInputError(str(exc).replace("forward_speed_mps", "--speed (m/s)")) from exc
+        return SimulationSettings(exposure_s=exposure_ms / 1e3, readout_s=readout_ms / 1e3)
 
 
 def fly(
@@ -88,18 +96,19 @@ def fly(
     from gapflyt.bench.fly import FlightBenchConfig, flight_scene
     from gapflyt.sim.shapes import normalise_shape_name
 
-    config = _mission_config(speed, exposure_ms, readout_ms)
+    config = _mission_config(speed)
+    simulation = _simulation_settings(exposure_ms, readout_ms)
     check_seed_option(seed)
     check_output_folder_option(out, "--out")
     with exit_status_on_error():
         shapes = (normalise_shape_name(shape),) if shape else FlightBenchConfig().shapes
         flight = flight_scene(seed, FlightBenchConfig(mission=config, shapes=shapes))
-    result = fly_and_report(flight, config, seed, out, record=record, rerun=rerun)
+    result = fly_and_report(flight, config, seed, out, simulation=simulation, record=record, rerun=rerun)
     if not result.success:
         raise typer.Exit(EXIT_MISSION_FAILED)
 
 
-def fly_and_report(flight, config, seed: int, out: Path, *, record: Path | None = None,
+def fly_and_report(flight, config, seed: int, out: Path, *, simulation=None, record: Path | None = None,
                    rerun: Path | None = None):
     """Fly `flight`, print the outcome, write onboard.mp4, trajectory.png, frames.csv and flight.json to `out`.
 
@@ -116,7 +125,7 @@ def fly_and_report(flight, config, seed: int, out: Path, *, record: Path | None 
     log = rerun_log(rerun, "gapflyt-fly")
     output_folder(out)
     with exit_status_on_error():
-        result = fly_mission(flight, config, seed=seed, record_frames=True, record=record)
+        result = fly_mission(flight, config, seed=seed, simulation=simulation, record_frames=True, record=record)
     if log is not None:
         _log_flight(log, result, flight.scene)
     write_outputs([(out / "frames.csv", lambda: frame_csv(result.frame_outputs).encode()),
@@ -187,7 +196,8 @@ def bench_fly(
     check_seed_option(first_seed, "--first-seed", trials)
     check_workers_option(workers)
     check_output_file_option(json_path, "--json")
-    configs = [FlightBenchConfig(mission=_mission_config(v, exposure_ms, readout_ms)) for v in speed or [2.5]]
+    simulation = _simulation_settings(exposure_ms, readout_ms)
+    configs = [FlightBenchConfig(mission=_mission_config(v), simulation=simulation) for v in speed or [2.5]]
     seeds = list(range(first_seed, first_seed + trials))
     finished = [resumed_trials(resume, seeds, c.describe(), speed_mps=c.mission.forward_speed_mps) for c in configs]
     results = []

@@ -29,10 +29,6 @@ _REAL_FIELDS = {
     "hold_s": (0.0, None, False, False),
     "time_limit_s": (0.0, None, True, False),
     "max_tilt_deg": (0.0, 80.0, True, True),
-    "physics_rate_hz": (50.0, None, False, False),
-    "noise_sigma": (0.0, None, False, False),
-    "exposure_s": (0.0, None, False, False),
-    "readout_s": (0.0, None, False, False),
 }
 
 #: Smallest value of each integer field.
@@ -43,9 +39,9 @@ _INTEGER_FIELDS = {"scan_frames": 1, "max_scans": 1, "align_frames": 1, "lost_fr
 class MissionConfig:
     """Everything a mission depends on besides the scene, the vehicle and the seed.
 
-    The onboard mission reads the flight settings; `physics_rate_hz`,
-    `noise_sigma`, `exposure_s` and `readout_s` configure the simulated
-    vehicle and camera that :func:`gapflyt.sim.harness.fly_mission` builds.
+    The onboard mission's settings only: what the simulator adds (physics
+    rate, camera noise, blur, rolling shutter) is
+    :class:`gapflyt.sim.settings.SimulationSettings`.
 
     Attributes
     ----------
@@ -100,16 +96,8 @@ class MissionConfig:
         Simulated time after which the run ends as TIMEOUT, seconds (> 0).
     max_tilt_deg : float
         Tilt the vehicle's autopilot allows, degrees, in (0, 80).
-    physics_rate_hz : float
-        Integration steps of the simulated dynamics per second (>= 50).
     detection : DetectionParams
         TS²P's flow, refinement and tuning (the "accurate" preset).
-    noise_sigma : float
-        Simulated camera noise, grey levels (>= 0).
-    exposure_s, readout_s : float
-        Motion blur (exposure time) and rolling shutter (readout time) of the
-        simulated camera, seconds (>= 0); 0 turns each off (see
-        :class:`gapflyt.sim.sensors.OnboardCamera`).
 
     Raises
     ------
@@ -140,13 +128,9 @@ class MissionConfig:
     hold_s: float = 0.5
     time_limit_s: float = 30.0
     max_tilt_deg: float = 12.0
-    physics_rate_hz: float = 120.0
     # The vehicle hovers while it detects, so the slower, more accurate flow
     # costs nothing in flight and its better contour gives a better metric size.
     detection: DetectionParams = field(default_factory=lambda: DETECTION_PRESETS["accurate"])
-    noise_sigma: float = 2.0
-    exposure_s: float = 0.0
-    readout_s: float = 0.0
 
     def __post_init__(self):
         for name, (low, high, low_open, high_open) in _REAL_FIELDS.items():

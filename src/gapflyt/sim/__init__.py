@@ -43,6 +43,7 @@ from gapflyt.sim.scene import (
     make_scene,
 )
 from gapflyt.sim.sensors import OnboardCamera
+from gapflyt.sim.settings import SimulationSettings
 from gapflyt.sim.shapes import GAP_SHAPES, make_gap_shape
 from gapflyt.sim.shift import ShiftScan, ShiftSettings, draw_shift_settings, render_shift_scan
 from gapflyt.sim.textures import (
@@ -60,7 +61,7 @@ from gapflyt.sim.textures import (
 __all__ = [
     "HELD_OUT_TEXTURES", "LOW_SIGNAL_TEXTURES", "ShiftScan", "ShiftSettings", "TUNING_TEXTURES",
     "draw_shift_settings", "render_shift_scan",
-    "CONTROL_ABSTRACTIONS", "OnboardCamera", "Quadrotor", "R_WORLD_FROM_SIM",
+    "CONTROL_ABSTRACTIONS", "OnboardCamera", "SimulationSettings", "Quadrotor", "R_WORLD_FROM_SIM",
     "DIAGONAL_XZ", "GAP_SHAPES", "PHOTO_TEXTURES", "PROCEDURAL_TEXTURES", "RANDOM_SCENE_TEXTURES",
     "Relief", "TEXTURES", "Effects", "PinholeCamera", "Pose", "RenderedFrame", "Scene", "SceneFiles", "Texture",
     "Wall", "apply_effects", "check_gap_in_view", "check_rotation", "gap_image_outline", "gap_in_view",

@@ -23,6 +23,7 @@ writes every estimate, frame and command as a ROS bag.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections import deque
@@ -46,6 +47,7 @@ from gapflyt.sim.odometry import OdometryMessage
 from gapflyt.sim.recording import FlightRecorder
 from gapflyt.sim.render import Effects
 from gapflyt.sim.sensors import FrameTruth, OnboardCamera
+from gapflyt.sim.settings import SimulationSettings
 from gapflyt.vehicle.camera_mount import CameraFrame, CameraMount
 from gapflyt.vehicle.state import VehicleState
 
@@ -296,13 +298,14 @@ def _result(status: ExitStatus, state: VehicleState, truth: _GroundTruth, missio
 
 
 def fly_mission(flight: FlightScene, config: MissionConfig | None = None, seed: int = 0, *,
-                mount: CameraMount | None = None, record_frames: bool = False, record=None,
-                overwrite: bool = False) -> MissionResult:
+                mount: CameraMount | None = None, simulation: SimulationSettings | None = None,
+                record_frames: bool = False, record=None, overwrite: bool = False) -> MissionResult:
     """Fly the whole GapFlyt mission in `flight` with the default parts, and judge it.
 
     The parts: a :class:`Quadrotor` (Bebop 2 + TX2) with the config's
-    control abstraction, tilt limit, physics rate and the scene's wind; an
-    :class:`OnboardCamera` with the config's noise, exposure and readout;
+    control abstraction and tilt limit, the simulation's physics rate and the
+    scene's wind; an :class:`OnboardCamera` with the simulation's noise,
+    exposure and readout;
     the visual servo for the control abstraction; a :class:`CrossingJudge`.
 
     Parameters
@@ -314,6 +317,8 @@ def fly_mission(flight: FlightScene, config: MissionConfig | None = None, seed: 
         Seeds the camera noise.
     mount : CameraMount, optional
         Camera intrinsics and extrinsics; default 576×384, 70°, at the nose.
+    simulation : SimulationSettings, optional
+        Physics rate and the camera's noise, blur and rolling shutter (default: the defaults).
     record_frames : bool
         Keep every onboard frame with overlays (for the video; costs memory).
     record : str or Path, optional
@@ -335,11 +340,14 @@ def fly_mission(flight: FlightScene, config: MissionConfig | None = None, seed: 
         raise InvalidInputError(f"flight must be a FlightScene, got {type(flight).__name__}")
     config = config or MissionConfig()
     mount = mount or CameraMount()
+    sim = simulation or SimulationSettings()
+    if not isinstance(sim, SimulationSettings):
+        raise InvalidInputError(f"simulation must be a SimulationSettings, got {type(sim).__name__}")
     vehicle = Quadrotor(control_abstraction=config.control_abstraction, max_tilt_deg=config.max_tilt_deg,
-                        physics_rate_hz=config.physics_rate_hz, wind_mps=flight.wind_mps)
+                        physics_rate_hz=sim.physics_rate_hz, wind_mps=flight.wind_mps)
     vehicle.reset(flight.start_position)
-    camera = OnboardCamera(flight.scene, mount, Effects(noise_sigma=config.noise_sigma), seed=int(seed),
-                           exposure_s=config.exposure_s, readout_s=config.readout_s)
+    camera = OnboardCamera(flight.scene, mount, Effects(noise_sigma=sim.noise_sigma), seed=int(seed),
+                           exposure_s=sim.exposure_s, readout_s=sim.readout_s)
     interface = QuadrotorInterface(vehicle)
     controller = make_visual_servo(config.control_abstraction, vehicle.mass_kg, config.max_tilt_deg)
     mission = GapFlytMission(config, interface, mount, controller, record_frames=record_frames)
@@ -348,5 +356,5 @@ def fly_mission(flight: FlightScene, config: MissionConfig | None = None, seed: 
         return simulate_mission(flight, mission, vehicle, camera, judge)
     with FlightRecorder(record, overwrite=overwrite) as recorder:
         recorder.start(config, mount, record_frames=record_frames,
-                       extra={"seed": int(seed), "flight": flight.to_dict()})
+                       extra={"seed": int(seed), "flight": flight.to_dict(), "simulation": dataclasses.asdict(sim)})
         return simulate_mission(flight, mission, vehicle, camera, judge, recorder=recorder)

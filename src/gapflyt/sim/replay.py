@@ -37,6 +37,7 @@ from gapflyt.sim.dynamics import Quadrotor, QuadrotorInterface
 from gapflyt.sim.flightlog import FrameOutput, command_values, deliver_frame
 from gapflyt.sim.odometry import NS_PER_S
 from gapflyt.sim.recording import MISSED_FRAME_EVENT, RECORDING_FORMAT, TOPICS
+from gapflyt.sim.settings import SimulationSettings
 from gapflyt.sources.bagread import BagScan, bag_paths, plan_bag_frames, read_bag_frames, require_rosbags, scan_bag
 from gapflyt.sources.calibration import CameraCalibration
 from gapflyt.sources.selection import FrameSelection
@@ -111,6 +112,21 @@ class Recording:
     missed_ns: np.ndarray
     document: dict | None
     notes: list = field(default_factory=list)
+
+    @property
+    def simulation(self) -> SimulationSettings:
+        """The simulated vehicle's settings of a simulated flight (the defaults for any other bag).
+
+        The replay's vehicle model answers the flight code's questions (speed-up
+        distances) at the recorded physics rate, as in the flight.
+        """
+        settings = (self.document or {}).get("simulation")
+        if not isinstance(settings, dict):
+            return SimulationSettings()
+        try:
+            return SimulationSettings(**settings)
+        except TypeError as exc:
+            raise InvalidInputError(f"the recording's simulation settings are unknown: {exc}") from exc
 
     @property
     def duration_s(self) -> float:
@@ -221,7 +237,7 @@ def _build_mission(recording: Recording) -> GapFlytMission:
     cfg = recording.config
     # The vehicle model only answers the flight code's questions (mass, body, speed-up distances).
     vehicle = Quadrotor(control_abstraction=cfg.control_abstraction, max_tilt_deg=cfg.max_tilt_deg,
-                        physics_rate_hz=cfg.physics_rate_hz)
+                        physics_rate_hz=recording.simulation.physics_rate_hz)
     controller = make_visual_servo(cfg.control_abstraction, vehicle.mass_kg, cfg.max_tilt_deg)
     return GapFlytMission(cfg, QuadrotorInterface(vehicle), recording.mount, controller,
                           record_frames=recording.record_frames)
