@@ -29,7 +29,7 @@ from gapflyt.perception.parallax import photometric_weights
 
 __all__ = [
     "ScanImages", "frame_list", "channel_mean_gray", "as_scan_image", "texture_level", "check_texture",
-    "EXPOSURE_QUANTILES_PCT", "MIN_EXPOSURE_LEVEL", "MIN_GAIN_CONSISTENCY", "MIN_MATCHED_FLOW_QUALITY", "match_exposure", "flow_scale", "prepare_scan", "resize_image", "resize_mask", "select_frames",
+    "EXPOSURE_QUANTILES_PCT", "EXPOSURE_FIT_SHORT_SIDE_PX", "MIN_EXPOSURE_LEVEL", "MIN_GAIN_CONSISTENCY", "MIN_MATCHED_FLOW_QUALITY", "match_exposure", "flow_scale", "prepare_scan", "resize_image", "resize_mask", "select_frames",
 ]
 
 
@@ -173,6 +173,9 @@ def check_texture(gray: np.ndarray, min_texture: float, name: str, short_side_px
 #: clipping and the content entering the view dominate.
 EXPOSURE_QUANTILES_PCT = tuple(range(5, 96, 5))
 
+#: Short side, pixels, of the copies the exposure gain is fitted on.
+EXPOSURE_FIT_SHORT_SIDE_PX = 192
+
 #: Gray level below which a quantile is left out of the exposure fit.
 MIN_EXPOSURE_LEVEL = 16.0
 
@@ -209,7 +212,15 @@ def match_exposure(reference: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray
     gain : float
         ``matched ≈ gain · frame`` (1 when left as it is).
     """
-    ref_part, frame_part = _overlap(reference, frame)
+    # The gain is a global property: a copy of about the analysis size is
+    # enough to fit it, and keeps the fit's cost small at any input size.
+    shrink = min(1.0, EXPOSURE_FIT_SHORT_SIDE_PX / min(reference.shape))
+    small_ref, small_frame = reference, frame
+    if shrink < 1.0:
+        size = (max(1, round(reference.shape[1] * shrink)), max(1, round(reference.shape[0] * shrink)))
+        small_ref = cv2.resize(reference, size, interpolation=cv2.INTER_AREA)
+        small_frame = cv2.resize(frame, size, interpolation=cv2.INTER_AREA)
+    ref_part, frame_part = _overlap(small_ref, small_frame)
     q_frame = np.percentile(frame_part, EXPOSURE_QUANTILES_PCT).astype(np.float64)
     q_ref = np.percentile(ref_part, EXPOSURE_QUANTILES_PCT).astype(np.float64)
     # Dark levels carry the sensor's noise and black level more than the exposure.
