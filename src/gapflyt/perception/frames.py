@@ -174,7 +174,7 @@ def check_texture(gray: np.ndarray, min_texture: float, name: str, short_side_px
 EXPOSURE_QUANTILES_PCT = tuple(range(5, 96, 5))
 
 #: Short side, pixels, of the copies the exposure gain is fitted on.
-EXPOSURE_FIT_SHORT_SIDE_PX = 192
+EXPOSURE_FIT_SHORT_SIDE_PX = 96
 
 #: Gray level below which a quantile is left out of the exposure fit.
 MIN_EXPOSURE_LEVEL = 16.0
