@@ -44,10 +44,10 @@ _FLOORS = {"depth_contrast": 1e-3, "motion_px": 1e-2, "texture": 1e-2, "area_fra
 #: changes, and judge it on the report seeds without ``--fit``.
 CALIBRATION = {
     "features": list(EVIDENCE_FEATURES),
-    "weights": [0.2415, -0.5637, 0.3301, 1.3562, 0.7413, 0.0640, -0.4539],
-    "intercept": 5.6878,
+    "weights": [0.2225, -0.5480, 0.3229, 1.3731, 0.7877, 0.0501, -0.4599],
+    "intercept": 5.6035,
     "provenance": (
-        "benchmarks/calibrate_confidence.py --fit, 2026-12-15, detector of commit after f1373ea (default "
+        "benchmarks/calibrate_confidence.py --fit, 2026-12-15, detector of commit e4fe409 (default "
         "DetectionParams), 576x384: main openings accepted on the tuning seeds of the shift suite (0-149, 100 "
         "openings, 72 % right), the own benchmark (0-149) and its low-motion scans (0-79, step x 0.1-0.5), "
         "the two suites weighted alike; right = coverage >= 0.75 and outside <= 0.10 of the gap, none on walls "
