@@ -11,9 +11,10 @@ from gapflyt.bench.detect import (
 
 
 def _row(seed, ms, reference_ms=None):
-    row = {"seed": seed, "coverage": 1.0, "false_negative": 0.0, "false_positive": 0.0, "iou": 1.0, "ms": ms}
+    row = {"seed": seed, "coverage": 1.0, "false_negative": 0.0, "false_positive": 0.0, "iou": 1.0, "ms": ms,
+           "timings_ms": {"total": ms}}
     if reference_ms is not None:
-        row["reference_ms"] = reference_ms
+        row["timings_ms"]["reference"] = reference_ms
     return row
 
 
@@ -40,5 +41,5 @@ def test_every_few_seeds_a_trial_times_the_reference_on_its_own_frames():
     config = DetectionBenchConfig(image_width=144, image_height=96)
     timed = detection_trial(REFERENCE_EVERY, config)
     untimed = detection_trial(REFERENCE_EVERY + 1, config)
-    assert timed["reference_ms"] > 0
-    assert "reference_ms" not in untimed
+    assert timed["timings_ms"]["reference"] > 0
+    assert "reference" not in untimed["timings_ms"]

@@ -201,7 +201,6 @@ def detection_trial(seed: int, config: DetectionBenchConfig) -> dict:
         }
     score = score_detection(reference.gap_mask, det.opening)
     return {
-        **_interleaved_reference(seed, frames, ref_index),
         "seed": seed,
         "shape": scene.shape,
         "found": det.found,
@@ -211,7 +210,8 @@ def detection_trial(seed: int, config: DetectionBenchConfig) -> dict:
         "false_positive": score.false_positive,
         "iou": score.iou,
         "ms": det.timings_ms["total"],
-        "timings_ms": det.timings_ms,
+        # With the stage timings, so that comparisons of results leave it out like every timing.
+        "timings_ms": {**det.timings_ms, **_interleaved_reference(seed, frames, ref_index)},
     }
 
 
@@ -277,10 +277,10 @@ REFERENCE_EVERY = 5
 
 
 def _interleaved_reference(seed: int, frames, ref_index: int) -> dict:
-    """``{"reference_ms": ...}`` for the seeds that time the reference (:data:`REFERENCE_EVERY`), else ``{}``."""
+    """``{"reference": ms}`` for the seeds that time the reference (:data:`REFERENCE_EVERY`), else ``{}``."""
     if seed % REFERENCE_EVERY:
         return {}
-    return {"reference_ms": reference_flow_ms_on(frames, ref_index, repeats=1)}
+    return {"reference": reference_flow_ms_on(frames, ref_index, repeats=1)}
 
 
 def reference_flow_ms(config: DetectionBenchConfig, repeats: int = 3) -> float:
@@ -329,7 +329,7 @@ def _timing_summary(results: list[dict], alone_ms: float | None) -> dict:
     reference timed alone before the trials stands in.
     """
     median = float(np.median([r["ms"] for r in results])) if results else None
-    in_workers = [r["reference_ms"] for r in results if "reference_ms" in r]
+    in_workers = [r["timings_ms"]["reference"] for r in results if "reference" in r.get("timings_ms", {})]
     reference = float(np.median(in_workers)) if in_workers else alone_ms
     return {
         "median_ms": median,
