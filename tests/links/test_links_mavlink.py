@@ -109,3 +109,24 @@ def test_latency_is_applied(mavlink_link):
         arrived.setdefault(round(values[1] / 0.05), t)
     delays = [arrived[k] - sent[k] for k in range(1, 21) if k in arrived]
     assert len(delays) == 20 and np.median(delays) == pytest.approx(0.030, abs=0.01)
+
+
+def test_a_retransmitted_command_gets_its_first_answer_again(mavlink_link):
+    # A take-off whose ACK was lost is sent again with confirmation 1: the autopilot, already climbing,
+    # answers it ACCEPTED again (the command protocol), not TEMPORARILY_REJECTED (taken as a new take-off).
+    peer, vehicle = mavlink_link()
+    vehicle.connect()
+    vehicle.arm()
+    accepted = 0
+    for confirmation in (0, 1):
+        vehicle._send_command_long(TAKEOFF, confirmation, ())
+        ack = vehicle._acks.get(timeout=2.0)
+        while ack.command != TAKEOFF:
+            ack = vehicle._acks.get(timeout=2.0)
+        accepted += ack.result == 0  # MAV_RESULT_ACCEPTED
+    assert accepted == 2
+    assert wait_for(lambda: peer.request("vehicle")["mode"] in ("takeoff", "hold"), 2.0)
+    # A new take-off (confirmation 0) while airborne is still refused.
+    vehicle._send_command_long(TAKEOFF, 0, ())
+    ack = vehicle._acks.get(timeout=2.0)
+    assert ack.command == TAKEOFF and ack.result == 1  # MAV_RESULT_TEMPORARILY_REJECTED

@@ -81,3 +81,31 @@ def test_the_control_tick_hovers_while_a_scan_is_analysed_and_scans_otherwise():
         assert vehicle.sent_commands()[-1][1].speed_mps > 0.1
     finally:
         vehicle.close()
+
+
+def test_the_compensated_servo_acts_on_the_error_predicted_to_when_its_command_acts():
+    from gapflyt.control.controller_template import Observation, ServoTarget
+    from gapflyt.runtime.latency import LatencyCompensatedServo
+    from gapflyt.vehicle.state import VehicleState
+
+    # Heading +y (the mission frame's), so right is +x; moving right at 0.5 m/s and up at 0.2 m/s.
+    heading_y = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    state = VehicleState(2.0, np.zeros(3), np.array([0.5, 0.0, 0.2]), heading_y, np.zeros(3))
+    target = ServoTarget(safe_point_px=(330.0, 180.0), body_point_px=(288.0, 192.0), depth_m=2.0, focal_px=400.0)
+    error = target.error_m  # (0.21, -0.06) m: right of and above the body point
+
+    def command(servo, observed):
+        servo.reset()
+        return servo.update(2.0, Observation(2.0, None, state, observed), 0.0)["cmd_v"]
+
+    compensated = LatencyCompensatedServo(make_visual_servo("cmd_vel", 1.0, 12.0), delay_s=lambda t: 2.1 - t)
+    # In 0.1 s the vehicle closes 0.05 m of the rightward error and 0.02 m of the upward one.
+    expected_error = error - np.array([0.05, -0.02])
+    px = expected_error * 400.0 / 2.0
+    predicted = ServoTarget((288.0 + px[0], 192.0 + px[1]), (288.0, 192.0), 2.0, 400.0)
+    plain = make_visual_servo("cmd_vel", 1.0, 12.0)
+    np.testing.assert_allclose(command(compensated, target), command(plain, predicted), atol=1e-12)
+    np.testing.assert_allclose(compensated.last_shift_m, (0.05, -0.02), atol=1e-12)
+    assert not np.allclose(command(plain, target), command(plain, predicted))
+    # No target: nothing to predict.
+    np.testing.assert_allclose(command(compensated, None), command(plain, None))

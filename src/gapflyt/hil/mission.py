@@ -27,7 +27,7 @@ import functools
 import statistics
 from dataclasses import dataclass, field
 
-from gapflyt._shared.validation import check_choice, check_integer, check_real
+from gapflyt._shared.validation import check_bool, check_choice, check_integer, check_real
 from gapflyt.control.visual_servo import make_visual_servo
 from gapflyt.hil.mavlink_peer import MavlinkPeerConfig
 from gapflyt.hil.peer_base import PeerConfig
@@ -91,6 +91,8 @@ class HilConfig:
         The client's failsafes (speed limit, geofence ...).
     takeoff_height_m : float
         Height of the take-off, where the scene's flight starts, metres.
+    predict_servo : bool
+        The runtime's latency compensation of the servo (:class:`~gapflyt.runtime.RuntimeConfig`).
     video_delay_s : float or None
         The runtime's frame pairing delay; None: one frame period (the peer's
         render, encode and the client's decode). The link's latency is left
@@ -109,6 +111,7 @@ class HilConfig:
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
     takeoff_height_m: float = 1.0
     video_delay_s: float | None = None
+    predict_servo: bool = True
 
     def __post_init__(self):
         check_choice(self.vehicle, "vehicle", PEER_KINDS)
@@ -120,6 +123,7 @@ class HilConfig:
         check_choice(self.autopilot, "autopilot", ("px4", "ardupilot"))
         check_real(self.takeoff_height_m, "takeoff_height_m", 0.2, 10.0)
         check_real(self.video_delay_s, "video_delay_s", 0.0, 5.0, allow_none=True)
+        check_bool(self.predict_servo, "predict_servo")
 
     @property
     def netem(self) -> NetemConfig:
@@ -237,8 +241,12 @@ def fly_hil_mission(config: HilConfig, mission_config: MissionConfig | None = No
         if delay is None:
             delay = 1.0 / mount.frame_rate_hz
         referee = _Referee(peer, config.cut_state_after_s)
+        # The emulated link's latency is the known command latency (on a vehicle: measure it).
         runtime = MissionRuntime(vehicle, mission, RuntimeConfig(takeoff_height_m=config.takeoff_height_m,
-                                                                 video_delay_s=delay), stop_when=referee)
+                                                                 video_delay_s=delay,
+                                                                 command_latency_s=config.latency_ms / 1000.0,
+                                                                 predict_servo=config.predict_servo),
+                                 stop_when=referee)
         result = runtime.run()
         report = peer.request("report")
         records = peer.records(kinds=("rc", "setpoint"))

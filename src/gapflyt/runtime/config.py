@@ -22,6 +22,13 @@ class RuntimeConfig:
         seconds (>= 0). A frame is paired with the state estimate of this much
         before its arrival; measure it for your vehicle (a Tello's stream lags
         by 0.1-0.2 s).
+    command_latency_s : float
+        Time from sending a command to the vehicle acting on it (the link's
+        one-way latency and the autopilot's), seconds (>= 0). The servo's error
+        is predicted to then, from the frame's capture on
+        (:class:`~gapflyt.runtime.latency.LatencyCompensatedServo`).
+    predict_servo : bool
+        Compensate the servo for the frame's age and `command_latency_s` (False: the mission's servo as it is).
     traversed_margin_m : float
         The flight counts as through once the camera is this far beyond the
         tracked wall plane by odometry, metres (> 0).
@@ -35,6 +42,8 @@ class RuntimeConfig:
 
     takeoff_height_m: float = 1.0
     video_delay_s: float = 0.0
+    command_latency_s: float = 0.0
+    predict_servo: bool = True
     traversed_margin_m: float = 0.5
     after_hover_s: float = 0.5
     time_limit_s: float | None = None
@@ -43,6 +52,9 @@ class RuntimeConfig:
     def __post_init__(self):
         object.__setattr__(self, "takeoff_height_m", check_real(self.takeoff_height_m, "takeoff_height_m", 0.2, 10.0))
         object.__setattr__(self, "video_delay_s", check_real(self.video_delay_s, "video_delay_s", 0.0, 5.0))
+        object.__setattr__(self, "command_latency_s",
+                           check_real(self.command_latency_s, "command_latency_s", 0.0, 5.0))
+        object.__setattr__(self, "predict_servo", check_bool(self.predict_servo, "predict_servo"))
         object.__setattr__(self, "traversed_margin_m",
                            check_real(self.traversed_margin_m, "traversed_margin_m", 0.0, low_open=True))
         object.__setattr__(self, "after_hover_s", check_real(self.after_hover_s, "after_hover_s", 0.0))

@@ -42,6 +42,7 @@ from gapflyt.mission.state_machine import GapFlytMission
 from gapflyt.mission.status import ExitStatus, MissionPhase
 from gapflyt.runtime.config import RuntimeConfig
 from gapflyt.runtime.frames import EstimateHistory, MissionFrame
+from gapflyt.runtime.latency import LatencyCompensatedServo
 from gapflyt.runtime.perception import FrameFeeder
 from gapflyt.runtime.timing import LoopTiming
 
@@ -183,6 +184,8 @@ class MissionRuntime:
             with interrupt:
                 vehicle.launch(self.config.takeoff_height_m)
                 run = _Run(MissionFrame(self._fresh_estimate()))
+                if self.config.predict_servo:
+                    self._compensate_servo(run)
                 status, detail = self._fly(run)
         except KeyboardInterrupt:
             status, detail = ExitStatus.INTERRUPTED_LANDED, "interrupted by the user"
@@ -190,6 +193,20 @@ class MissionRuntime:
                 run = _Run(None if vehicle.state() is None else MissionFrame(vehicle.state()))
         self._finish(status)
         return self._result(run, status, detail)
+
+    def _compensate_servo(self, run: _Run) -> None:
+        """Wrap the mission's servo so that it acts on the error predicted to when its command acts."""
+        if isinstance(self.mission.controller, LatencyCompensatedServo):
+            return
+
+        def delay_s(capture_s: float) -> float:
+            return run.frame.time(time.monotonic()) - capture_s + self.config.command_latency_s
+
+        def velocity():
+            estimate = self.vehicle.state()
+            return None if estimate is None else run.frame.state(estimate).velocity
+
+        self.mission.controller = LatencyCompensatedServo(self.mission.controller, delay_s, velocity)
 
     # ------------------------------------------------------------------ ticks
     def _fresh_estimate(self):
