@@ -141,7 +141,53 @@ class H264Decoder:
         return frames
 
 
-class H264UdpReceiver:
+class _UdpVideoReceiver:
+    """A UDP socket bound on `host`:`port` and the thread that reads it until :meth:`close`.
+
+    Subclasses implement ``_datagram(data, source)``; ``on_frame`` is theirs to call.
+    """
+
+    #: Name of the reading thread.
+    thread_name = "video-receiver"
+
+    def __init__(self, host: str, port: int, on_frame: Callable[[np.ndarray, float], None]):
+        self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._socket.bind((host, port))
+        # A short timeout so that close() is noticed promptly.
+        self._socket.settimeout(0.1)
+        self.port = self._socket.getsockname()[1]
+        self._on_frame = on_frame
+        self._decoder = H264Decoder()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=self.thread_name, daemon=True)
+
+    def start(self):
+        """Start reading; returns the receiver."""
+        self._thread.start()
+        return self
+
+    def close(self) -> None:
+        """Stop the thread and close the socket."""
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=1.0)
+        self._socket.close()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data, source = self._socket.recvfrom(MAX_VIDEO_DATAGRAM_BYTES)
+            except (TimeoutError, socket.timeout):
+                continue
+            except OSError:
+                return
+            self._datagram(data, source)
+
+    def _datagram(self, data: bytes, source) -> None:
+        raise NotImplementedError
+
+
+class H264UdpReceiver(_UdpVideoReceiver):
     """Receive and decode an H.264 stream on one UDP port, in a thread.
 
     Parameters
@@ -154,40 +200,15 @@ class H264UdpReceiver:
         ``on_frame(image, time_s)`` for each decoded frame.
     """
 
-    def __init__(self, host: str, port: int, on_frame: Callable[[np.ndarray, float], None]):
-        self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._socket.bind((host, port))
-        self._socket.settimeout(0.1)
-        self.port = self._socket.getsockname()[1]
-        self._on_frame = on_frame
-        self._decoder = H264Decoder()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="h264-receiver", daemon=True)
+    thread_name = "h264-receiver"
 
-    def start(self) -> "H264UdpReceiver":
-        self._thread.start()
-        return self
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=1.0)
-        self._socket.close()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data = self._socket.recv(MAX_VIDEO_DATAGRAM_BYTES)
-            except (TimeoutError, socket.timeout):
-                continue
-            except OSError:
-                return
-            arrival = time.monotonic()
-            for image in self._decoder.feed(data):
-                self._on_frame(image, arrival)
+    def _datagram(self, data: bytes, source) -> None:
+        arrival = time.monotonic()
+        for image in self._decoder.feed(data):
+            self._on_frame(image, arrival)
 
 
-class FramedH264Receiver:
+class FramedH264Receiver(_UdpVideoReceiver):
     """Receive gapflyt's framed H.264 stream on one UDP port, in a thread (see the module notes).
 
     Parameters
@@ -207,42 +228,20 @@ class FramedH264Receiver:
         Key frames asked for.
     """
 
+    thread_name = "h264-framed-receiver"
+
     def __init__(self, host: str, port: int, on_frame: Callable[[np.ndarray, float], None]):
-        self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._socket.bind((host, port))
-        self._socket.settimeout(0.1)
-        self.port = self._socket.getsockname()[1]
-        self._on_frame = on_frame
-        self._decoder = H264Decoder()
+        super().__init__(host, port, on_frame)
         self._pending: dict[int, dict] = {}
         self._next: int | None = None
         self._need_key = True
         self._last_request_s = -float("inf")
         self.frames_dropped = self.key_requests = 0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="h264-framed-receiver", daemon=True)
 
-    def start(self) -> "FramedH264Receiver":
-        self._thread.start()
-        return self
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=1.0)
-        self._socket.close()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                datagram, source = self._socket.recvfrom(MAX_VIDEO_DATAGRAM_BYTES)
-            except (TimeoutError, socket.timeout):
-                continue
-            except OSError:
-                return
-            parsed = parse_frame_datagram(datagram)
-            if parsed is not None:
-                self._add(parsed, source)
+    def _datagram(self, data: bytes, source) -> None:
+        parsed = parse_frame_datagram(data)
+        if parsed is not None:
+            self._add(parsed, source)
 
     def _add(self, parsed: tuple, source) -> None:
         number, piece, pieces, key, capture_s, payload = parsed
