@@ -107,7 +107,9 @@ def bench_detect(
     with exit_status_on_error():
         config = DetectionBenchConfig(detection=params, oracle_flow=oracle, image_width=width, image_height=height,
                                       n_frames=n_frames)
-    done = resumed_trials(resume, list(range(first_seed, first_seed + trials)), config.describe())
+    from gapflyt.bench.executor import seed_list
+
+    done = resumed_trials(resume, seed_list(first_seed, trials), config.describe())
     t0 = time.perf_counter()
 
     def finish(result: dict) -> dict:

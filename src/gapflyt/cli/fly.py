@@ -198,7 +198,9 @@ def bench_fly(
     check_output_file_option(json_path, "--json")
     simulation = _simulation_settings(exposure_ms, readout_ms)
     configs = [FlightBenchConfig(mission=_mission_config(v), simulation=simulation) for v in speed or [2.5]]
-    seeds = list(range(first_seed, first_seed + trials))
+    from gapflyt.bench.executor import seed_list
+
+    seeds = seed_list(first_seed, trials)
     finished = [resumed_trials(resume, seeds, c.describe(), speed_mps=c.mission.forward_speed_mps) for c in configs]
     results = []
 
