@@ -38,7 +38,7 @@ from gapflyt.sim.flightlog import FrameOutput, command_values, deliver_frame
 from gapflyt.sim.odometry import NS_PER_S
 from gapflyt.sim.recording import MISSED_FRAME_EVENT, RECORDING_FORMAT, TOPICS
 from gapflyt.sim.settings import SimulationSettings
-from gapflyt.sources.bagread import BagScan, bag_paths, plan_bag_frames, read_bag_frames, require_rosbags, scan_bag
+from gapflyt.sources.bagread import BagScan, open_bag, plan_bag_frames, read_bag_frames, scan_bag
 from gapflyt.sources.calibration import CameraCalibration
 from gapflyt.sources.selection import FrameSelection
 from gapflyt.vehicle.camera_mount import CameraFrame, CameraMount
@@ -67,21 +67,12 @@ def _mount_from_dict(data: dict) -> CameraMount:
 
 def _read_strings(spec, topics: tuple[str, ...]) -> dict[str, list[tuple[int, str]]]:
     """The ``std_msgs/String`` messages of `topics` that the bag has: (stamp ns, text) in bag order."""
-    require_rosbags()
-    from rosbags.highlevel import AnyReader, AnyReaderError
-    from rosbags.typesys import Stores, get_typestore
-
-    paths, kind = bag_paths(spec)
-    store = get_typestore(Stores.ROS2_HUMBLE if kind == "ros2" else Stores.ROS1_NOETIC)
     found: dict[str, list[tuple[int, str]]] = {t: [] for t in topics}
-    try:
-        with AnyReader(paths, default_typestore=store) as reader:
-            conns = [c for c in reader.connections if c.topic in found and c.msgtype == "std_msgs/msg/String"]
-            # No connection given reads every message: only ask when there are some.
-            for conn, logtime, raw in reader.messages(connections=conns) if conns else ():
-                found[conn.topic].append((int(logtime), str(reader.deserialize(raw, conn.msgtype).data)))
-    except (AnyReaderError, OSError, ValueError, KeyError) as exc:
-        raise InvalidInputError(f"cannot read the bag {spec}: {exc}") from exc
+    with open_bag(spec) as reader:
+        conns = [c for c in reader.connections if c.topic in found and c.msgtype == "std_msgs/msg/String"]
+        # No connection given reads every message: only ask when there are some.
+        for conn, logtime, raw in reader.messages(connections=conns) if conns else ():
+            found[conn.topic].append((int(logtime), str(reader.deserialize(raw, conn).data)))
     return found
 
 

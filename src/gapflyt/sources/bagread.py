@@ -1,11 +1,15 @@
 """ROS 1 (``.bag``) and ROS 2 (``.db3``, ``.mcap``) bags as a frame source, read with rosbags.
 
-A bag is read in two passes. The first (:func:`scan_bag`) reads every stamp
-of the image topic and the whole odometry, IMU and ``camera_info`` topics,
-which are small, so that the selection, the time overlap and the encodings
-are checked before the first frame is yielded. The second
-(:func:`read_bag_frames`) decodes only the selected images, stopping after
-the last one. Memory stays bounded by one image plus the recorded poses.
+A bag is read in one or two passes. The first (:func:`scan_bag`) reads every
+stamp of the image topic and the whole odometry, IMU and ``camera_info``
+topics, which are small, so that the selection, the time overlap and the
+encodings are checked before the first frame is yielded. Image messages are
+not deserialised for it: their stamp and encoding are read from the bytes
+before the pixels (:mod:`gapflyt.sources.imagewire`). :func:`read_bag_frames`
+then decodes only the selected images: from the messages the first pass kept
+when they fit in :data:`SCAN_KEEP_BYTES` (a scan, a clip: one pass), else in a
+second pass that stops after the last one. Memory stays bounded by that
+budget plus one image and the recorded poses.
 
 Times are the messages' header stamps (the bag's receive time where a stamp
 is zero); a frame's ``time_s`` counts from the image topic's first stamp.
@@ -13,6 +17,8 @@ is zero); a frame's ``time_s`` counts from the image topic's first stamp.
 
 from __future__ import annotations
 
+import functools
+import struct
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -24,22 +30,28 @@ from gapflyt.errors import InvalidInputError
 from gapflyt.sources.calibration import CameraCalibration, calibration_from_camera_info
 from gapflyt.sources.frame import Frame
 from gapflyt.sources.imagemsg import RAW_ENCODINGS, decode_compressed_image, decode_raw_image
+from gapflyt.sources.imagewire import COMPRESSED_IMAGE_MSGTYPE, IMAGE_MSGTYPE, ImageFields, parse_image_message
 from gapflyt.sources.posetrack import MAX_MATCH_OFFSET_S, PoseTrack, rotations_from_quaternions
 from gapflyt.sources.selection import FrameSelection, select
 
 __all__ = [
     "BAG_SUFFIXES", "IMAGE_TYPES", "POSE_TYPES", "IMU_TYPE", "CAMERA_INFO_TYPE",
     "TopicSummary", "BagInfo", "BagScan", "bag_paths", "is_bag", "bag_info", "scan_bag",
-    "plan_bag_frames", "read_bag_frames", "require_rosbags",
+    "plan_bag_frames", "read_bag_frames", "require_rosbags", "open_bag",
 ]
 
 #: File endings of bags: a ROS 1 file, or the storage file inside a ROS 2 bag folder.
 BAG_SUFFIXES = (".bag", ".db3", ".mcap")
-IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
+IMAGE_TYPES = (IMAGE_MSGTYPE, COMPRESSED_IMAGE_MSGTYPE)
 #: Pose topics, preferred first.
 POSE_TYPES = ("nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseStamped")
 IMU_TYPE = "sensor_msgs/msg/Imu"
 CAMERA_INFO_TYPE = "sensor_msgs/msg/CameraInfo"
+
+#: Image messages of up to this many bytes in all are kept from the first
+#: pass, so that a short recording or selection (a scan of a few frames,
+#: a clip) is read in one pass; longer ones are read again in a second.
+SCAN_KEEP_BYTES = 96 * 1024 * 1024
 
 
 def is_bag(spec) -> bool:
@@ -85,24 +97,149 @@ def require_rosbags() -> None:
             "reading or writing ROS bags needs the rosbags package: pip install 'gapflyt[bags]'") from exc
 
 
-@contextmanager
-def _reader(spec):
-    """An open AnyReader, its errors turned into InvalidInputError."""
-    require_rosbags()
-    from rosbags.highlevel import AnyReader, AnyReaderError
+def _rosbags_typestore(kind: str):
     from rosbags.typesys import Stores, get_typestore
 
+    return get_typestore(Stores.ROS2_HUMBLE if kind == "ros2" else Stores.ROS1_NOETIC)
+
+
+@functools.cache
+def _standard_typestore(kind: str):
+    """The standard message types of ROS 2 Humble or ROS 1 Noetic, one per process.
+
+    One store per process, so that rosbags compiles each type's deserialiser
+    once, not once per bag opened.
+    """
+    return _rosbags_typestore(kind)
+
+
+@functools.cache
+def _standard_digest(kind: str, msgtype: str) -> str | None:
+    """The digest a bag records for the standard `msgtype` (RIHS01 hash, ROS 1 MD5); None if not standard."""
+    store = _standard_typestore(kind)
+    if msgtype not in store.fielddefs:
+        return None
+    return store.hash_rihs01(msgtype) if kind == "ros2" else store.generate_msgdef(msgtype)[1]
+
+
+def _recorded_digest(conn, kind: str) -> str | None:
+    digest = getattr(conn, "digest", "") or ""
+    if kind == "ros2" and not digest.startswith("RIHS01_"):
+        return None  # bags before ROS 2 Iron record no type hash
+    return digest or None
+
+
+def _bag_typestore(conn, kind: str):
+    """A typestore holding the definition that `conn`'s bag recorded for its type."""
+    from rosbags.interfaces import MessageDefinitionFormat
+    from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
+
+    msgdef = conn.msgdef
+    if msgdef.format == MessageDefinitionFormat.MSG:
+        types = get_types_from_msg(msgdef.data, conn.msgtype)
+    else:
+        types = {}
+        sep = "=" * 80 + "\n"
+        parts = msgdef.data.split(sep)[1:] if msgdef.data.startswith(f"{sep}IDL: ") else [msgdef.data]
+        for part in parts:
+            types.update(get_types_from_idl(part.split("\n", 1)[1] if part.startswith("IDL: ") else part))
+    store = get_typestore(Stores.EMPTY)
+    store.register(types)
+    return store
+
+
+class _Bag:
+    """An open bag: its topics and connections, its messages, and deserialisation of the small ones.
+
+    Image messages are parsed by :func:`~gapflyt.sources.imagewire.parse_image_message`;
+    the others (odometry, IMU, camera_info, strings) by rosbags, with the
+    standard types' deserialisers shared by every bag whose recorded type
+    digest matches the standard one, and the bag's own definitions otherwise.
+    """
+
+    def __init__(self, reader, kind: str, spec):
+        self.reader, self.kind, self.spec = reader, kind, spec
+        self._stores: dict[int, object] = {}
+
+    @property
+    def topics(self):
+        return self.reader.topics
+
+    @property
+    def connections(self):
+        return self.reader.connections
+
+    @property
+    def cdr(self) -> bool:
+        """Whether messages are CDR (ROS 2) rather than ROS 1 serialised."""
+        return self.kind == "ros2"
+
+    @property
+    def message_count(self) -> int:
+        return self.reader.message_count
+
+    @property
+    def start_time(self) -> int:
+        """Earliest receive time, ns."""
+        return self.reader.start_time
+
+    @property
+    def duration(self) -> int:
+        """Span of the receive times, ns."""
+        return self.reader.duration
+
+    def messages(self, connections=(), start: int | None = None):
+        """``(connection, receive time ns, raw bytes)`` in receive-time order; all connections by default."""
+        return self.reader.messages(connections=connections, start=start)
+
+    def deserialize(self, raw, conn):
+        """The message `raw` of connection `conn` as rosbags' message object."""
+        from rosbags.interfaces import MessageDefinitionFormat
+        from rosbags.serde import SerdeError
+
+        store = self._stores.get(id(conn))
+        if store is None:
+            expected = _standard_digest(self.kind, conn.msgtype)
+            recorded = _recorded_digest(conn, self.kind)
+            standard = expected is not None and recorded in (None, expected)
+            if not standard and conn.msgdef.format == MessageDefinitionFormat.NONE:
+                raise InvalidInputError(
+                    f"{self.spec}: {conn.topic} has type {conn.msgtype}, which is not a standard type, "
+                    "and the bag records no definition of it")
+            store = self._stores[id(conn)] = _standard_typestore(self.kind) if standard else \
+                _bag_typestore(conn, self.kind)
+        try:
+            if self.cdr:
+                return store.deserialize_cdr(raw, conn.msgtype)
+            return store.deserialize_ros1(raw, conn.msgtype)
+        except (SerdeError, KeyError, ValueError, IndexError, struct.error) as exc:
+            raise InvalidInputError(
+                f"{self.spec}: a {conn.msgtype} message on {conn.topic} cannot be decoded: {exc}") from exc
+
+
+@contextmanager
+def open_bag(spec) -> Iterator[_Bag]:
+    """The bag `spec` opened with rosbags' reader of its kind; errors as InvalidInputError.
+
+    The reader reads the bag's index (ROS 1) or summary and ``metadata.yaml``
+    (ROS 2), not its messages; these are read as they are iterated.
+    """
+    require_rosbags()
+    from rosbags.rosbag1 import Reader as Reader1
+    from rosbags.rosbag1 import ReaderError as ReaderError1
+    from rosbags.rosbag2 import Reader as Reader2
+    from rosbags.rosbag2 import ReaderError as ReaderError2
+
+    errors = (ReaderError1, ReaderError2)
     paths, kind = bag_paths(spec)
-    # ROS 2 bags written without message definitions (sqlite3) need a typestore.
-    store = get_typestore(Stores.ROS2_HUMBLE if kind == "ros2" else Stores.ROS1_NOETIC)
     try:
-        reader = AnyReader(paths, default_typestore=store)
+        reader = (Reader2 if kind == "ros2" else Reader1)(paths[0])
         reader.open()
-    except (AnyReaderError, OSError, ValueError, KeyError) as exc:
+    except (*errors, OSError, ValueError, KeyError) as exc:
         raise InvalidInputError(f"cannot read the bag {spec}: {exc}") from exc
     try:
-        yield reader, kind
-    except AnyReaderError as exc:
+        yield _Bag(reader, kind, spec)
+    except errors as exc:
         raise InvalidInputError(f"the bag {spec} is corrupt: {exc}") from exc
     finally:
         reader.close()
@@ -152,7 +289,8 @@ def bag_info(path) -> BagInfo:
     InvalidInputError
         If the bag is missing or unreadable.
     """
-    with _reader(path) as (reader, kind):
+    with open_bag(path) as reader:
+        kind = reader.kind
         start = int(reader.start_time) if reader.message_count else 0
         spans: dict[str, list[int]] = {}
         for conn, logtime, _raw in reader.messages():
@@ -268,6 +406,11 @@ class BagScan:
         ``(height, width)`` of the first raw image; None for compressed images.
     notes : list of str
         What was chosen or left out, in words.
+    raw_images : dict of int to bytes
+        The serialised image messages by index, kept from this pass when
+        they fit in :data:`SCAN_KEEP_BYTES`, so that reading the selected
+        frames decodes them without a second pass (empty otherwise).
+        :func:`plan_bag_frames` drops the ones its selection leaves out.
     """
 
     spec: str
@@ -281,6 +424,7 @@ class BagScan:
     calibration: CameraCalibration | None
     image_shape: tuple[int, int] | None = None
     notes: list[str] = field(default_factory=list)
+    raw_images: dict[int, bytes] = field(default_factory=dict, repr=False)
 
     @property
     def origin_ns(self) -> int:
@@ -296,13 +440,13 @@ def _camera_info_topic(reader, image_topic: str) -> str | None:
     return (beside or infos or [None])[0]
 
 
-def _check_encoding(msg, msgtype: str, topic: str) -> None:
-    if msgtype == IMAGE_TYPES[0] and msg.encoding not in RAW_ENCODINGS:
+def _check_encoding(fields: ImageFields, msgtype: str, topic: str) -> None:
+    if msgtype == IMAGE_TYPES[0] and fields.encoding not in RAW_ENCODINGS:
         raise InvalidInputError(
-            f"{topic} has image encoding {msg.encoding!r}, which is not supported; "
+            f"{topic} has image encoding {fields.encoding!r}, which is not supported; "
             f"supported: {', '.join(RAW_ENCODINGS)}")
-    if msgtype == IMAGE_TYPES[1] and "compresseddepth" in msg.format.lower():
-        raise InvalidInputError(f"{topic} holds compressed depth images ({msg.format!r}), not supported")
+    if msgtype == IMAGE_TYPES[1] and "compresseddepth" in fields.encoding.lower():
+        raise InvalidInputError(f"{topic} holds compressed depth images ({fields.encoding!r}), not supported")
 
 
 def scan_bag(spec, topic: str | None = None, odometry_topic: str | None = None,
@@ -325,7 +469,8 @@ def scan_bag(spec, topic: str | None = None, odometry_topic: str | None = None,
         No image topic (the message lists the bag's topics), an ambiguous or
         unknown topic, an unsupported image encoding, an empty image topic.
     """
-    with _reader(spec) as (reader, kind):
+    with open_bag(spec) as reader:
+        kind = reader.kind
         image_topic = _pick_topic(reader, IMAGE_TYPES, topic, "image", required=True)
         pose_topic = _pick_topic(reader, POSE_TYPES, odometry_topic, "odometry", required=False)
         imu = _pick_topic(reader, (IMU_TYPE,), imu_topic, "IMU", required=False)
@@ -335,20 +480,28 @@ def scan_bag(spec, topic: str | None = None, odometry_topic: str | None = None,
         image_type = reader.topics[image_topic].msgtype
         collectors = {t: _PoseCollector(t, reader.topics[t].msgtype) for t in (pose_topic, imu) if t}
         stamps, logtimes, info_msgs, shape = [], [], [], None
+        raw_images, kept_bytes = {}, 0
         for conn, logtime, raw in reader.messages(connections=conns):
-            if conn.topic == info_topic and info_msgs:
-                continue
-            msg = reader.deserialize(raw, conn.msgtype)
             if conn.topic == image_topic:
-                _check_encoding(msg, image_type, image_topic)
+                if raw_images is not None:
+                    # Keeping the bytes read anyway costs no copy; past the budget, a second pass reads them.
+                    kept_bytes += len(raw)
+                    if kept_bytes > SCAN_KEEP_BYTES:
+                        raw_images = None
+                    else:
+                        raw_images[len(stamps)] = raw
+                # Only the fields before the pixels are read: no copy of the image.
+                fields = parse_image_message(raw, image_type, reader.cdr, f"{image_topic}#{len(stamps)}")
+                _check_encoding(fields, image_type, image_topic)
                 if shape is None and image_type == IMAGE_TYPES[0]:
-                    shape = (int(msg.height), int(msg.width))
-                stamps.append(_stamp_ns(msg, logtime))
+                    shape = (fields.height, fields.width)
+                stamps.append(fields.stamp_ns or int(logtime))
                 logtimes.append(int(logtime))
             elif conn.topic == info_topic:
-                info_msgs.append(msg)
+                if not info_msgs:
+                    info_msgs.append(reader.deserialize(raw, conn))
             else:
-                collectors[conn.topic].add(msg, logtime)
+                collectors[conn.topic].add(reader.deserialize(raw, conn), logtime)
     if not stamps:
         raise InvalidInputError(f"the image topic {image_topic} of {spec} holds no message")
     notes = [f"images from {image_topic} ({image_type.rsplit('/', 1)[-1]}, {len(stamps)} messages)"]
@@ -361,7 +514,7 @@ def scan_bag(spec, topic: str | None = None, odometry_topic: str | None = None,
         spec=str(spec), kind=kind, image_topic=image_topic, image_type=image_type,
         stamps_ns=np.array(stamps, dtype=np.int64), logtimes_ns=np.array(logtimes, dtype=np.int64),
         odometry=tracks.get(pose_topic), attitude=tracks.get(imu), calibration=calibration,
-        image_shape=shape, notes=notes,
+        image_shape=shape, notes=notes, raw_images=raw_images or {},
     )
 
 
@@ -392,29 +545,26 @@ def plan_bag_frames(scan: BagScan, selection: FrameSelection,
     for track in (scan.odometry, scan.attitude):
         if track is not None:
             track.check_overlap(scan.stamps_ns[indices], origin, max_offset_s)
+    for index in set(scan.raw_images) - set(indices):
+        del scan.raw_images[index]
     return indices
 
 
-def _decode_image(msg, msgtype: str) -> np.ndarray:
+def _decode_image(fields: ImageFields, msgtype: str) -> np.ndarray:
     if msgtype == IMAGE_TYPES[1]:
-        return decode_compressed_image(msg.format, msg.data)
-    return decode_raw_image(msg.encoding, int(msg.height), int(msg.width), int(msg.step), msg.data,
-                            bool(msg.is_bigendian))
+        return decode_compressed_image(fields.encoding, fields.data)
+    return decode_raw_image(fields.encoding, fields.height, fields.width, fields.step, fields.data,
+                            fields.is_bigendian)
 
 
-def read_bag_frames(scan: BagScan, indices: list[int],
-                    max_offset_s: float = MAX_MATCH_OFFSET_S) -> Iterator[Frame]:
-    """Second pass: decode the image messages at `indices` (increasing) into frames.
-
-    Each frame carries the odometry and IMU attitude nearest in time (None
-    when more than `max_offset_s` away), with the offset.
-    """
-    if not indices:
+def _selected_messages(scan: BagScan, indices: list[int]) -> Iterator[tuple[int, bytes]]:
+    """``(index, serialised message)`` of the image messages at `indices`, kept by the scan or read again."""
+    if all(i in scan.raw_images for i in indices):
+        yield from ((i, scan.raw_images[i]) for i in indices)
         return
     wanted = set(indices)
     first, last = indices[0], indices[-1]
-    origin = scan.origin_ns
-    with _reader(scan.spec) as (reader, _kind):
+    with open_bag(scan.spec) as reader:
         conns = [c for c in reader.connections if c.topic == scan.image_topic]
         # The reader yields messages in receive-time order, as in the first pass, so
         # restart at the first selected one; equal receive times are counted from the first.
@@ -422,16 +572,32 @@ def read_bag_frames(scan: BagScan, indices: list[int],
         index = int(np.searchsorted(scan.logtimes_ns, start, side="left")) - 1
         for _conn, _logtime, raw in reader.messages(connections=conns, start=start):
             index += 1
-            if index not in wanted:
-                continue
-            msg = reader.deserialize(raw, scan.image_type)
-            stamp = int(scan.stamps_ns[index])
-            yield Frame(
-                index=index, time_s=(stamp - origin) / 1e9, image=_decode_image(msg, scan.image_type),
-                odometry=None if scan.odometry is None else scan.odometry.nearest(stamp, origin, max_offset_s),
-                attitude=None if scan.attitude is None else scan.attitude.nearest(stamp, origin, max_offset_s),
-                stamp_ns=stamp, name=f"{scan.image_topic}#{index}",
-            )
+            if index in wanted:
+                yield index, raw
             if index >= last:
                 return
 
+
+def read_bag_frames(scan: BagScan, indices: list[int],
+                    max_offset_s: float = MAX_MATCH_OFFSET_S) -> Iterator[Frame]:
+    """Decode the image messages at `indices` (increasing) into frames.
+
+    The messages come from the first pass where it kept them
+    (:attr:`BagScan.raw_images`), else from a second pass that starts at the
+    first selected message and stops after the last. Each frame carries the
+    odometry and IMU attitude nearest in time (None when more than
+    `max_offset_s` away), with the offset.
+    """
+    if not indices:
+        return
+    origin = scan.origin_ns
+    cdr = scan.kind == "ros2"
+    for index, raw in _selected_messages(scan, indices):
+        fields = parse_image_message(raw, scan.image_type, cdr, f"{scan.image_topic}#{index}")
+        stamp = int(scan.stamps_ns[index])
+        yield Frame(
+            index=index, time_s=(stamp - origin) / 1e9, image=_decode_image(fields, scan.image_type),
+            odometry=None if scan.odometry is None else scan.odometry.nearest(stamp, origin, max_offset_s),
+            attitude=None if scan.attitude is None else scan.attitude.nearest(stamp, origin, max_offset_s),
+            stamp_ns=stamp, name=f"{scan.image_topic}#{index}",
+        )
