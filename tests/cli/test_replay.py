@@ -86,15 +86,101 @@ def test_recorded_cmd_vel_is_the_command_sent(recorded_flight):
     assert sent == logged
 
 
-@pytest.mark.slow
-def test_fly_rerun_recording_holds_the_flight_entities(recorded_flight):
+#: What issue 11 asks a mission's ``.rrd`` to hold (fly, and replay of a simulated flight): the frames, Ξ,
+#: the opening O and its contour; F/B corners, the FOE and the safe point over time; the 3D trajectory with
+#: the walls and the gap; the commanded velocities.
+MISSION_ENTITIES = ("image", "xi", "opening", "contour", "foreground", "background", "foe", "safe_point",
+                    "body_point", "phase", "trajectory", "vehicle", "foreground_wall", "background_wall", "gap")
+
+
+def _rrd_rows(path) -> dict[str, int]:
     from rerun.chunk import RrdReader
 
-    entities = {chunk.entity_path for chunk in RrdReader(recorded_flight["rrd"]).stream()}
-    for key in ("image", "contour", "safe_point", "body_point", "phase", "trajectory", "vehicle",
-                "foreground_wall", "background_wall", "gap"):
-        assert "/" + ENTITIES[key] in entities, key
-    assert {f"/{ENTITIES['command']}/v{a}" for a in "xyz"} <= entities
+    rows: dict[str, int] = {}
+    for chunk in RrdReader(path).stream():
+        rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+    return rows
+
+
+def _check_mission_rrd(path, frames_csv) -> None:
+    rows = _rrd_rows(path)
+    for key in MISSION_ENTITIES:
+        assert "/" + ENTITIES[key] in rows, key
+    assert {f"/{ENTITIES['command']}/v{a}" for a in "xyz"} <= set(rows)
+    frames = [r for r in _rows(frames_csv) if r["frame"]]
+    tracked = sum(1 for r in frames if r["safe_x_px"])
+    assert rows["/" + ENTITIES["image"]] == len(frames)
+    assert rows["/" + ENTITIES["opening"]] == sum(1 for r in frames if r["detection_frame"]) >= 1
+    # The tracker steps on every tracked frame (and on a few it loses): corners at least there.
+    assert rows["/" + ENTITIES["foreground"]] >= tracked > 0
+
+
+@pytest.mark.slow
+def test_fly_rerun_recording_holds_the_flight_entities(recorded_flight):
+    _check_mission_rrd(recorded_flight["rrd"], recorded_flight["fly"] / "frames.csv")
+
+
+@pytest.mark.slow
+def test_replay_rerun_recording_holds_the_flight_entities(recorded_flight):
+    out, rrd = recorded_flight["base"] / "replay-rerun", recorded_flight["base"] / "replay.rrd"
+    result = runner.invoke(app, ["replay", str(recorded_flight["bag"]), "--out", str(out), "--no-video",
+                                 "--rerun", str(rrd)])
+    assert result.exit_code == 0, result.output
+    _check_mission_rrd(rrd, out / "frames.csv")
+
+
+@pytest.mark.slow
+def test_tracker_points_map_back_to_the_frame(recorded_flight):
+    """The stabilised-camera points that the rerun log maps to frame pixels land where the overlay's safe point is."""
+    from gapflyt.sim.replay import open_recording, replay_recording
+    from gapflyt.viz.rerun import stabilised_to_frame
+
+    errors = []
+
+    def on_frame(mission, output, frame, estimate):
+        track = mission.track
+        step = None if track is None else track.tracker.last_step
+        if output.safe_point_px is None or step is None or step.safe_point_filtered is None:
+            return
+        stable = np.asarray(step.safe_point_filtered) + track.correction_px
+        errors.append(np.linalg.norm(stabilised_to_frame(mission, estimate, [stable])[0] - output.safe_point_px))
+
+    replay_recording(open_recording(recorded_flight["bag"]), on_frame=on_frame)
+    assert len(errors) > 10 and max(errors) < 1e-6
+
+
+@pytest.mark.slow
+def test_attitude_control_records_the_attitude_and_thrust_commanded(tmp_path):
+    """cmd_ctatt sends no velocity: its recording holds the attitude and thrust sent, and replays exactly."""
+    from gapflyt.mission.config import MissionConfig
+    from gapflyt.sim.flight import default_flight_scene
+    from gapflyt.sim.flightlog import command_csv, frame_csv
+    from gapflyt.sim.harness import fly_mission
+    from gapflyt.sim.replay import open_recording, replay_recording
+    from gapflyt.sources.bagread import open_bag
+
+    bag = tmp_path / "attitude.mcap"
+    config = MissionConfig(control_abstraction="cmd_ctatt")
+    flown = fly_mission(default_flight_scene(), config, seed=1, record=bag)
+    sent = {"cmd_attitude": [], "cmd_thrust": []}
+    with open_bag(bag) as reader:
+        topics = {TOPICS[k]: k for k in sent}
+        assert TOPICS["cmd_vel"] not in reader.topics
+        conns = [c for c in reader.connections if c.topic in topics]
+        for conn, _t, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn)
+            if conn.msgtype == "geometry_msgs/msg/QuaternionStamped":
+                q = msg.quaternion
+                sent["cmd_attitude"].append((q.x, q.y, q.z, q.w))
+            else:
+                assert conn.msgtype == "geometry_msgs/msg/WrenchStamped" and msg.header.frame_id == "base_link"
+                sent["cmd_thrust"].append(msg.wrench.force.z)
+    commanded = [values for _t, values in flown.commands]
+    assert sent["cmd_thrust"] == [v[3] for v in commanded] and len(commanded) > 100
+    assert sent["cmd_attitude"] == [tuple(v[4:8]) for v in commanded]
+    replayed = replay_recording(open_recording(bag))
+    assert command_csv(replayed.commands) == command_csv(flown.commands)
+    assert frame_csv(replayed.outputs) == frame_csv(flown.frame_outputs)
 
 
 @pytest.mark.slow

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -124,10 +125,19 @@ def fly_and_report(flight, config, seed: int, out: Path, *, simulation=None, rec
 
     log = rerun_log(rerun, "gapflyt-fly")
     output_folder(out)
-    with exit_status_on_error():
-        result = fly_mission(flight, config, seed=seed, simulation=simulation, record_frames=True, record=record)
-    if log is not None:
-        _log_flight(log, result, flight.scene)
+    with log if log is not None else contextlib.nullcontext():
+        on_frame = None
+        if log is not None:
+            from gapflyt.viz.rerun import MissionFrameLog
+
+            log.scene(flight.scene)
+            on_frame = MissionFrameLog(log)
+        with exit_status_on_error():
+            result = fly_mission(flight, config, seed=seed, simulation=simulation, record_frames=True, record=record,
+                                 on_frame=on_frame)
+        if log is not None:
+            log.trajectory(result.times_s, result.positions)
+            log.commands(result.commands)
     write_outputs([(out / "frames.csv", lambda: frame_csv(result.frame_outputs).encode()),
                    (out / "commands.csv", lambda: command_csv(result.commands).encode())])
     video = write_onboard_video(result, out / "onboard.mp4")
@@ -139,19 +149,6 @@ def fly_and_report(flight, config, seed: int, out: Path, *, simulation=None, rec
     console.print(escape(f"wrote {video}, {figure}, {out / 'frames.csv'} and {out / 'flight.json'}"
                          + "".join(f", {p}" for p in extras)), highlight=False)
     return result
-
-
-def _log_flight(log, result, scene) -> None:
-    """Frames with overlays, the phase, the commands, the 3D path and the walls of a flight."""
-    records = iter(result.frames)
-    with log:
-        log.scene(scene)
-        log.trajectory(result.times_s, result.positions)
-        for output in result.frame_outputs:
-            record = next(records, None) if output.frame_index is not None else None
-            log.at(output.time_s, output.frame_index)
-            log.mission_frame(output, record)
-        log.commands(result.commands)
 
 
 def _print_flight(s: dict) -> None:

@@ -112,18 +112,20 @@ def _run(recording, selection, calibration, out: Path, video: bool, log):
     from gapflyt.mission.status import MissionPhase
     from gapflyt.sim.replay import replay_recording
     from gapflyt.viz.flight import draw_overlay
+    from gapflyt.viz.rerun import MissionFrameLog
 
     writer = _OverlayVideo(out / VIDEO, recording.mount.frame_rate_hz) if video else None
     if writer is None:
         remove_stale(out / VIDEO)
     ok = False
 
-    def on_frame(output, record, frame):
-        if writer is not None and record is not None:
-            writer.write(draw_overlay(record))
-        if log is not None:
-            log.at(output.time_s, output.frame_index)
-            log.mission_frame(output, record)
+    mission_log = None if log is None else MissionFrameLog(log)
+
+    def on_frame(mission, output, frame, estimate):
+        if writer is not None and mission.frames:
+            writer.write(draw_overlay(mission.frames[-1]))
+        if mission_log is not None:
+            mission_log(mission, output, frame, estimate)
 
     try:
         if log is not None:

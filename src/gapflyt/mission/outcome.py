@@ -26,11 +26,14 @@ class AcceptedDetection:
         The detected opening in the reference frame.
     gap_size : GapSize or None
         Its metric size; None when the scan gave no wall depth.
+    xi : ndarray of float32, shape (h, w), or None
+        The detection's Ξ (for logs such as ``--rerun``; the mission does not use it).
     """
 
     frame_index: int
     opening: np.ndarray
     gap_size: GapSize | None
+    xi: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)

@@ -82,8 +82,8 @@ def analyse_scan(frames: list[tuple[CameraFrame, VehicleState]], config: Mission
         depth = wall_depth_from_scan(det.mean_flow_magnitude, det.opening, translations, mount.camera)
         size = metric_gap_size(det.opening, depth, mount.camera, body, config.fit_margin_m)
     except InvalidInputError:
-        return ScanAnalysis(AcceptedDetection(ref_frame.index, det.opening, None), failure=ExitStatus.ABORTED_NO_GAP)
-    accepted = AcceptedDetection(ref_frame.index, det.opening, size)
+        return ScanAnalysis(AcceptedDetection(ref_frame.index, det.opening, None, det.xi), failure=ExitStatus.ABORTED_NO_GAP)
+    accepted = AcceptedDetection(ref_frame.index, det.opening, size, det.xi)
     if not size.fits:
         return ScanAnalysis(accepted, failure=ExitStatus.GAP_TOO_SMALL)
     track = _start_track(ref_frame, ref_state, det, depth, size, config, mount)

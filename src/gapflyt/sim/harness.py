@@ -27,6 +27,7 @@ import dataclasses
 import math
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -194,7 +195,8 @@ class _GroundTruth:
 
 
 def simulate_mission(flight: FlightScene, mission: GapFlytMission, vehicle: Quadrotor, camera: OnboardCamera,
-                     judge: CrossingJudge, *, recorder: FlightRecorder | None = None) -> MissionResult:
+                     judge: CrossingJudge, *, recorder: FlightRecorder | None = None,
+                     on_frame: Callable | None = None) -> MissionResult:
     """Fly `mission` on `vehicle` in `flight` until it ends, and judge it.
 
     Parameters
@@ -211,6 +213,10 @@ def simulate_mission(flight: FlightScene, mission: GapFlytMission, vehicle: Quad
         Watches `vehicle`'s body against `flight`'s walls.
     recorder : FlightRecorder, optional
         Open and started; gets every estimate, delivered frame and command.
+    on_frame : callable, optional
+        ``on_frame(mission, output, frame, estimate)`` after each delivered
+        frame (its :class:`~gapflyt.sim.flightlog.FrameOutput`; `frame` None
+        when none could be taken), e.g. to log it (``fly --rerun``).
 
     Returns
     -------
@@ -232,7 +238,9 @@ def simulate_mission(flight: FlightScene, mission: GapFlytMission, vehicle: Quad
             status = mission.status
             break
         if camera.due(state.time_s) and mission.wants_frame:
-            _capture_and_deliver(camera, state, estimate, mission, truth, recorder)
+            frame = _capture_and_deliver(camera, state, estimate, mission, truth, recorder)
+            if on_frame is not None:
+                on_frame(mission, truth.frame_outputs[-1], frame, estimate)
         truth.commands.append((estimate.time_s, command_values(mission.command)))
         if recorder is not None:
             recorder.command(estimate.time_s, mission.command)
@@ -250,7 +258,8 @@ def simulate_mission(flight: FlightScene, mission: GapFlytMission, vehicle: Quad
 
 
 def _capture_and_deliver(camera: OnboardCamera, state: VehicleState, estimate: VehicleState,
-                         mission: GapFlytMission, truth: _GroundTruth, recorder: FlightRecorder | None) -> None:
+                         mission: GapFlytMission, truth: _GroundTruth,
+                         recorder: FlightRecorder | None) -> CameraFrame | None:
     """Render the frame of the true `state` and hand it to the mission with `estimate`, stamped with its time."""
     captured = camera.capture(state)
     frame = None
@@ -262,6 +271,7 @@ def _capture_and_deliver(camera: OnboardCamera, state: VehicleState, estimate: V
     truth.score(mission.detections)
     if recorder is not None:
         recorder.frame(frame, estimate.time_s, mission)
+    return frame
 
 
 def _judge(judge: CrossingJudge, state: VehicleState, truth: _GroundTruth, time_limit_s: float) -> ExitStatus | None:
@@ -299,7 +309,8 @@ def _result(status: ExitStatus, state: VehicleState, truth: _GroundTruth, missio
 
 def fly_mission(flight: FlightScene, config: MissionConfig | None = None, seed: int = 0, *,
                 mount: CameraMount | None = None, simulation: SimulationSettings | None = None,
-                record_frames: bool = False, record=None, overwrite: bool = False) -> MissionResult:
+                record_frames: bool = False, record=None, overwrite: bool = False,
+                on_frame: Callable | None = None) -> MissionResult:
     """Fly the whole GapFlyt mission in `flight` with the default parts, and judge it.
 
     The parts: a :class:`Quadrotor` (Bebop 2 + TX2) with the config's
@@ -326,6 +337,8 @@ def fly_mission(flight: FlightScene, config: MissionConfig | None = None, seed: 
         see :mod:`gapflyt.sim.recording`); written only when the flight ends without error.
     overwrite : bool
         Replace an existing bag at `record`.
+    on_frame : callable, optional
+        As :func:`simulate_mission`'s.
 
     Returns
     -------
@@ -353,8 +366,8 @@ def fly_mission(flight: FlightScene, config: MissionConfig | None = None, seed: 
     mission = GapFlytMission(config, interface, mount, controller, record_frames=record_frames)
     judge = CrossingJudge(flight.scene, vehicle.body)
     if record is None:
-        return simulate_mission(flight, mission, vehicle, camera, judge)
+        return simulate_mission(flight, mission, vehicle, camera, judge, on_frame=on_frame)
     with FlightRecorder(record, overwrite=overwrite) as recorder:
         recorder.start(config, mount, record_frames=record_frames,
                        extra={"seed": int(seed), "flight": flight.to_dict(), "simulation": dataclasses.asdict(sim)})
-        return simulate_mission(flight, mission, vehicle, camera, judge, recorder=recorder)
+        return simulate_mission(flight, mission, vehicle, camera, judge, recorder=recorder, on_frame=on_frame)

@@ -12,7 +12,12 @@ topic                          type                             what
 ``/camera/camera_info``        ``sensor_msgs/CameraInfo``       the intrinsics, with every image
 ``/odom``                      ``nav_msgs/Odometry``            every estimate the mission received (physics rate)
 ``/imu``                       ``sensor_msgs/Imu``              attitude and body rates, same ticks
-``/cmd_vel``                   ``geometry_msgs/TwistStamped``   the velocity command sent (world frame ``odom``)
+``/cmd_vel``                   ``geometry_msgs/TwistStamped``   the velocity command sent (world frame ``odom``;
+                                                                ``cmd_vel`` control)
+``/cmd_attitude``              ``geometry_msgs/                 the attitude commanded (body to ``odom``;
+                               QuaternionStamped``              ``cmd_ctatt`` control)
+``/cmd_thrust``                ``geometry_msgs/WrenchStamped``  the collective thrust commanded, N, as the force
+                                                                along the body's z (``base_link``; ``cmd_ctatt``)
 ``/gapflyt/detection/mask``    ``sensor_msgs/Image`` (mono8)    each accepted detection's opening (255 inside)
 ``/gapflyt/recording``         ``std_msgs/String``              JSON: mission config, camera mount, seed, scene
 ``/gapflyt/events``            ``std_msgs/String``              ``missed_frame``: a frame was due and wanted but
@@ -49,7 +54,8 @@ RECORDING_FORMAT = "gapflyt-flight/1"
 #: Topic of each recorded stream.
 TOPICS = {
     "image": "/camera/image_raw", "camera_info": "/camera/camera_info", "odometry": "/odom", "imu": "/imu",
-    "cmd_vel": "/cmd_vel", "detection": "/gapflyt/detection/mask", "recording": "/gapflyt/recording",
+    "cmd_vel": "/cmd_vel", "cmd_attitude": "/cmd_attitude", "cmd_thrust": "/cmd_thrust",
+    "detection": "/gapflyt/detection/mask", "recording": "/gapflyt/recording",
     "events": "/gapflyt/events",
 }
 
@@ -59,6 +65,7 @@ MISSED_FRAME_EVENT = "missed_frame"
 #: ROS frame of the world (REP 105's ``odom``) and of the camera.
 ODOMETRY_FRAME = "odom"
 CAMERA_FRAME = "camera"
+BODY_FRAME = "base_link"
 
 
 def mount_to_dict(mount: CameraMount) -> dict:
@@ -136,7 +143,19 @@ class FlightRecorder:
         self._detections = len(mission.detections)
 
     def command(self, time_s: float, command: dict) -> None:
-        """The command sent at this tick; cmd_vel's velocity as a TwistStamped (cmd_ctatt is not a Twist)."""
+        """The command sent at this tick, in standard messages.
+
+        ``cmd_vel``: the world velocity as a ``TwistStamped``. ``cmd_ctatt``:
+        the attitude as a ``QuaternionStamped`` and the collective thrust as a
+        ``WrenchStamped`` force along the body's z (what MAVROS's
+        ``AttitudeTarget`` carries, in messages every ROS install has).
+        """
         if "cmd_v" in command:
             self._bag.write_twist(TOPICS["cmd_vel"], time_s, command["cmd_v"], frame_id=ODOMETRY_FRAME)
             self.messages += 1
+        if "cmd_q" in command:
+            self._bag.write_quaternion(TOPICS["cmd_attitude"], time_s, np.asarray(command["cmd_q"], dtype=float),
+                                       frame_id=ODOMETRY_FRAME)
+            self._bag.write_wrench(TOPICS["cmd_thrust"], time_s, (0.0, 0.0, float(command["cmd_thrust"])),
+                                   frame_id=BODY_FRAME)
+            self.messages += 2

@@ -30,7 +30,6 @@ from gapflyt.control.visual_servo import make_visual_servo
 from gapflyt.errors import InvalidInputError
 from gapflyt.geometry.camera import PinholeCamera
 from gapflyt.mission.config import MissionConfig
-from gapflyt.mission.outcome import FrameRecord
 from gapflyt.mission.state_machine import GapFlytMission
 from gapflyt.perception.params import DetectionParams
 from gapflyt.sim.dynamics import Quadrotor, QuadrotorInterface
@@ -255,7 +254,8 @@ def _frames(recording: Recording, indices: list[int], origin_ns: int,
 
 def replay_recording(recording: Recording, *, selection: FrameSelection | None = None,
                      calibration: CameraCalibration | None = None,
-                     on_frame: Callable[[FrameOutput, FrameRecord | None, CameraFrame | None], None] | None = None,
+                     on_frame: Callable[[GapFlytMission, FrameOutput, CameraFrame | None, VehicleState], None]
+                     | None = None,
                      ) -> ReplayResult:
     """Run the onboard mission over `recording` and log what it made of every frame.
 
@@ -265,13 +265,16 @@ def replay_recording(recording: Recording, *, selection: FrameSelection | None =
         From :func:`open_recording`.
     selection : FrameSelection, optional
         The images to hand over (default all); the replay starts at the
-        odometry tick of the first and, with ``frames``, ends at the last.
+        odometry tick of the first (a flight that ``fly --record`` wrote,
+        selected from its first image, at its first tick, as it was flown)
+        and, with ``frames``, ends at the last.
     calibration : CameraCalibration, optional
         Undistorts each image when it has distortion.
     on_frame : callable, optional
-        Called after each delivered frame with its output, the mission's
-        frame record (overlays; None without one) and the frame; the
-        mission's records are dropped after the call, so memory stays bounded.
+        ``on_frame(mission, output, frame, estimate)`` after each delivered
+        frame, as the harness's (``mission.frames[-1]``, when there is one,
+        is the frame's record, with its overlays); the mission's records are
+        dropped after the call, so memory stays bounded.
 
     Returns
     -------
@@ -282,6 +285,8 @@ def replay_recording(recording: Recording, *, selection: FrameSelection | None =
     indices = plan_bag_frames(scan, selection or FrameSelection())
     ticks = np.arange(track.stamps_ns.size)
     first = int(np.searchsorted(track.stamps_ns, scan.stamps_ns[indices[0]], side="right")) - 1
+    if recording.document is not None and _from_the_start(selection):
+        first = 0  # a recorded flight replays from its first tick, before its first image, as it was flown
     ticks = ticks[max(first, 0):]
     if selection is not None and selection.frames is not None:
         ticks = ticks[track.stamps_ns[ticks] <= scan.stamps_ns[indices[-1]]]
@@ -301,7 +306,7 @@ def replay_recording(recording: Recording, *, selection: FrameSelection | None =
                 output = deliver_frame(mission, pending[1], estimate)
                 outputs.append(output)
                 if on_frame is not None:
-                    on_frame(output, mission.frames[-1] if mission.frames else None, pending[1])
+                    on_frame(mission, output, pending[1], estimate)
                 mission.frames.clear()
             else:
                 skipped += 1
@@ -311,6 +316,11 @@ def replay_recording(recording: Recording, *, selection: FrameSelection | None =
     return ReplayResult(outputs=outputs, commands=commands, status=mission.status, phase_times=mission.phase_times,
                         positions=track.positions[ticks[:position + 1]], skipped_frames=skipped,
                         duration_s=(last - origin) / NS_PER_S, wall_s=time.perf_counter() - t0)
+
+
+def _from_the_start(selection: FrameSelection | None) -> bool:
+    """Whether `selection` starts at the recording's first image."""
+    return selection is None or (not selection.start and selection.start_time_s is None)
 
 
 def _estimate(track, i: int, origin_ns: int) -> VehicleState:

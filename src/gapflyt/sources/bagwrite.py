@@ -292,6 +292,24 @@ class BagWriter:
         stamped = T["geometry_msgs/msg/TwistStamped"](header=self._header(stamp, frame_id), twist=msg)
         self._write(topic, "geometry_msgs/msg/TwistStamped", stamp, stamped)
 
+    def write_quaternion(self, topic: str, time_s: float, rotation, *, frame_id: str = "odom") -> None:
+        """``geometry_msgs/QuaternionStamped``: an attitude (matrix or quaternion ``x, y, z, w``) in `frame_id`."""
+        stamp = self._stamp(time_s)
+        T = self._types()
+        msg = T["geometry_msgs/msg/QuaternionStamped"](
+            header=self._header(stamp, frame_id), quaternion=T["geometry_msgs/msg/Quaternion"](*_quaternion(rotation)))
+        self._write(topic, "geometry_msgs/msg/QuaternionStamped", stamp, msg)
+
+    def write_wrench(self, topic: str, time_s: float, force, torque=(0.0, 0.0, 0.0), *,
+                     frame_id: str = "base_link") -> None:
+        """``geometry_msgs/WrenchStamped``: force (N) and torque (N m) in `frame_id`."""
+        stamp = self._stamp(time_s)
+        T = self._types()
+        wrench = T["geometry_msgs/msg/Wrench"](force=self._vector3_msg(force, "force"),
+                                               torque=self._vector3_msg(torque, "torque"))
+        msg = T["geometry_msgs/msg/WrenchStamped"](header=self._header(stamp, frame_id), wrench=wrench)
+        self._write(topic, "geometry_msgs/msg/WrenchStamped", stamp, msg)
+
     def write_string(self, topic: str, time_s: float, text: str) -> None:
         """``std_msgs/String``: text such as a JSON document of settings or an event name."""
         if not isinstance(text, str):

@@ -28,11 +28,13 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from gapflyt.errors import InvalidInputError
+from gapflyt.geometry.derotation import derotation_homography
 
-__all__ = ["RERUN_EXTRA_HINT", "ENTITIES", "require_rerun", "RerunLog"]
+__all__ = ["RERUN_EXTRA_HINT", "ENTITIES", "require_rerun", "outline", "stabilised_to_frame", "RerunLog", "MissionFrameLog"]
 
 #: How to get rerun, for the error message.
 RERUN_EXTRA_HINT = "pip install 'gapflyt[rerun]' (rerun-sdk >= 0.20)"
@@ -68,6 +70,20 @@ def require_rerun():
     except ImportError as exc:
         raise InvalidInputError(f"--rerun needs the rerun SDK: {RERUN_EXTRA_HINT}") from exc
     return rerun
+
+
+def outline(mask) -> np.ndarray | None:
+    """The outer contour (K, 2), pixels, of the largest region of a bool mask; None for an empty one."""
+    if mask is None:
+        return None
+    contours, _ = cv2.findContours(np.asarray(mask, np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    return max(contours, key=cv2.contourArea).reshape(-1, 2).astype(float) if contours else None
+
+
+def _foe(step) -> tuple[float, float] | None:
+    """The FOE of a tracking step's foreground fit, pixels (None without a fit; maybe infinite)."""
+    fit = step.fit_foreground
+    return None if fit is None else (fit.foe_x, fit.foe_y)
 
 
 def _points(points) -> np.ndarray | None:
@@ -175,12 +191,11 @@ class RerunLog:
             self.image(image)
 
     def tracking_step(self, time_s: float | None, frame: int, image: np.ndarray, step) -> None:
-        """One :class:`~gapflyt.track.step.TrackStep` on its frame: the image, F/B corners, FOE and safe point."""
+        """One :class:`~gapflyt.track.step.TrackStep` on its frame: the image, F/B corners, FOE, safe point, O's outline."""
         self.at(time_s, frame)
         self.image(image)
-        fit = step.fit_foreground
-        foe = None if fit is None else (fit.foe_x, fit.foe_y)
-        self.track(step.corners_foreground, step.corners_background, foe, step.safe_point_filtered)
+        self.track(step.corners_foreground, step.corners_background, _foe(step), step.safe_point_filtered)
+        self.contour(outline(step.opening))
 
     # -- mission ----------------------------------------------------------------------------
     def mission_frame(self, output, record) -> None:
@@ -230,3 +245,71 @@ class RerunLog:
         if gap is not None:
             closed = np.vstack([gap, gap[:1]])
             self._log("gap", self.rr.LineStrips3D([closed], colors=[_CONTOUR_RGB], radii=0.015), static=True)
+
+
+class MissionFrameLog:
+    """Logs a flying (or replayed) mission after each delivered frame: ``on_frame`` of the harness and the replay.
+
+    Per frame: the image, the tracked opening's outline, the safe point and
+    the body point, the phase (:meth:`RerunLog.mission_frame`); the F and B
+    corners and the FOE of the tracker's step on that frame, mapped from the
+    stabilised camera the tracker works in back to the frame's pixels by the
+    inverse derotation; and, for each detection accepted, its Ξ, opening O and
+    contour at its reference frame.
+
+    Parameters
+    ----------
+    log : RerunLog
+        Open.
+    """
+
+    def __init__(self, log: RerunLog):
+        self.log = log
+        self._record = self._step = None
+        self._detections = 0
+        self._frame_times: dict[int, float] = {}
+
+    def __call__(self, mission, output, frame, estimate) -> None:
+        log = self.log
+        log.at(output.time_s, output.frame_index)
+        if frame is not None:
+            self._frame_times[int(frame.index)] = float(output.time_s)
+        record = mission.frames[-1] if mission.frames else None
+        if record is self._record:
+            record = None  # no new record for this frame
+        else:
+            self._record = record
+        if record is None and frame is not None:
+            log.image(frame.image)
+        log.mission_frame(output, record)
+        self._tracking(mission, estimate)
+        for detection in mission.detections[self._detections:]:
+            log.at(self._frame_times.get(int(detection.frame_index), output.time_s), int(detection.frame_index))
+            log.detection(detection.xi, detection.opening, outline(detection.opening))
+        self._detections = len(mission.detections)
+
+    def _tracking(self, mission, estimate) -> None:
+        """The tracker's newest step, if this frame made one: F/B corners and FOE in the frame's pixels."""
+        track = mission.track
+        step = None if track is None else track.tracker.last_step
+        if step is None or step is self._step:
+            return
+        self._step = step
+        foe = _foe(step)
+        self.log.track(*(None if pts is None else stabilised_to_frame(mission, estimate, pts)
+                         for pts in (_points(step.corners_foreground), _points(step.corners_background),
+                                     None if foe is None else _points([foe]))), None)
+
+
+def stabilised_to_frame(mission, estimate, points) -> np.ndarray:
+    """Pixels (N, 2) of the tracker's stabilised camera mapped to the raw frame delivered with `estimate`.
+
+    The mission's tracker sees every frame derotated to the reference
+    attitude (:meth:`gapflyt.mission.gap_track.GapTrack.stabilised`); the
+    inverse of that derotation homography brings its points back.
+    """
+    track = mission.track
+    to_stable = derotation_homography(mission.mount.camera, mission.mount.pose_of(estimate).rotation,
+                                      track.reference_rotation)
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 1, 2)
+    return cv2.perspectiveTransform(pts, np.linalg.inv(to_stable)).reshape(-1, 2)
