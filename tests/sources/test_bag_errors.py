@@ -90,3 +90,19 @@ def test_writer_leaves_nothing_half_written(tmp_path, textures):
     write_bag(tmp_path / "done.bag", recorded_frames(textures[:1]))
     with pytest.raises(InvalidInputError, match="exists already"):
         BagWriter(tmp_path / "done.bag")
+
+
+@pytest.mark.parametrize("kind", ["bag", "mcap", "db3"])
+def test_truncated_bags_are_refused_by_name(tmp_path, textures, kind):
+    """A bag cut short (a recording interrupted, a copy that failed) names the bag, with no traceback."""
+    import shutil
+
+    written = write_bag(tmp_path / f"whole.{kind}", recorded_frames(textures))
+    storage = written if kind == "bag" else next(written.glob(f"*.{kind}"))
+    cut = tmp_path / f"cut.{kind}"
+    if kind != "bag":
+        shutil.copytree(written, cut)
+    target = cut if kind == "bag" else cut / storage.name
+    target.write_bytes(storage.read_bytes()[: storage.stat().st_size * 3 // 5])
+    with pytest.raises(InvalidInputError, match="cannot read the bag .*cut"):
+        list(open_source(cut))

@@ -97,8 +97,8 @@ def test_one_pass_and_two_pass_reads_give_the_same_frames(tmp_path, textures, mo
     indices = bagread.plan_bag_frames(scan, selection)
     assert indices == [1, 4, 7] and sorted(scan.raw_images) == indices  # kept from the first pass, no others
     frames_once = list(open_source(path, selection=selection))
-    monkeypatch.setattr(bagread, "SCAN_KEEP_BYTES", 0)
-    assert bagread.scan_bag(path).raw_images == {}
+    assert bagread.scan_bag(path, keep_bytes=0).raw_images == {}
+    monkeypatch.setattr(bagread, "SCAN_KEEP_BYTES", 0)  # what open_source passes on
     frames_twice = list(open_source(path, selection=selection))
     assert [f.index for f in frames_once] == [f.index for f in frames_twice] == indices
     for a, b in zip(frames_once, frames_twice):

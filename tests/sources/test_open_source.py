@@ -98,5 +98,5 @@ def test_empty_spec_and_folder_without_metadata(tmp_path):
 @pytest.mark.slow
 def test_bench_reading_runs(tmp_path):
     rows = bench_reading(frames=4, width=64, height=48, step=1, repeats=1, workdir=tmp_path)
-    assert [r["frames_read"] for r in rows] == [3, 3, 3, 3]
+    assert [r["frames_read"] for r in rows] == [3] * 6  # video, three bags, two of them in two passes
     assert all(r["ms_per_frame"] > 0 for r in rows)

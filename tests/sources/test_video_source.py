@@ -91,6 +91,26 @@ def test_corrupt_video(tmp_path, content):
         open_source(bad)
 
 
+def test_damaged_video(tmp_path, videos):
+    """A video cut short names the file; garbled bytes mid-stream are concealed by the decoder or named, never a crash."""
+    data = videos["mp4"].read_bytes()
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(data[: len(data) * 3 // 5])
+    with pytest.raises(InvalidInputError, match="cut.mp4"):
+        list(open_source(cut))
+    garbled = bytearray(data)
+    middle = len(garbled) // 3
+    garbled[middle:middle + 200] = bytes(b ^ 0xFF for b in garbled[middle:middle + 200])
+    bad = tmp_path / "garbled.mp4"
+    bad.write_bytes(bytes(garbled))
+    try:
+        frames = list(open_source(bad))
+    except InvalidInputError as exc:
+        assert "garbled.mp4" in str(exc)
+    else:
+        assert all(f.image.shape == (48, 64, 3) for f in frames)
+
+
 def test_missing_video(tmp_path):
     with pytest.raises(InvalidInputError, match="not found"):
         open_source(tmp_path / "none.mp4")

@@ -56,7 +56,9 @@ def bench_read(
 
     "ms/frame" spreads the opening (video probe, bag scan) over the frames
     read; "after open" is the decoding and selection alone, what a long
-    recording costs per frame.
+    recording costs per frame. The opening is paid once per source, so it
+    is also given against one detection (the reference and N scan frames,
+    the least a command reads a source for): "open / one detection".
     """
     from gapflyt.bench.record import machine_record
     from gapflyt.sources.bench import bench_reading
@@ -66,18 +68,24 @@ def bench_read(
     if width < 32 or height < 32 or width % 2 or height % 2:
         fail(f"--width and --height must be even and at least 32 px (H.264), got {width}x{height}")
     with exit_status_on_error():
+        # Detection timed before and after the reading, the faster kept: the machine's load changes
+        # over a run, and the faster detection is the harder reference for the reading.
+        detect_before = detection_ms_per_frame(width, height, n_frames, repeats)
         rows = bench_reading(frames=frames, width=width, height=height, step=step, repeats=repeats)
-        detect_ms = detection_ms_per_frame(width, height, n_frames, repeats)
+        detect_ms = min(detect_before, detection_ms_per_frame(width, height, n_frames, repeats))
+    scan_ms = detect_ms * (n_frames + 1)
     for r in rows:
         r["fraction_of_detection"] = r["ms_per_frame"] / detect_ms
         r["fraction_after_open"] = r["ms_per_frame_after_open"] / detect_ms
+        r["open_fraction_of_one_detection"] = r["open_ms"] / scan_ms
         r["within_budget"] = r["fraction_of_detection"] <= READ_BUDGET_FRACTION
     table = Table(title=escape(f"Reading vs TS²P detection per frame, {width}x{height}"))
-    for col in ("Source", "Frames read", "MB", "open ms", "ms/frame", "x detection", "ms/frame after open",
-                "x detection after open"):
+    for col in ("Source", "Frames read", "MB", "open ms", "open / one detection", "ms/frame", "x detection",
+                "ms/frame after open", "x detection after open"):
         table.add_column(col, justify="left" if col == "Source" else "right")
     for r in rows:
         table.add_row(escape(r["source"]), str(r["frames_read"]), f"{r['megabytes']:.1f}", f"{r['open_ms']:.0f}",
+                      f"{r['open_fraction_of_one_detection']:.3f}",
                       f"{r['ms_per_frame']:.2f}", f"{r['fraction_of_detection']:.3f}",
                       f"{r['ms_per_frame_after_open']:.2f}", f"{r['fraction_after_open']:.3f}")
     console.print(table)

@@ -450,7 +450,7 @@ def _check_encoding(fields: ImageFields, msgtype: str, topic: str) -> None:
 
 
 def scan_bag(spec, topic: str | None = None, odometry_topic: str | None = None,
-             imu_topic: str | None = None) -> BagScan:
+             imu_topic: str | None = None, keep_bytes: int | None = None) -> BagScan:
     """First pass over a bag: pick the topics, read image stamps, poses and camera_info.
 
     Parameters
@@ -462,6 +462,9 @@ def scan_bag(spec, topic: str | None = None, odometry_topic: str | None = None,
     odometry_topic, imu_topic : str, optional
         Default: the first ``nav_msgs/Odometry`` topic (else ``PoseStamped``),
         and the first ``sensor_msgs/Imu`` topic, in name order.
+    keep_bytes : int, optional
+        Keep the image messages read when they total at most this many bytes
+        (:attr:`BagScan.raw_images`); 0 keeps none. Default: :data:`SCAN_KEEP_BYTES`.
 
     Raises
     ------
@@ -481,12 +484,13 @@ def scan_bag(spec, topic: str | None = None, odometry_topic: str | None = None,
         collectors = {t: _PoseCollector(t, reader.topics[t].msgtype) for t in (pose_topic, imu) if t}
         stamps, logtimes, info_msgs, shape = [], [], [], None
         raw_images, kept_bytes = {}, 0
+        keep_bytes = SCAN_KEEP_BYTES if keep_bytes is None else keep_bytes
         for conn, logtime, raw in reader.messages(connections=conns):
             if conn.topic == image_topic:
                 if raw_images is not None:
                     # Keeping the bytes read anyway costs no copy; past the budget, a second pass reads them.
                     kept_bytes += len(raw)
-                    if kept_bytes > SCAN_KEEP_BYTES:
+                    if kept_bytes > keep_bytes:
                         raw_images = None
                     else:
                         raw_images[len(stamps)] = raw

@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 from gapflyt._shared.validation import check_integer
+from gapflyt.sources.bagread import plan_bag_frames, read_bag_frames, scan_bag
 from gapflyt.sources.bagwrite import write_bag
 from gapflyt.sources.frame import Frame, PoseEstimate
 from gapflyt.sources.selection import FrameSelection
@@ -58,6 +59,9 @@ def bench_reading(frames: int = 60, width: int = 640, height: int = 480, step: i
     Each recording is read with ``FrameSelection(start=frames // 4, step=step)``
     (so skipping and stopping are part of the cost), `repeats` times; the best
     time is reported per yielded frame, opening (probe, bag scan) included.
+    The raw bags are also read as a recording longer than the first pass
+    keeps would be (``"..., two passes"``): the scan keeps no image, and the
+    selected ones are read again.
 
     Returns
     -------
@@ -86,8 +90,13 @@ def bench_reading(frames: int = 60, width: int = 640, height: int = 480, step: i
             "ROS 2 mcap, jpeg": write_bag(Path(tmp) / "jpeg.mcap", records, compressed="jpeg"),
             "ROS 1 bag, raw rgb8": write_bag(Path(tmp) / "raw.bag", records),
         }
-        for name, path in recordings.items():
-            ms, count, open_ms, after_ms = _per_frame_ms(_Reopen(path, selection), repeats)
+        readers = {name: _Reopen(path, selection) for name, path in recordings.items()}
+        # A recording longer than the first pass keeps (SCAN_KEEP_BYTES) is read in two passes.
+        for name in ("ROS 2 mcap, raw rgb8", "ROS 1 bag, raw rgb8"):
+            readers[f"{name}, two passes"] = _TwoPasses(recordings[name], selection)
+        for name, reader in readers.items():
+            ms, count, open_ms, after_ms = _per_frame_ms(reader, repeats)
+            path = reader.path
             size = sum(p.stat().st_size for p in ([path] if path.is_file() else path.iterdir()))
             rows.append({"source": name, "frames_read": count, "ms_per_frame": ms, "open_ms": open_ms,
                          "ms_per_frame_after_open": after_ms, "megabytes": size / 1e6})
@@ -102,3 +111,12 @@ class _Reopen:
 
     def open(self):
         return open_source(self.path, selection=self.selection)
+
+
+class _TwoPasses(_Reopen):
+    """A bag read as one longer than the first pass keeps: the selected images are read in a second pass."""
+
+    def open(self):
+        scan = scan_bag(self.path, keep_bytes=0)
+        indices = plan_bag_frames(scan, self.selection)
+        return read_bag_frames(scan, indices)

@@ -15,7 +15,7 @@ from gapflyt.sources.files import image_paths, is_glob, read_image_frames
 from gapflyt.sources.frame import Frame
 from gapflyt.sources.posetrack import MAX_MATCH_OFFSET_S
 from gapflyt.sources.selection import FrameSelection, select
-from gapflyt.sources.video import VIDEO_SUFFIXES, probe_video, read_video_frames
+from gapflyt.sources.video import VIDEO_SUFFIXES, open_video, read_video_frames, video_info
 
 __all__ = ["SOURCE_KINDS", "FrameSource", "open_source"]
 
@@ -92,18 +92,27 @@ def _open_images(specs, selection: FrameSelection):
 
 
 def _open_video(path: Path, selection: FrameSelection):
-    info = probe_video(path)
+    container = open_video(path)
+    try:
+        info = video_info(container)
+    except Exception:
+        container.close()
+        raise
     past_start = info.frames is not None and selection.start is not None and selection.start >= info.frames
     past_time = (info.duration_s is not None and selection.start_time_s is not None
                  and selection.start_time_s > info.duration_s)
     if past_start or past_time:
+        container.close()
         raise InvalidInputError(
             f"the selection ({selection.describe()}) is past the end of the video {path.name}, "
             f"which has {info.frames} frames over {info.duration_s:.3f} s")
     rate = f"{info.frame_rate_hz:.3g} fps" if info.frame_rate_hz else "unknown rate"
     notes = [f"video {path.name}: {info.width}x{info.height}, {info.codec}, {rate}, "
              f"{info.frames if info.frames is not None else 'unknown number of'} frames"]
-    return "video", (lambda: read_video_frames(path, selection)), notes, (info.height, info.width)
+    # The first reading takes over the container the probe opened; a later one opens the file again.
+    unread = [container]
+    return ("video", (lambda: read_video_frames(path, selection, unread.pop() if unread else None)), notes,
+            (info.height, info.width))
 
 
 def _open_bag(spec, selection, topic, odometry_topic, imu_topic, max_offset_s):

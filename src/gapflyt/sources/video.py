@@ -15,8 +15,8 @@ from gapflyt.errors import InvalidInputError
 from gapflyt.sources.frame import Frame
 from gapflyt.sources.selection import FrameSelection, select
 
-__all__ = ["VIDEO_SUFFIXES", "VideoInfo", "probe_video", "read_video_frames", "write_video",
-           "default_video_codec"]
+__all__ = ["VIDEO_SUFFIXES", "VideoInfo", "open_video", "video_info", "probe_video", "read_video_frames",
+           "write_video", "default_video_codec"]
 
 #: File name endings opened as videos (lower case).
 VIDEO_SUFFIXES = (".mp4", ".m4v", ".mov", ".avi", ".mkv", ".webm")
@@ -46,21 +46,49 @@ class VideoInfo:
     codec: str
 
 
-@contextmanager
-def _open_video(path: Path):
-    """Open `path` with PyAV, turning FFmpeg's errors into InvalidInputError."""
+def open_video(path):
+    """`path` opened with PyAV (a container holding a video stream); close it when done.
+
+    Raises
+    ------
+    InvalidInputError
+        If the file is missing, not a video (FFmpeg's error, named), or has no video stream.
+    """
+    path = Path(path)
     if not path.is_file():
         raise InvalidInputError(f"video file not found: {path}")
     try:
         container = av.open(str(path))
     except av.FFmpegError as exc:
         raise InvalidInputError(f"cannot open {path} as a video (corrupt or unsupported file): {exc}") from exc
+    if not container.streams.video:
+        container.close()
+        raise InvalidInputError(f"{path} holds no video stream")
+    return container
+
+
+@contextmanager
+def _open_video(path: Path, container=None):
+    """An open container of `path` (`container` if given, else opened now), closed on leaving."""
+    container = open_video(path) if container is None else container
     try:
-        if not container.streams.video:
-            raise InvalidInputError(f"{path} holds no video stream")
         yield container
     finally:
         container.close()
+
+
+def video_info(container) -> VideoInfo:
+    """What an open container says about its first video stream (nothing decoded)."""
+    stream = container.streams.video[0]
+    rate = float(stream.average_rate) if stream.average_rate else None
+    duration = float(stream.duration * stream.time_base) if stream.duration else None
+    if duration is None and container.duration:
+        duration = container.duration / av.time_base
+    return VideoInfo(
+        width=int(stream.codec_context.width), height=int(stream.codec_context.height),
+        frame_rate_hz=rate, frames=int(stream.frames) or None, duration_s=duration,
+        codec=stream.codec_context.name,
+    )
 
 
 def probe_video(path) -> VideoInfo:
@@ -72,16 +100,7 @@ def probe_video(path) -> VideoInfo:
         If the file is missing, not a video, or has no video stream.
     """
     with _open_video(Path(path)) as container:
-        stream = container.streams.video[0]
-        rate = float(stream.average_rate) if stream.average_rate else None
-        duration = float(stream.duration * stream.time_base) if stream.duration else None
-        if duration is None and container.duration:
-            duration = container.duration / av.time_base
-        return VideoInfo(
-            width=int(stream.codec_context.width), height=int(stream.codec_context.height),
-            frame_rate_hz=rate, frames=int(stream.frames) or None, duration_s=duration,
-            codec=stream.codec_context.name,
-        )
+        return video_info(container)
 
 
 def _decoded(container, path: Path) -> Iterator[tuple[int, float | None, object]]:
@@ -104,13 +123,15 @@ def _decoded(container, path: Path) -> Iterator[tuple[int, float | None, object]
         raise InvalidInputError(f"{path} is corrupt: decoding failed after {index} frames: {exc}") from exc
 
 
-def read_video_frames(path, selection: FrameSelection) -> Iterator[Frame]:
+def read_video_frames(path, selection: FrameSelection, container=None) -> Iterator[Frame]:
     """Decode the selected frames of a video as RGB frames, one at a time.
 
     Every frame is decoded in order (no seeking), so indices are exact frame
     numbers even in variable-rate files; frames outside the selection are not
     converted to arrays, and decoding stops after the last selected frame.
     ``time_s`` is the frame's presentation time, pts × time_base, seconds.
+    `container`, an unread one from :func:`open_video`, saves opening the
+    file again; it is closed when the reading ends.
 
     Raises
     ------
@@ -119,7 +140,7 @@ def read_video_frames(path, selection: FrameSelection) -> Iterator[Frame]:
         past the end of the video.
     """
     path = Path(path)
-    with _open_video(path) as container:
+    with _open_video(path, container) as container:
         for index, time_s, vframe in select(selection, _decoded(container, path), f"the video {path.name}"):
             image = vframe.to_ndarray(format="rgb24")
             yield Frame(index=index, time_s=time_s, image=np.ascontiguousarray(image),
