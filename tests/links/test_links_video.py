@@ -66,6 +66,25 @@ def test_raw_stream_decoder_drops_pictures_from_a_loss_to_the_next_key_frame():
     assert decoder.damaged == 10
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("kept", [slice(1, None), slice(0, 0)], ids=["first datagram lost", "whole frame lost"])
+def test_raw_stream_decoder_drops_pictures_after_a_silently_lost_one(kept):
+    """A P-frame without its first datagram, or lost whole, leaves no decoder error: the next pictures decode against
+    the wrong reference, and only the frame_num gap shows it. They are dropped to the next key frame all the same."""
+    images = _images(24, seed=1)
+    encoder, decoder = H264Encoder(WIDTH, HEIGHT, 30.0, key_frame_interval=10), H264Decoder()
+    delivered = []
+    for i, image in enumerate(images):
+        pieces = datagrams(encoder.encode(image), size=60)
+        if i == 5:
+            assert len(pieces) > 1
+            pieces = pieces[kept]
+        delivered.append([frame for piece in pieces for frame in decoder.feed(piece)])
+    for i in (*range(5), *range(10, 24)):
+        assert len(delivered[i]) == 1 and _error(delivered[i][0], images[i]) < 4.0, i
+    assert all(not delivered[i] for i in range(5, 10))
+
+
 def _send_stream(sender: socket.socket, port: int, images, lose: set, requests: list, stop: threading.Event):
     encoder = H264Encoder(WIDTH, HEIGHT, 30.0, key_frame_interval=1000)
     sender.settimeout(0.005)

@@ -95,6 +95,9 @@ class LoopbackPeer:
         Needed for video.
     """
 
+    #: The video encoder's rate-controlled budget, bits per second (None: constant quality).
+    video_bitrate_bps: int | None = None
+
     def __init__(self, config: PeerConfig, dynamics: DynamicsStep | None = None, renderer: Renderer | None = None):
         self.peer_config = config
         self._dynamics = dynamics if dynamics is not None else first_order_dynamics()
@@ -244,7 +247,8 @@ class LoopbackPeer:
             state = self.state  # the exposure's state: the frame is stamped with its time
             image = self._renderer(state)
             if self._encoder is None:
-                self._encoder = H264Encoder(image.shape[1], image.shape[0], self.peer_config.video_rate_hz)
+                self._encoder = H264Encoder(image.shape[1], image.shape[0], self.peer_config.video_rate_hz,
+                                            bitrate_bps=self.video_bitrate_bps)
             data = self._encoder.encode(image)
             if data:
                 self.send_frame(data, self._encoder.last_was_key, state)

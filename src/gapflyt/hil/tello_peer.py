@@ -2,7 +2,9 @@
 
 It enters SDK mode on ``command`` (nothing else is answered before), then
 streams its state string to the client's state port (8890, or the one a
-``port`` command asked for) and, after ``streamon``, its H.264 video. It
+``port`` command asked for) and, after ``streamon``, its H.264 video
+(rate-controlled at :data:`~gapflyt.hil.video.TELLO_BITRATE_BPS`, a key frame
+with SPS and PPS every 15 frames, no B-frames, no way to ask for a key frame). It
 answers ``takeoff`` when it hovers and ``land`` when it is down (as the
 Tello does), flies the latest ``rc`` sticks (a Tello holds them until the
 next), and records every datagram. Commands named in ``refuse`` are
@@ -20,6 +22,7 @@ from gapflyt._shared.validation import check_integer, check_real
 from gapflyt.errors import InvalidInputError
 from gapflyt.hil.hooks import DynamicsStep, Renderer
 from gapflyt.hil.peer_base import LoopbackPeer, PeerConfig
+from gapflyt.hil.video import TELLO_BITRATE_BPS
 from gapflyt.links.messages import Z_DOWN_TO_Z_UP
 from gapflyt.links.tello_protocol import (
     HEIGHT_UNIT_M,
@@ -86,6 +89,8 @@ def state_fields(state: VehicleState, flight_time_s: float) -> dict[str, float]:
 
 class TelloPeer(LoopbackPeer):
     """The loopback Tello (see the module notes)."""
+
+    video_bitrate_bps = TELLO_BITRATE_BPS
 
     def __init__(self, config: TelloPeerConfig, dynamics: DynamicsStep | None = None,
                  renderer: Renderer | None = None):

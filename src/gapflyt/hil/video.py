@@ -6,10 +6,15 @@ from fractions import Fraction
 
 import numpy as np
 
-__all__ = ["TELLO_VIDEO_CHUNK_BYTES", "H264Encoder", "datagrams"]
+__all__ = ["TELLO_BITRATE_BPS", "TELLO_VIDEO_CHUNK_BYTES", "H264Encoder", "datagrams"]
 
 #: Payload of one video datagram of a Tello, bytes.
 TELLO_VIDEO_CHUNK_BYTES = 1460
+#: The loopback Tello's video budget, bits per second. A Tello's encoder is rate-controlled (its app's protocol sets 1,
+#: 1.5, 2, 3 or 4 Mbps, or automatic, for 960x720 at 30 Hz); the peer streams 576x384 at 2 Mbps, ~5 datagrams a frame.
+TELLO_BITRATE_BPS = 2_000_000
+#: Rate-control buffer, seconds of the budget (a few frames: a low-latency stream cannot smooth over more).
+RATE_BUFFER_S = 0.1
 #: An access unit delimiter NAL (start code, type 9, any slice type). Sent after each frame, it starts the next
 #: access unit, so a receiver's parser completes the frame at once instead of one frame later.
 ACCESS_UNIT_DELIMITER = b"\x00\x00\x00\x01\x09\xf0"
@@ -26,9 +31,13 @@ class H264Encoder:
         Frame rate, Hz.
     key_frame_interval : int
         Frames between key frames (a receiver that lost data recovers at the next).
+    bitrate_bps : int or None
+        Rate-controlled budget, bits per second, with a buffer of :data:`RATE_BUFFER_S` (None: constant quality,
+        x264's CRF 23, whose frames grow with the scene's texture: 7 Mbps and 19 datagrams a frame on busy scenes).
     """
 
-    def __init__(self, width: int, height: int, rate_hz: float, key_frame_interval: int = 15):
+    def __init__(self, width: int, height: int, rate_hz: float, key_frame_interval: int = 15,
+                 bitrate_bps: int | None = None):
         import av
 
         self._codec = av.CodecContext.create("libx264", "w")
@@ -36,7 +45,11 @@ class H264Encoder:
         self._codec.pix_fmt = "yuv420p"
         self._codec.time_base = Fraction(1, max(1, int(round(rate_hz))))
         self._codec.gop_size = int(key_frame_interval)
-        self._codec.options = {"preset": "ultrafast", "tune": "zerolatency"}
+        options = {"preset": "ultrafast", "tune": "zerolatency"}
+        if bitrate_bps is not None:
+            kbps = max(1, int(bitrate_bps) // 1000)
+            options["x264-params"] = f"bitrate={kbps}:vbv-maxrate={kbps}:vbv-bufsize={max(1, int(kbps * RATE_BUFFER_S))}"
+        self._codec.options = options
         self._index = 0
         self._key_wanted = False
         #: True when the last encoded frame is a key frame (decodes on its own).

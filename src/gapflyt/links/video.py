@@ -6,9 +6,14 @@ packets in the byte stream and the decoder turns them into RGB frames. Each
 frame is timed by the arrival of the datagram that completed it (client
 monotonic clock). A lost datagram leaves a damaged picture that the decoder
 conceals without saying so in the frame, and every later picture until the
-next key frame inherits the damage; the decoder's own error messages are the
-only sign, so :class:`H264Decoder` listens to them and drops pictures from
-the first error to the next key frame.
+next key frame inherits the damage; the decoder's error messages and the
+frame's corrupt flag (set when it concealed missing macroblocks, also where a
+lost first datagram left no error message) are two signs; a picture lost
+whole (or its first datagram, the rest read as the previous picture's tail)
+leaves none, and only the next picture's ``frame_num`` shows the gap
+(:class:`~gapflyt.links.h264_headers.FrameNumWatch`). :class:`H264Decoder`
+watches all three and drops pictures from the first damaged one to the next
+sound key frame.
 
 MAVLink carries no video, so the channel beside it is ours
 (:func:`frame_datagrams`, :class:`FramedH264Receiver`): each datagram has a
@@ -33,6 +38,8 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+
+from gapflyt.links.h264_headers import FrameNumWatch
 
 __all__ = ["KEY_FRAME_REQUEST", "FramedH264Receiver", "H264Decoder", "H264UdpReceiver", "frame_datagrams",
            "parse_frame_datagram"]
@@ -110,6 +117,7 @@ class H264Decoder:
         if av.logging.get_level() is None or av.logging.get_level() > av.logging.ERROR:
             av.logging.set_level(av.logging.ERROR)
         self._capture = av.logging.Capture
+        self._frame_nums = FrameNumWatch()
         self._recovering = False
         self.damaged = 0
 
@@ -123,16 +131,20 @@ class H264Decoder:
 
         frames = []
         for packet in self._codec.parse(data):
+            if not self._frame_nums.picture_follows(bytes(packet)):
+                self._recovering = True  # a picture before this one is missing: this one decodes against the wrong one
             with self._capture() as messages:
                 try:
                     decoded = self._codec.decode(packet)
                 except av.error.InvalidDataError:
                     decoded = None
-            # Error-level messages ("error while decoding MB ...") mean a concealed, damaged picture.
-            if decoded is None or any(level <= av.logging.ERROR for level, _, _ in messages):
+            # Error-level messages ("error while decoding MB ...") mean a damaged picture; a picture whose first
+            # datagram was lost decodes without one, concealed whole, and only its corrupt flag tells.
+            errors = decoded is None or any(level <= av.logging.ERROR for level, _, _ in messages)
+            if errors or any(frame.is_corrupt for frame in decoded or ()):
                 self._recovering = True
             for frame in decoded or ():
-                if frame.key_frame and decoded is not None and not messages:
+                if frame.key_frame and not errors and not frame.is_corrupt:
                     self._recovering = False
                 if self._recovering:
                     self.damaged += 1
