@@ -36,7 +36,7 @@ from gapflyt.links.failsafe import FailsafeLatch, limit_command, watchdog_reason
 from gapflyt.links.linked_vehicle import first_order_speed_up_distance_m
 from gapflyt.links.mavlink_protocol import command_from_setpoint, load_mavutil, setpoint_fields
 from gapflyt.links.messages import StateEstimate, yaw_rotation
-from gapflyt.links.tello import DjitellopyTransport, TelloOdometry
+from gapflyt.links.tello import DjitellopyTransport
 from gapflyt.links.tello_protocol import (
     format_state,
     parse_rc,
@@ -45,6 +45,7 @@ from gapflyt.links.tello_protocol import (
     tello_rotation,
     velocity_to_sticks,
 )
+from gapflyt.links.tello_state import TelloStateFilter, hold_within
 from gapflyt.vehicle.state import VehicleState
 
 SDK_STATE = "pitch:1;roll:-2;yaw:90;vgx:5;vgy:-3;vgz:0;templ:60;temph:62;tof:80;h:75;bat:87;baro:10.25;time:12;" \
@@ -80,21 +81,60 @@ def test_state_string_parses_and_round_trips():
     assert "mpry" not in parse_state("mid:-2;mpry:0,0,0;yaw:3;")
 
 
-def test_tello_odometry_uses_z_up_frames():
-    odometry = TelloOdometry()
+def test_tello_state_filter_uses_z_up_frames():
+    odometry = TelloStateFilter()
     first = odometry.update(parse_state(SDK_STATE), 10.0)
     # yaw 90° clockwise is -90° in the z-up frame; vgy -3 dm/s (to the left) is +0.3 m/s along y.
     assert first.yaw_rad == pytest.approx(-math.pi / 2, abs=0.05)
     assert first.velocity == pytest.approx([0.5, 0.3, 0.0])
     assert first.position[2] == pytest.approx(0.75) and first.battery_pct == 87
-    second = odometry.update(parse_state(SDK_STATE), 11.0)
-    assert second.position[:2] == pytest.approx([0.5, 0.3])
+    # The same reading 0.1 s later with the same velocity commanded: x and y dead-reckoned by it.
+    second = odometry.update(parse_state(SDK_STATE), 10.1, commanded_mps=(0.5, 0.3, 0.0))
+    assert second.position[:2] == pytest.approx([0.05, 0.03], abs=0.002)
+
+
+def test_hold_within_moves_only_as_far_as_the_reading_forces():
+    assert hold_within(0.3, 0.0, 1.0) == pytest.approx(0.3)  # consistent with the reading: unchanged
+    assert hold_within(0.3, 1.0, 1.0) == pytest.approx(0.5)  # the reading stepped: to its interval's edge
+    assert hold_within(0.3, -2.0, 1.0) == pytest.approx(-1.5)
+
+
+def _quantised_flight(filter_: TelloStateFilter, steps: int, gain_error: float = 1.0):
+    """A first-order flight sampled at 30 Hz as Tello readings; yields (truth p, truth v, pitch, estimate)."""
+    tau, dt = 0.3, 1 / 30
+    v, p = np.zeros(3), np.array([0.0, 0.0, 1.0])
+    for k in range(steps):
+        command = np.array([0.212, 0.0, 0.212]) * (1 if k < steps // 2 else -1)
+        v = v + (command - v) * (1 - math.exp(-dt / tau))
+        p = p + v * dt
+        pitch = 0.5 + 0.08 * math.sin(k / 4)  # a steady attitude that sits on a reading's edge
+        text = format_state({"pitch": pitch, "roll": 0, "yaw": 10, "vgx": v[0] / 0.1, "vgy": -v[1] / 0.1,
+                             "vgz": -v[2] / 0.1, "h": p[2] / 0.01})
+        yield p, v, pitch, filter_.update(parse_state(text), k * dt, command * gain_error)
+
+
+@pytest.mark.parametrize("gain_error", [1.0, 1.2])
+def test_tello_state_filter_beats_the_raw_readings_of_a_slow_scan(gain_error):
+    """Diagonal 0.3 m/s scan: velocity and height closer than the dm/s and cm readings, pitch without flips."""
+    raw_v, raw_h, est_v, est_h, pitches = [], [], [], [], []
+    for p, v, _, estimate in _quantised_flight(TelloStateFilter(0.3), 90, gain_error):
+        raw_v.append(abs(round(v[0] / 0.1) * 0.1 - v[0]))
+        raw_h.append(abs(round(p[2] / 0.01) * 0.01 - p[2]))
+        est_v.append(abs(estimate.velocity[0] - v[0]))
+        est_h.append(abs(estimate.position[2] - p[2]))
+        pitches.append(math.degrees(math.asin(-estimate.rotation[2, 0])))
+    assert max(est_v) <= 0.05 + 1e-9 and max(est_h) <= 0.005 + 1e-9  # never worse than the reading's interval
+    assert np.mean(est_h) < 0.6 * np.mean(raw_h)
+    if gain_error == 1.0:
+        assert np.mean(est_v) < 0.5 * np.mean(raw_v)
+    # The raw pitch flips between 0 and 1 degree; the estimate moves by what the readings force (< 0.2 degree).
+    assert np.ptp(pitches[5:]) < 0.2
 
 
 def test_peer_state_fields_invert_the_client_conventions():
     rotation = tello_rotation(2.0, -3.0, 40.0)
     state = VehicleState(0.0, np.array([0.0, 0.0, 1.2]), np.array([0.4, -0.2, 0.1]), rotation, np.zeros(3))
-    estimate = TelloOdometry().update(parse_state(format_state(state_fields(state, 3.0))), 0.0)
+    estimate = TelloStateFilter().update(parse_state(format_state(state_fields(state, 3.0))), 0.0)
     assert estimate.velocity == pytest.approx([0.4, -0.2, 0.1])
     assert estimate.rotation == pytest.approx(rotation, abs=0.02)
     assert estimate.position[2] == pytest.approx(1.2)

@@ -14,12 +14,15 @@ Two transports carry the protocol (:mod:`gapflyt.links.tello_protocol`):
 
 :class:`TelloVehicle` maps body-frame velocities onto ``rc`` stick
 percentages with a gain (``stick_gain_pct_per_mps``) and a limit, streams
-them, dead-reckons the position from the reported speeds, and decodes the
-video (:mod:`gapflyt.links.video`).
+them, fuses the coarse state string with the sticks it sent
+(:class:`~gapflyt.links.tello_state.TelloStateFilter`: attitude, velocity,
+height, dead-reckoned x and y), and decodes the video
+(:mod:`gapflyt.links.video`).
 """
 
 from __future__ import annotations
 
+import math
 import queue
 import socket
 import threading
@@ -35,11 +38,9 @@ from gapflyt.errors import InvalidInputError
 from gapflyt.links.errors import CommandRefusedError, LinkTimeoutError, MissingExtraError
 from gapflyt.links.failsafe import FailsafeConfig
 from gapflyt.links.linked_vehicle import LinkedVehicle, StreamConfig, VehicleSpec
-from gapflyt.links.messages import Z_DOWN_TO_Z_UP, StateEstimate, VelocityCommand
+from gapflyt.links.messages import VelocityCommand, yaw_rotation
 from gapflyt.links.tello_protocol import (
     COMMAND_PORT,
-    HEIGHT_UNIT_M,
-    SPEED_UNIT_MPS,
     STATE_PORT,
     TELLO_ADDRESS,
     TELLO_DIMENSIONS_M,
@@ -49,13 +50,13 @@ from gapflyt.links.tello_protocol import (
     format_rc,
     format_state,
     parse_state,
-    tello_rotation,
     velocity_to_sticks,
 )
+from gapflyt.links.tello_state import TelloStateFilter
 from gapflyt.links.video import H264UdpReceiver
 from gapflyt.vehicle.body import ClearanceEllipsoid
 
-__all__ = ["MEASURED_STICK_GAIN_PCT_PER_MPS", "TELLO_SPEC", "DjitellopyTransport", "TelloConfig", "TelloOdometry", "TelloTransport",
+__all__ = ["MEASURED_STICK_GAIN_PCT_PER_MPS", "TELLO_SPEC", "DjitellopyTransport", "TelloConfig", "TelloTransport",
            "TelloUdpTransport", "TelloVehicle"]
 
 #: What the flight code knows of a Tello (the velocity time constant is nominal, to be measured).
@@ -284,28 +285,6 @@ class DjitellopyTransport:
         self._tello.end()
 
 
-class TelloOdometry:
-    """Turn Tello state strings into :class:`StateEstimate`: attitude, speeds, height; x, y dead-reckoned."""
-
-    def __init__(self):
-        self._last: StateEstimate | None = None
-
-    def update(self, fields: dict[str, float], received_s: float) -> StateEstimate:
-        rotation = tello_rotation(fields.get("pitch", 0.0), fields.get("roll", 0.0), fields.get("yaw", 0.0))
-        velocity = Z_DOWN_TO_Z_UP @ (SPEED_UNIT_MPS * np.array([fields.get(k, 0.0) for k in ("vgx", "vgy", "vgz")]))
-        height = HEIGHT_UNIT_M * fields.get("h", 0.0)
-        if self._last is None:
-            xy = np.zeros(2)
-        else:
-            dt = max(0.0, received_s - self._last.received_s)
-            xy = self._last.position[:2] + 0.5 * (self._last.velocity[:2] + velocity[:2]) * dt
-        estimate = StateEstimate(received_s=received_s, position=np.array([xy[0], xy[1], height]), velocity=velocity,
-                                 rotation=rotation, vehicle_time_s=fields.get("time", float("nan")),
-                                 battery_pct=fields.get("bat", float("nan")))
-        self._last = estimate
-        return estimate
-
-
 class TelloVehicle(LinkedVehicle):
     """A Tello flown over its SDK 2.0 text protocol (see the module notes).
 
@@ -332,7 +311,8 @@ class TelloVehicle(LinkedVehicle):
         super().__init__(spec, stream, failsafe, dry_run=dry_run, echo=echo)
         self.config = config if config is not None else TelloConfig()
         self._transport = transport
-        self._odometry = TelloOdometry()
+        self._odometry = TelloStateFilter(spec.velocity_time_constant_s)
+        self._sticks = (0, 0, 0, 0)
         self._first_state = threading.Event()
 
     def _open(self, timeout_s: float) -> None:
@@ -358,8 +338,15 @@ class TelloVehicle(LinkedVehicle):
         if "yaw" not in fields:
             self._note_received(received_s)
             return
-        self._deliver_estimate(self._odometry.update(fields, received_s))
+        self._deliver_estimate(self._odometry.update(fields, received_s, self._commanded_odometry_velocity(fields)))
         self._first_state.set()
+
+    def _commanded_odometry_velocity(self, fields: dict[str, float]) -> np.ndarray:
+        """The velocity the last sticks sent ask for, in the odometry frame (z up) at the reported heading, m/s."""
+        a, b, c, _ = self._sticks
+        gain = self.config.stick_gain_pct_per_mps
+        body = np.array([b, -a, c], dtype=float) / gain
+        return yaw_rotation(-math.radians(fields.get("yaw", 0.0))) @ body
 
     def _encode_setpoint(self, command: VelocityCommand) -> str:
         c = self.config
@@ -367,7 +354,10 @@ class TelloVehicle(LinkedVehicle):
                                             c.stick_limit_pct))
 
     def _send_setpoint(self, command: VelocityCommand) -> None:
-        self._transport.send(self._encode_setpoint(command))
+        c = self.config
+        self._sticks = velocity_to_sticks(command, c.stick_gain_pct_per_mps, c.yaw_gain_pct_per_radps,
+                                          c.stick_limit_pct)
+        self._transport.send(format_rc(self._sticks))
 
     def _send_action(self, name: str, failsafe: str = "", height_m: float | None = None) -> None:
         timeout = self.stream.command_timeout_s
