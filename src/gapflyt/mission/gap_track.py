@@ -14,7 +14,12 @@ from gapflyt.track.tracker import GapTracker, TrackState
 from gapflyt.vehicle.camera_mount import CameraFrame, CameraMount
 from gapflyt.vehicle.state import VehicleState
 
-__all__ = ["TrackOverlay", "GapTrack"]
+__all__ = ["PREDICTION_HORIZON_S", "TrackOverlay", "GapTrack"]
+
+#: Longest a servo target is predicted by odometry alone while no frame comes, seconds. A raw H.264 stream that
+#: cannot ask for a key frame (a Tello's) loses every frame from a lost datagram to the next key frame (0.5 s on the
+#: loopback Tello); beyond that the odometry's drift is left unchecked and the mission stops instead.
+PREDICTION_HORIZON_S = 0.5
 
 
 @dataclass(frozen=True, eq=False)
@@ -91,6 +96,7 @@ class GapTrack:
         self.lost_frames = int(lost_frames)
         self.correction_px = np.zeros(2)
         self.stale_frames = 0
+        self._last_safe: tuple[np.ndarray, float] | None = None
 
     @property
     def lost(self) -> bool:
@@ -144,4 +150,37 @@ class GapTrack:
             return None, None
         overlay = TrackOverlay(tuple(safe), tuple(body_px[0]), step.opening, homography)
         target = ServoTarget(tuple(map(float, safe)), tuple(map(float, body_px[0])), cam_depth, camera.fx)
+        self.note_safe_point(safe, estimate)
         return target, overlay
+
+    def note_safe_point(self, safe_px, estimate: VehicleState) -> None:
+        """Remember the safe point tracked at `safe_px` (stabilised pixels) with `estimate`, for :meth:`predicted_target`."""
+        self._last_safe = (self._on_wall(safe_px, self.mount.pose_of(estimate).position), estimate.time_s)
+
+    def _on_wall(self, pixel, camera_position: np.ndarray) -> np.ndarray:
+        """The wall point (3,) seen at `pixel` of the stabilised camera at `camera_position`, world metres."""
+        pose = Pose(camera_position, self.reference_rotation)
+        ray = self.mount.camera.backproject(np.asarray(pixel, dtype=float), 1.0, pose)[0] - camera_position
+        reach = float((self.wall_point - camera_position) @ self.wall_normal) / float(ray @ self.wall_normal)
+        return camera_position + reach * ray
+
+    def predicted_target(self, estimate: VehicleState) -> ServoTarget | None:
+        """The servo target by odometry alone, for a frame that did not come: the last safe point's wall point seen now.
+
+        The wall does not move, so the safe point's image position follows
+        from the odometry's motion since it was last tracked. None when no
+        safe point was tracked yet, the last is older than
+        :data:`PREDICTION_HORIZON_S`, or the track is lost.
+        """
+        if self._last_safe is None or self.lost or estimate.time_s - self._last_safe[1] > PREDICTION_HORIZON_S:
+            return None
+        camera = self.mount.camera
+        cam_pose = self.mount.pose_of(estimate)
+        stabilised = Pose(cam_pose.position, self.reference_rotation)
+        along = float((self.wall_point - estimate.position) @ self.wall_normal)
+        points, _ = camera.project(np.stack([self._last_safe[0], estimate.position + along * self.wall_normal]),
+                                   stabilised)
+        cam_depth = float((self.wall_point - cam_pose.position) @ self.wall_normal)
+        if not np.all(np.isfinite(points)) or cam_depth <= 0:
+            return None
+        return ServoTarget(tuple(map(float, points[0])), tuple(map(float, points[1])), cam_depth, camera.fx)

@@ -55,6 +55,8 @@ _SCAN_DIRECTION = np.array([1.0, 0.0, 1.0]) / math.sqrt(2.0)
 _STOPPED_SPEED_MPS = 0.05
 #: Longest wait for the vehicle to stop before it scans again, seconds.
 _RECOVER_TIMEOUT_S = 2.0
+#: Frame periods between two scan frames beyond which one is missing (a lost video frame; jitter stays below).
+_SCAN_GAP_PERIODS = 1.5
 
 
 class GapFlytMission:
@@ -118,6 +120,7 @@ class GapFlytMission:
         self.gap_size: GapSize | None = None
         self.detections: list[AcceptedDetection] = []
         self._aligned_frames = 0
+        self._predicted = False
         self._back_off_start: np.ndarray | None = None
         self._overlay: TrackOverlay | None = None
         self.frames: list[FrameRecord] = []
@@ -164,6 +167,10 @@ class GapFlytMission:
         """Use a camera frame (None: none could be taken) with the state estimate at its time."""
         self.estimate = estimate
         if self.phase is MissionPhase.SCAN:
+            if frame is not None and self._scan_frames and \
+                    frame.time_s - self._scan_frames[-1][0].time_s > _SCAN_GAP_PERIODS / self.mount.frame_rate_hz:
+                # A frame went missing: the scan's frames are spaced by count, so the window starts again here.
+                self._scan_frames = []
             if frame is not None:
                 self._scan_frames.append((frame, estimate))
                 self.scan_positions.append(estimate.position.copy())
@@ -233,6 +240,10 @@ class GapFlytMission:
         target, self._overlay = None, None
         if self.track is not None and frame is not None:
             target, self._overlay = self.track.target(frame, self.estimate)
+        elif self.track is not None:
+            # A missing frame is missing, not a lost gap: predict the target from the odometry for a while.
+            target = self.track.predicted_target(self.estimate)
+        self._predicted = frame is None and target is not None
         lost = self.track is None or self.track.lost
         if self.phase is not MissionPhase.TRAVERSE and self.track.camera_distance(self.estimate) < cfg.commit_distance_m:
             self._enter(MissionPhase.TRAVERSE)
@@ -262,7 +273,9 @@ class GapFlytMission:
         """Forward speed of the ALIGN, BACK_OFF or APPROACH phase this frame, m/s; moves on to the next phase."""
         cfg = self.config
         if self.phase is MissionPhase.ALIGN:
-            if target is not None and np.linalg.norm(target.error_m) < cfg.align_tolerance_m:
+            if self._predicted:
+                pass  # a prediction neither proves nor breaks the alignment
+            elif target is not None and np.linalg.norm(target.error_m) < cfg.align_tolerance_m:
                 self._aligned_frames += 1
             else:
                 self._aligned_frames = 0
@@ -274,12 +287,15 @@ class GapFlytMission:
                 else:
                     self._enter(MissionPhase.APPROACH)
             return 0.0
+        # A predicted target corrects sideways but holds the distance: flying on towards the wall without frames
+        # would leave the tracker a scale change it cannot bridge when the next frame comes.
+        measured = target is not None and not self._predicted
         if self.phase is MissionPhase.BACK_OFF:
-            speed = -cfg.back_off_speed_mps if target is not None else 0.0
+            speed = -cfg.back_off_speed_mps if measured else 0.0
             if not self._needs_run_up():
                 self._enter(MissionPhase.APPROACH)
             return speed
-        return cfg.forward_speed_mps if target is not None else 0.0
+        return cfg.forward_speed_mps if measured else 0.0
 
     def _needs_run_up(self) -> bool:
         """True while the wall is too close to reach the forward speed and the back-off may go on."""

@@ -18,8 +18,10 @@ skipped is counted (:class:`~gapflyt.runtime.timing.LoopTiming`). When no
 frame comes for ``MISSING_FRAME_PERIODS`` frame periods while the mission
 servos (video lost or dropped as damaged), the mission is told so once a
 period (``on_frame(None, estimate)``, as the simulated mission is when a
-frame cannot be taken): it stops the forward motion and the lateral
-correction of the last frame instead of flying on with them.
+frame cannot be taken): it servos on the gap's target predicted by the
+odometry from the last tracked one (the wall does not move) for up to
+:data:`~gapflyt.mission.gap_track.PREDICTION_HORIZON_S`, and stops beyond,
+instead of flying on with the last frame's correction.
 """
 
 from __future__ import annotations
@@ -38,8 +40,8 @@ from gapflyt.vehicle.camera_mount import CameraFrame
 __all__ = ["FrameFeeder"]
 
 #: Frame periods without a frame after which the servoing mission is told that none came (until then the
-#: last command holds: 0.1 s at 30 Hz, a few centimetres of lateral drift at most).
-MISSING_FRAME_PERIODS = 3.0
+#: last command holds: 50 ms at 30 Hz; the half period is the arrival jitter a frame is waited for).
+MISSING_FRAME_PERIODS = 1.5
 #: Longest wait for the estimate of a frame's capture to arrive (it may trail the frame a little), seconds.
 ESTIMATE_WAIT_S = 0.06
 #: Step of that wait, seconds.
