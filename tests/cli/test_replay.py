@@ -181,6 +181,13 @@ def test_attitude_control_records_the_attitude_and_thrust_commanded(tmp_path):
     replayed = replay_recording(open_recording(bag))
     assert command_csv(replayed.commands) == command_csv(flown.commands)
     assert frame_csv(replayed.outputs) == frame_csv(flown.frame_outputs)
+    # In rerun, the commanded thrust and attitude are time series, one row per tick.
+    from gapflyt.viz.rerun import RerunLog
+
+    with RerunLog(tmp_path / "commands.rrd") as log:
+        log.commands(flown.commands)
+    rows = _rrd_rows(tmp_path / "commands.rrd")
+    assert all(rows[f"/{ENTITIES['command']}/{name}"] == len(commanded) for name in ("thrust", "roll", "pitch"))
 
 
 @pytest.mark.slow

@@ -10,13 +10,16 @@ failed run leaves no half-written ``.rrd``. rerun is an optional extra:
 Entities (``time`` is the timeline in seconds, ``frame`` the frame number)
 --------------------------------------------------------------------------
 ``camera/image``                  the frames (RGB)
-``camera/xi``                     Ξ, the gradient magnitude of the inverse stacked flow (detect)
-``camera/image/opening``          the opening O as a segmentation mask (detect)
+``camera/xi``                     Ξ, the gradient magnitude of the inverse stacked flow (detect; fly and
+                                  replay: each accepted detection, at its reference frame)
+``camera/image/opening``          the opening O as a segmentation mask (detect, fly, replay)
 ``camera/image/contour``          its contour C, or the tracked opening's outline (track, fly, replay)
-``camera/image/foreground``       F corners, ``camera/image/background`` B corners (track)
-``camera/image/foe``              the focus of expansion of F (track; where finite)
+``camera/image/foreground``       F corners, ``camera/image/background`` B corners (track; fly and replay
+                                  from the mission's tracker, mapped to the frame's pixels)
+``camera/image/foe``              the focus of expansion of F (where finite)
 ``camera/image/safe_point``       the safe point; ``camera/image/body_point`` the body centre's projection
-``command/v{x,y,z}``              the commanded velocity, m/s, as time series (fly, replay)
+``command/v{x,y,z}``              the commanded velocity, m/s, as time series (fly, replay; ``cmd_vel``);
+                                  ``command/thrust`` N and ``command/{roll,pitch,yaw}`` degrees (``cmd_ctatt``)
 ``mission/phase``                 the mission's phase at each change (fly, replay)
 ``world/trajectory``              the vehicle's 3D path; ``world/vehicle`` its position over time
 ``world/foreground_wall``, ``world/background_wall``, ``world/gap``   the walls and the gap in 3D (fly, replay
@@ -30,6 +33,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from gapflyt.errors import InvalidInputError
 from gapflyt.geometry.derotation import derotation_homography
@@ -214,13 +218,24 @@ class RerunLog:
             self._phase = phase
 
     def commands(self, commands) -> None:
-        """``(time_s, command_values)`` pairs as the ``command/v{x,y,z}`` time series."""
+        """``(time_s, command_values)`` pairs as time series.
+
+        ``cmd_vel``: ``command/v{x,y,z}``, m/s. ``cmd_ctatt``: ``command/thrust``, N, and the commanded
+        attitude as ``command/{roll,pitch,yaw}``, degrees (ZYX Euler angles of the body-to-world quaternion).
+        """
+        base = ENTITIES["command"]
         for time_s, values in commands:
-            if values[0] is None:
+            if values[0] is None and values[3] is None:
                 continue
             self.at(time_s)
-            for axis, value in zip("xyz", values[:3]):
-                self._rec.log(f"{ENTITIES['command']}/v{axis}", self.rr.Scalars(float(value)))
+            if values[0] is not None:
+                for axis, value in zip("xyz", values[:3]):
+                    self._rec.log(f"{base}/v{axis}", self.rr.Scalars(float(value)))
+            if values[3] is not None:
+                self._rec.log(f"{base}/thrust", self.rr.Scalars(float(values[3])))
+                yaw, pitch, roll = Rotation.from_quat(values[4:8]).as_euler("ZYX", degrees=True)
+                for name, angle in (("roll", roll), ("pitch", pitch), ("yaw", yaw)):
+                    self._rec.log(f"{base}/{name}", self.rr.Scalars(float(angle)))
 
     # -- 3D ---------------------------------------------------------------------------------
     def trajectory(self, times_s, positions) -> None:
