@@ -10,11 +10,12 @@ __all__ = ["TELLO_BITRATE_BPS", "TELLO_VIDEO_CHUNK_BYTES", "H264Encoder", "datag
 
 #: Payload of one video datagram of a Tello, bytes.
 TELLO_VIDEO_CHUNK_BYTES = 1460
-#: The loopback Tello's video budget, bits per second. A Tello's encoder is rate-controlled (its app's protocol sets 1,
-#: 1.5, 2, 3 or 4 Mbps, or automatic, for 960x720 at 30 Hz); the peer streams 576x384 at 2 Mbps, ~5 datagrams a frame.
-TELLO_BITRATE_BPS = 2_000_000
-#: Rate-control buffer, seconds of the budget (a few frames: a low-latency stream cannot smooth over more).
-RATE_BUFFER_S = 0.1
+#: The loopback Tello's cap on its video rate, bits per second. A Tello's encoder is rate-controlled (its app's protocol
+#: sets 1, 1.5, 2, 3 or 4 Mbps, or automatic, for 960x720 at 30 Hz): at most its top rate. A 2 Mbps budget (~5
+#: datagrams a frame) lost too much detail: TS2P measured seed 0's gap too small 3 times in 3, passing without the cap.
+TELLO_BITRATE_BPS = 4_000_000
+#: Rate-control buffer, seconds of the cap (room for a key frame: the cap acts on the sustained rate).
+RATE_BUFFER_S = 0.25
 #: An access unit delimiter NAL (start code, type 9, any slice type). Sent after each frame, it starts the next
 #: access unit, so a receiver's parser completes the frame at once instead of one frame later.
 ACCESS_UNIT_DELIMITER = b"\x00\x00\x00\x01\x09\xf0"
@@ -32,8 +33,8 @@ class H264Encoder:
     key_frame_interval : int
         Frames between key frames (a receiver that lost data recovers at the next).
     bitrate_bps : int or None
-        Rate-controlled budget, bits per second, with a buffer of :data:`RATE_BUFFER_S` (None: constant quality,
-        x264's CRF 23, whose frames grow with the scene's texture: 7 Mbps and 19 datagrams a frame on busy scenes).
+        Cap on the rate, bits per second, over a buffer of :data:`RATE_BUFFER_S`; below it the quality is x264's
+        CRF 23 as without a cap (None), whose rate grows with the scene's texture (7 Mbps on busy scenes).
     """
 
     def __init__(self, width: int, height: int, rate_hz: float, key_frame_interval: int = 15,
@@ -47,8 +48,9 @@ class H264Encoder:
         self._codec.gop_size = int(key_frame_interval)
         options = {"preset": "ultrafast", "tune": "zerolatency"}
         if bitrate_bps is not None:
+            # Constant quality as without a cap, the rate capped by the VBV (below the cap nothing changes).
             kbps = max(1, int(bitrate_bps) // 1000)
-            options["x264-params"] = f"bitrate={kbps}:vbv-maxrate={kbps}:vbv-bufsize={max(1, int(kbps * RATE_BUFFER_S))}"
+            options["x264-params"] = f"crf=23:vbv-maxrate={kbps}:vbv-bufsize={max(1, int(kbps * RATE_BUFFER_S))}"
         self._codec.options = options
         self._index = 0
         self._key_wanted = False
