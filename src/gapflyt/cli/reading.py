@@ -26,8 +26,8 @@ __all__ = ["bench_read", "detection_ms_per_frame", "READ_BUDGET_FRACTION"]
 READ_BUDGET_FRACTION = 0.15
 
 
-def detection_ms_per_frame(width: int, height: int, n_frames: int, repeats: int) -> float:
-    """Best-of-`repeats` TS²P time on a rendered `width` x `height` scan, per frame of the scan, ms."""
+def detection_ms_per_frame(width: int, height: int, n_frames: int, repeats: int) -> tuple[float, float]:
+    """Best-of-`repeats` TS²P time on a rendered `width` x `height` scan, per frame of the scan, ms: wall and CPU."""
     from gapflyt import sim
     from gapflyt.perception.detect import detect_gap
 
@@ -35,12 +35,12 @@ def detection_ms_per_frame(width: int, height: int, n_frames: int, repeats: int)
                                     noise_sigma=2.0)
     reference = frames[ref].image
     others = [f.image for i, f in enumerate(frames) if i != ref]
-    best = float("inf")
+    best = best_cpu = float("inf")
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         detect_gap(reference, others)
-        best = min(best, time.perf_counter() - t0)
-    return best * 1e3 / (n_frames + 1)
+        best, best_cpu = min(best, time.perf_counter() - t0), min(best_cpu, time.process_time() - c0)
+    return best * 1e3 / (n_frames + 1), best_cpu * 1e3 / (n_frames + 1)
 
 
 def bench_read(
@@ -72,30 +72,35 @@ def bench_read(
         # over a run, and the faster detection is the harder reference for the reading.
         detect_before = detection_ms_per_frame(width, height, n_frames, repeats)
         rows = bench_reading(frames=frames, width=width, height=height, step=step, repeats=repeats)
-        detect_ms = min(detect_before, detection_ms_per_frame(width, height, n_frames, repeats))
+        detect_after = detection_ms_per_frame(width, height, n_frames, repeats)
+    detect_ms, detect_cpu_ms = (min(a, b) for a, b in zip(detect_before, detect_after))
     scan_ms = detect_ms * (n_frames + 1)
     for r in rows:
         r["fraction_of_detection"] = r["ms_per_frame"] / detect_ms
+        r["cpu_fraction_of_detection"] = r["cpu_ms_per_frame"] / detect_cpu_ms
         r["fraction_after_open"] = r["ms_per_frame_after_open"] / detect_ms
         r["open_fraction_of_one_detection"] = r["open_ms"] / scan_ms
         r["within_budget"] = r["fraction_of_detection"] <= READ_BUDGET_FRACTION
     table = Table(title=escape(f"Reading vs TS²P detection per frame, {width}x{height}"))
     for col in ("Source", "Frames read", "MB", "open ms", "open / one detection", "ms/frame", "x detection",
-                "ms/frame after open", "x detection after open"):
+                "ms/frame after open", "x detection after open", "CPU x detection"):
         table.add_column(col, justify="left" if col == "Source" else "right")
     for r in rows:
         table.add_row(escape(r["source"]), str(r["frames_read"]), f"{r['megabytes']:.1f}", f"{r['open_ms']:.0f}",
                       f"{r['open_fraction_of_one_detection']:.3f}",
                       f"{r['ms_per_frame']:.2f}", f"{r['fraction_of_detection']:.3f}",
-                      f"{r['ms_per_frame_after_open']:.2f}", f"{r['fraction_after_open']:.3f}")
+                      f"{r['ms_per_frame_after_open']:.2f}", f"{r['fraction_after_open']:.3f}",
+                      f"{r['cpu_fraction_of_detection']:.3f}")
     console.print(table)
     m = machine_record()
     console.print(escape(
-        f"detection: {detect_ms:.1f} ms per frame (TS²P default on a rendered {width}x{height} scan, N={n_frames}, "
+        f"detection: {detect_ms:.1f} ms per frame, CPU {detect_cpu_ms:.1f} ms "
+        f"(TS²P default on a rendered {width}x{height} scan, N={n_frames}, "
         f"best of {repeats}); budget {READ_BUDGET_FRACTION:.0%} of it; {m['machine']}; {m['date']}"),
         highlight=False)
     if json_path:
         write_json(json_path, {"rows": rows, "detection_ms_per_frame": detect_ms,
+                               "detection_cpu_ms_per_frame": detect_cpu_ms,
                                "budget_fraction": READ_BUDGET_FRACTION,
                                "parameters": {"frames": frames, "width": width, "height": height, "step": step,
                                               "n_frames": n_frames, "repeats": repeats},

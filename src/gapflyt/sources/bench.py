@@ -37,19 +37,26 @@ def synthetic_frames(count: int, width: int = 640, height: int = 480, seed: int 
     return [np.ascontiguousarray(texture[:height, 2 * i: 2 * i + width]) for i in range(count)]
 
 
-def _per_frame_ms(source, repeats: int) -> tuple[float, int, float, float]:
-    """Best per-frame time with the opening, the count, the opening alone and the per-frame time after it."""
-    best = best_open = best_after = float("inf")
+def _per_frame_ms(source, repeats: int) -> dict:
+    """Best times of `repeats` readings: per frame with the opening, the opening alone, per frame after it, ms.
+
+    Wall-clock times, and the process's CPU time per frame with the opening
+    (``cpu_ms_per_frame``), which the load of a shared machine changes less.
+    """
+    best = best_open = best_after = best_cpu = float("inf")
     count = 0
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         opened = source.open()
         t1 = time.perf_counter()
         count = sum(1 for _frame in opened)
-        t2 = time.perf_counter()
-        best = min(best, (t2 - t0) / max(count, 1))
-        best_open, best_after = min(best_open, t1 - t0), min(best_after, (t2 - t1) / max(count, 1))
-    return best * 1e3, count, best_open * 1e3, best_after * 1e3
+        t2, c2 = time.perf_counter(), time.process_time()
+        frames = max(count, 1)
+        best = min(best, (t2 - t0) / frames)
+        best_open, best_after = min(best_open, t1 - t0), min(best_after, (t2 - t1) / frames)
+        best_cpu = min(best_cpu, (c2 - c0) / frames)
+    return {"frames_read": count, "ms_per_frame": best * 1e3, "open_ms": best_open * 1e3,
+            "ms_per_frame_after_open": best_after * 1e3, "cpu_ms_per_frame": best_cpu * 1e3}
 
 
 def bench_reading(frames: int = 60, width: int = 640, height: int = 480, step: int = 2,
@@ -67,9 +74,10 @@ def bench_reading(frames: int = 60, width: int = 640, height: int = 480, step: i
     -------
     list of dict
         One row per recording: ``{"source", "frames_read", "ms_per_frame",
-        "open_ms", "ms_per_frame_after_open", "megabytes"}``: the time per
-        yielded frame with the opening, the opening alone (probe, bag scan)
-        and the time per frame after it (decoding and selection).
+        "open_ms", "ms_per_frame_after_open", "cpu_ms_per_frame", "megabytes"}``:
+        the time per yielded frame with the opening, the opening alone (probe,
+        bag scan), the time per frame after it (decoding and selection), and
+        the CPU time per frame with the opening.
     """
     frames = check_integer(frames, "frames", 4)
     images = synthetic_frames(frames, width, height)
@@ -95,11 +103,9 @@ def bench_reading(frames: int = 60, width: int = 640, height: int = 480, step: i
         for name in ("ROS 2 mcap, raw rgb8", "ROS 1 bag, raw rgb8"):
             readers[f"{name}, two passes"] = _TwoPasses(recordings[name], selection)
         for name, reader in readers.items():
-            ms, count, open_ms, after_ms = _per_frame_ms(reader, repeats)
             path = reader.path
             size = sum(p.stat().st_size for p in ([path] if path.is_file() else path.iterdir()))
-            rows.append({"source": name, "frames_read": count, "ms_per_frame": ms, "open_ms": open_ms,
-                         "ms_per_frame_after_open": after_ms, "megabytes": size / 1e6})
+            rows.append({"source": name, **_per_frame_ms(reader, repeats), "megabytes": size / 1e6})
     return rows
 
 
