@@ -30,9 +30,10 @@ assumption) and ``.notes``.
 ``selection``    :class:`FrameSelection` (start | start_time_s, frames, step) and
                  :func:`select`, the one place where a selection is applied
 ``files``        image lists, folders and globs in natural order (``frame2`` < ``frame10``)
-``video``        PyAV decoding: :func:`probe_video`, :func:`read_video_frames`
-``bagread``      rosbags reading: :func:`bag_info` (``gapflyt bag info``),
+``video``        PyAV decoding: :func:`open_video`, :func:`probe_video`, :func:`read_video_frames`
+``bagread``      rosbags reading: :func:`open_bag`, :func:`bag_info` (``gapflyt bag info``),
                  :func:`scan_bag`, :func:`plan_bag_frames`, :func:`read_bag_frames`
+``imagewire``    an image message's stamp, encoding, size and pixels (a view) read from its bytes
 ``imagemsg``     ``sensor_msgs/Image`` encodings and ``CompressedImage`` to and from arrays
 ``posetrack``    :class:`PoseTrack`: recorded poses and nearest-in-time matching
 ``calibration``  :func:`load_calibration` (ROS camera_info YAML, OpenCV YAML, JSON),
@@ -49,6 +50,7 @@ Writing
 ...     bag.write_odometry("/odom", t, position, rotation, velocity=v, body_rates=w)
 ...     bag.write_imu("/imu", t, rotation, body_rates=w)
 ...     bag.write_twist("/cmd_vel", t, linear, angular)
+...     bag.write_quaternion("/cmd_attitude", t, q)            # and write_wrench, write_pose, write_string
 
 Conventions: rotations are body-to-world with the ROS ``base_link`` axes (x
 forward, y left, z up), as :class:`~gapflyt.vehicle.state.VehicleState`;
