@@ -141,3 +141,21 @@ def test_a_type_recorded_with_another_definition_is_read_by_that_definition(tmp_
     frames = list(open_source(path))
     assert [f.odometry.position.tolist() for f in frames] == [[float(i), 2.0, 1.0] for i in range(3)]
     np.testing.assert_array_equal(frames[2].image, textures[2])
+
+
+def test_jpeg_components_and_direct_rgb_decoding(textures):
+    """Colour JPEGs decode straight to RGB, equal to OpenCV's BGR decoding swapped; gray stays gray."""
+    import cv2
+
+    from gapflyt.sources.imagemsg import jpeg_components
+
+    colour = encode_compressed_image(textures[0])
+    gray = encode_compressed_image(textures[0][..., 1])
+    png = encode_compressed_image(textures[0], "png")
+    components = [jpeg_components(np.frombuffer(b, np.uint8)) for b in (colour, gray, png, colour[:3], b"")]
+    assert components == [3, 1, None, None, None]
+    bgr = cv2.imdecode(np.frombuffer(colour, np.uint8), cv2.IMREAD_UNCHANGED)
+    np.testing.assert_array_equal(decode_compressed_image("jpeg", colour), bgr[..., ::-1])
+    assert decode_compressed_image("jpeg", gray).shape == textures[0].shape[:2]
+    with pytest.raises(InvalidInputError, match="cannot decode"):
+        decode_compressed_image("jpeg", colour[: len(colour) // 8])

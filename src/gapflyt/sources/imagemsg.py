@@ -13,7 +13,7 @@ from gapflyt.errors import InvalidInputError
 
 __all__ = [
     "RAW_ENCODINGS", "COMPRESSED_FORMATS", "decode_raw_image", "encode_raw_image",
-    "decode_compressed_image", "encode_compressed_image", "mosaic_bayer",
+    "decode_compressed_image", "encode_compressed_image", "mosaic_bayer", "jpeg_components",
 ]
 
 #: OpenCV names a Bayer pattern by the second row's colours, ROS by the first
@@ -135,15 +135,46 @@ def decode_compressed_image(fmt: str, data) -> np.ndarray:
     if "compresseddepth" in fmt.lower():
         raise InvalidInputError(f"compressed depth images ({fmt!r}) are not supported")
     buf = np.frombuffer(memoryview(data), dtype=np.uint8)
-    img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED) if buf.size else None
+    # A three-component JPEG is decoded by libjpeg straight to RGB: no BGR image to swap afterwards.
+    flags = cv2.IMREAD_COLOR_RGB if jpeg_components(buf) == 3 else cv2.IMREAD_UNCHANGED
+    img = cv2.imdecode(buf, flags) if buf.size else None
     if img is None:
         raise InvalidInputError(f"cannot decode a compressed image of format {fmt!r} ({buf.size} bytes)")
     if img.dtype == np.uint16:
         img = (img // 257).astype(np.uint8)
-    if img.ndim == 3:
+    if img.ndim == 3 and flags != cv2.IMREAD_COLOR_RGB:
         img = (cv2.cvtColor(img, _DECODED_TO_RGB[img.shape[2]]) if img.shape[2] in _DECODED_TO_RGB
                else np.ascontiguousarray(img[..., 0]))  # gray with alpha
     return img
+
+
+#: JPEG start-of-frame markers (SOF0-SOF15 less DHT, JPG and DAC), whose segment gives the component count.
+_JPEG_SOF_MARKERS = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
+
+
+def jpeg_components(buf: np.ndarray) -> int | None:
+    """Number of colour components of a JPEG from its frame header (1 gray, 3 colour, 4 CMYK); None if not a JPEG.
+
+    Only the marker segments before the frame header are walked (a few hundred bytes).
+    """
+    data = memoryview(buf)
+    if len(data) < 4 or data[0] != 0xFF or data[1] != 0xD8:
+        return None
+    pos = 2
+    while pos + 4 <= len(data):
+        if data[pos] != 0xFF:
+            return None
+        marker = data[pos + 1]
+        if marker == 0xFF:  # fill byte
+            pos += 1
+            continue
+        length = (data[pos + 2] << 8) | data[pos + 3]
+        if marker in _JPEG_SOF_MARKERS:
+            return int(data[pos + 9]) if pos + 9 < len(data) else None
+        if marker in (0xD9, 0xDA) or length < 2:  # end of image or start of scan before a frame header
+            return None
+        pos += 2 + length
+    return None
 
 
 def encode_compressed_image(image: np.ndarray, fmt: str = "jpeg", quality: int = 95) -> bytes:
