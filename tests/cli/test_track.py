@@ -156,3 +156,47 @@ def test_bad_input_exits_2_with_a_message(args, message):
     result = _invoke(*args)
     assert result.exit_code == EXIT_BAD_INPUT
     assert message in result.output
+
+
+def _tracking_peak_bytes(monkeypatch, tmp_path, frames: int, width: int, height: int) -> int:
+    """Peak traced memory of ``gapflyt track`` from after the scan's detection to the end, bytes."""
+    import tracemalloc
+
+    detect_and_set_up = bench_track.render_track_sequence
+
+    def then_reset_peak(*args, **kwargs):
+        sequence = detect_and_set_up(*args, **kwargs)
+        tracemalloc.reset_peak()  # the scan's detection is the same for every --frames
+        return sequence
+
+    monkeypatch.setattr(bench_track, "render_track_sequence", then_reset_peak)
+    tracemalloc.start()
+    try:
+        result = _invoke("track", "--seed", 3, "--out", tmp_path / str(frames), "--frames", frames,
+                         "--width", width, "--height", height)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert result.exit_code == 0, result.output
+    assert len((tmp_path / str(frames) / "track.csv").read_text().splitlines()) == frames + 1
+    return peak
+
+
+@pytest.mark.slow
+def test_track_memory_does_not_grow_with_the_frame_count(monkeypatch, tmp_path):
+    # Frames are rendered, tracked and encoded one at a time: 75 more frames may add their CSV records
+    # (~1.5 kB each) but not their pictures. Holding them (image, mask, overlay: ~2.3 frame sizes each)
+    # would add ~170 frame sizes; the bound allows 15, plus 0.5 MB of slack for the allocator's noise.
+    width, height = 96, 64
+    _tracking_peak_bytes(monkeypatch, tmp_path, 3, width, height)  # first imports and caches left out
+    short = _tracking_peak_bytes(monkeypatch, tmp_path, 25, width, height)
+    long = _tracking_peak_bytes(monkeypatch, tmp_path, 100, width, height)
+    assert long - short < 15 * width * height * 3 + 500_000, (short, long)
+
+
+@pytest.mark.parametrize("frames", [1801, 100_000])
+def test_track_refuses_too_many_frames_before_any_work(tmp_path, frames):
+    result = _invoke("track", "--frames", frames, "--out", tmp_path / "out")
+    assert result.exit_code == EXIT_BAD_INPUT
+    assert "--frames must be at most 1800" in result.output
+    assert not (tmp_path / "out").exists()

@@ -31,7 +31,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from gapflyt._shared.limits import check_sequence_size
+from gapflyt._shared.limits import MAX_SEQUENCE_FRAMES, check_count, check_image_size, check_sequence_size
 from gapflyt._shared.validation import check_instance
 from gapflyt.bench.detect import DetectionBenchConfig, render_trial_scan, trial_detection_params
 from gapflyt.bench.executor import run_trials, seed_list
@@ -47,6 +47,7 @@ __all__ = [
     "TrackSequence",
     "render_track_sequence",
     "make_tracker",
+    "iter_tracker",
     "run_tracker",
     "summarize_track",
     "count_track_losses",
@@ -114,9 +115,10 @@ class TrackBenchConfig:
 
     def __post_init__(self):
         check_instance(self.scan, "scan", DetectionBenchConfig)
-        # Frames × pixels bounded: the approach and its overlays are held in memory.
-        check_sequence_size(self.n_frames, self.scan.image_width, self.scan.image_height, "n_frames",
-                            "scan.image_width × scan.image_height")
+        # The approach is rendered frame by frame as it is tracked, so only the frame count bounds the
+        # time; the benchmark, which keeps its frames for every method, bounds frames × pixels too.
+        check_image_size(self.scan.image_width, self.scan.image_height, "scan.image_width × scan.image_height")
+        check_count(self.n_frames, "n_frames", 2, MAX_SEQUENCE_FRAMES)
         if not (np.isfinite(self.fps) and self.fps > 0):
             raise InvalidInputError(f"fps must be > 0, got {self.fps}")
         if not 0 < self.approach_fraction <= 0.9:
@@ -137,12 +139,12 @@ class TrackSequence:
     Attributes
     ----------
     seed : int
-    images : list of ndarray of uint8, shape (H, W, 3)
-        Frame 0 is the scan's reference frame (where the gap was detected).
-    gap_masks : list of ndarray of bool, shape (H, W)
-        True opening per frame.
-    safe_points : ndarray of float, shape (N, 2)
-        True safe point (x, y) per frame, px; NaN where the gap is out of view.
+    reference : gapflyt.sim.approach.ApproachFrame
+        Frame 0: the scan's reference frame (where the gap was detected), its
+        true opening and safe point.
+    approach : gapflyt.sim.approach.ApproachFrames
+        Frames 1.. of the approach, rendered when asked for (:meth:`frame`):
+        memory does not grow with their number.
     detection : gapflyt.detect.Detection
     z_foreground_m, z_background_m : float
         Distances of the walls from the reference pose along the optical axis.
@@ -154,9 +156,8 @@ class TrackSequence:
     """
 
     seed: int
-    images: list
-    gap_masks: list
-    safe_points: np.ndarray
+    reference: object
+    approach: object
     detection: object
     z_foreground_m: float
     z_background_m: float
@@ -166,15 +167,30 @@ class TrackSequence:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.gap_masks[0].shape
+        """(H, W) of the frames, px."""
+        return self.reference.gap_mask.shape
+
+    @property
+    def n_frames(self) -> int:
+        """Frames of the sequence, the reference included."""
+        return 1 + len(self.approach)
+
+    def frame(self, k: int):
+        """Frame `k` (an :class:`~gapflyt.sim.approach.ApproachFrame`); 0 is the reference."""
+        return self.reference if k == 0 else self.approach[k - 1]
 
 
 def _depth_along_axis(wall, pose) -> float:
     return float(np.dot(wall.center - pose.position, pose.rotation[:, 2]))
 
 
-def render_track_sequence(seed: int, config: TrackBenchConfig | None = None) -> TrackSequence:
-    """Scan, detect and render the approach of one seeded trial.
+def render_track_sequence(seed: int, config: TrackBenchConfig | None = None, keep_frames: bool = False
+                          ) -> TrackSequence:
+    """Scan, detect and set up the approach of one seeded trial.
+
+    The scan is rendered and detected at once; the approach's frames are
+    rendered when :meth:`TrackSequence.frame` asks for them, and kept for
+    later calls only with `keep_frames` (several trackers on one sequence).
 
     Raises
     ------
@@ -186,7 +202,7 @@ def render_track_sequence(seed: int, config: TrackBenchConfig | None = None) -> 
     """
     from gapflyt import sim
     from gapflyt.perception.detect import detect_gap
-    from gapflyt.sim.approach import approach_poses, render_approach
+    from gapflyt.sim.approach import ApproachFrame, ApproachFrames, approach_poses
 
     config = config or TrackBenchConfig()
     scene, frames, ref_index = render_trial_scan(seed, config.scan)
@@ -213,14 +229,14 @@ def render_track_sequence(seed: int, config: TrackBenchConfig | None = None) -> 
     shift = reference.pose.position - poses[0].position
     poses = [sim.Pose(p.position + shift, p.rotation) for p in poses]
     effects = sim.Effects(noise_sigma=config.scan.noise_sigma)
-    approach = render_approach(scene, reference.camera, poses[1:], seed=seed + 1000, effects=effects)
+    approach = ApproachFrames(scene, reference.camera, poses[1:], seed=seed + 1000, effects=effects,
+                              keep=keep_frames)
     ys, xs = np.nonzero(reference.gap_mask)
     true0 = (float(np.median(xs)), float(np.median(ys)))
     return TrackSequence(
         seed=seed,
-        images=[reference.image, *approach.images],
-        gap_masks=[reference.gap_mask, *approach.gap_masks],
-        safe_points=np.vstack([true0, approach.safe_points]),
+        reference=ApproachFrame(reference.image, reference.gap_mask, true0),
+        approach=approach,
         detection=det,
         z_foreground_m=z_f,
         z_background_m=z_b,
@@ -242,16 +258,44 @@ def make_tracker(method: str, reference_image, opening, fps: float = CAMERA_FRAM
     return FeatureMatchTracker(reference_image, opening, method=method, fps=fps)
 
 
-def run_tracker(tracker, sequence: TrackSequence, on_step=None) -> list[dict]:
+def iter_tracker(tracker, sequence: TrackSequence):
+    """Track `sequence` frame by frame: yield ``(frame, step, record)`` for each, frame 0 included.
+
+    Each frame is rendered when it is reached (unless the sequence keeps
+    its frames), so memory does not grow with the sequence's length.
+    `record` has the keys of :func:`run_tracker`'s records.
+    """
+    from gapflyt.track.tracker import TrackState
+
+    def record(k: int, frame, step, ms: float, cpu_ms: float) -> dict:
+        x, y = step.safe_point_filtered
+        tx, ty = frame.safe_point
+        return {
+            "frame": k, "time_s": k / sequence.fps, "x_s": x, "y_s": y,
+            "true_x_s": float(tx), "true_y_s": float(ty), "error_px": float(math.hypot(x - tx, y - ty)),
+            "n_foreground_corners": step.n_foreground, "n_background_corners": step.n_background,
+            "reset_foreground": bool(step.reset_foreground), "reset_background": bool(step.reset_background),
+            "state": step.state.name, "ms": ms, "cpu_ms": cpu_ms, "lost": step.state is TrackState.LOST,
+        }
+
+    yield sequence.reference, tracker.last_step, record(0, sequence.reference, tracker.last_step, math.nan, math.nan)
+    for k in range(1, sequence.n_frames):
+        frame = sequence.frame(k)
+        t0, c0 = time.perf_counter(), time.thread_time()
+        step = tracker.step(frame.image)
+        cpu_ms = (time.thread_time() - c0) * 1e3
+        ms = (time.perf_counter() - t0) * 1e3
+        yield frame, step, record(k, frame, step, ms, cpu_ms)
+
+
+def run_tracker(tracker, sequence: TrackSequence) -> list[dict]:
     """Track `sequence` from frame 1 on; one record per frame (frame 0 included).
 
     Parameters
     ----------
     tracker : GapTracker
-        Started on ``sequence.images[0]``.
+        Started on ``sequence.reference.image``.
     sequence : TrackSequence
-    on_step : callable, optional
-        ``on_step(k, step)`` after each frame (e.g. to draw it; not timed).
 
     Returns
     -------
@@ -261,31 +305,7 @@ def run_tracker(tracker, sequence: TrackSequence, on_step=None) -> list[dict]:
         CPU time is the steadier of the two), and ``lost``, whether the
         tracker reported LOST.
     """
-    from gapflyt.track.tracker import TrackState
-
-    def record(k: int, step, ms: float, cpu_ms: float) -> dict:
-        x, y = step.safe_point_filtered
-        tx, ty = sequence.safe_points[k]
-        return {
-            "frame": k, "time_s": k / sequence.fps, "x_s": x, "y_s": y,
-            "true_x_s": float(tx), "true_y_s": float(ty), "error_px": float(math.hypot(x - tx, y - ty)),
-            "n_foreground_corners": step.n_foreground, "n_background_corners": step.n_background,
-            "reset_foreground": bool(step.reset_foreground), "reset_background": bool(step.reset_background),
-            "state": step.state.name, "ms": ms, "cpu_ms": cpu_ms, "lost": step.state is TrackState.LOST,
-        }
-
-    records = [record(0, tracker.last_step, float("nan"), float("nan"))]
-    if on_step:
-        on_step(0, tracker.last_step)
-    for k in range(1, len(sequence.images)):
-        t0, c0 = time.perf_counter(), time.thread_time()
-        step = tracker.step(sequence.images[k])
-        cpu_ms = (time.thread_time() - c0) * 1e3
-        ms = (time.perf_counter() - t0) * 1e3
-        records.append(record(k, step, ms, cpu_ms))
-        if on_step:
-            on_step(k, step)
-    return records
+    return [record for _, _, record in iter_tracker(tracker, sequence)]
 
 
 def count_track_losses(records: list[dict], loss_threshold_px: float) -> tuple[int, int]:
@@ -364,7 +384,8 @@ def track_trial(seed: int, config: TrackBenchConfig, methods=TRACK_METHODS) -> d
     ``ms`` and ``error_px`` lists (for pooled statistics).
     """
     try:
-        seq = render_track_sequence(seed, config)
+        # Each method tracks the same frames: render them once.
+        seq = render_track_sequence(seed, config, keep_frames=len(methods) > 1)
     except NoGapFoundError as exc:
         return {"seed": seed, "found": False, "reason": str(exc), "methods": {}}
     diag = math.hypot(*seq.shape)
@@ -375,10 +396,10 @@ def track_trial(seed: int, config: TrackBenchConfig, methods=TRACK_METHODS) -> d
     }
     for method in methods:
         try:
-            tracker = make_tracker(method, seq.images[0], seq.detection.opening, seq.fps)
+            tracker = make_tracker(method, seq.reference.image, seq.detection.opening, seq.fps)
         except GapflytError as exc:
             # E.g. no features on the detected opening's rim: the whole sequence is lost.
-            n = len(seq.images) - 1
+            n = seq.n_frames - 1
             out["methods"][method] = {
                 "failed": str(exc), "track_losses": 1, "lost_frames": n, "frames": n + 1,
                 "ms": [], "cpu_ms": [], "error_px": [float("nan")] * n,
@@ -413,6 +434,9 @@ def run_track_benchmark(
     """
     config = check_instance(TrackBenchConfig() if config is None else config, "config", TrackBenchConfig)
     methods = check_methods(methods)
+    # Frames × pixels bounded: a sequence's frames are kept for all its methods.
+    check_sequence_size(config.n_frames, config.scan.image_width, config.scan.image_height, "n_frames",
+                        "scan.image_width × scan.image_height")
     seeds = seed_list(first_seed, sequences)
     trial = functools.partial(track_trial, config=config, methods=methods)
     results = run_trials(trial, seeds, workers=workers, on_result=on_result)

@@ -14,7 +14,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from gapflyt._shared.jsonio import write_json
-from gapflyt._shared.limits import check_sequence_size
+from gapflyt._shared.limits import MAX_SEQUENCE_FRAMES, check_count, check_image_size, check_sequence_size
 from gapflyt.cli._common import (
     EXIT_NO_GAP,
     ImageHeightOption,
@@ -59,17 +59,27 @@ def _check_methods(methods: list[str]) -> list[str]:
     return methods
 
 
-def _config(frames: int, width: int, height: int):
+def _config(frames: int, width: int, height: int, frames_kept: bool):
+    """The rendered approach's settings, checked before any work.
+
+    `frames_kept`: the frames are held in memory (``bench track``, one pass
+    per method), so frames × pixels is bounded too; ``track`` renders each
+    frame as the tracker asks for it, so only the frame count (time) is.
+    """
     from gapflyt.bench.detect import DetectionBenchConfig
     from gapflyt.bench.track import TrackBenchConfig
 
     if frames < 2:
         fail(f"--frames must be at least 2 (the reference and one more), got {frames}")
+    if frames > MAX_SEQUENCE_FRAMES:
+        fail(f"--frames must be at most {MAX_SEQUENCE_FRAMES} (a minute at 30 Hz), got {frames}")
     if width < 32 or height < 32:
-        fail(f"--width and --height must be at least 32 px, got {width}x{height}")
+        fail(f"--width and --height must be at least 32 px, got {width}×{height}")
     with exit_status_on_error():
-        # Frames × pixels bounded before anything is rendered: the approach is held in memory.
-        check_sequence_size(frames, width, height, "--frames", "--width × --height")
+        check_image_size(width, height, "--width × --height")
+        check_count(frames, "--frames", 2, MAX_SEQUENCE_FRAMES)
+        if frames_kept:
+            check_sequence_size(frames, width, height, "--frames", "--width × --height")
     return TrackBenchConfig(scan=DetectionBenchConfig(image_width=width, image_height=height), n_frames=frames)
 
 
@@ -178,8 +188,9 @@ def _tracked_pictures(tracker, scan, frames, records: list, video: bool, log=Non
             yield _even(overlay_tracking(frame.image, step))
 
 
-def _write_recording_outputs(out: Path, pictures, records: list, fps: float, video: bool) -> list[Path]:
-    """Run the tracking (through `pictures`) into OUT/track.mp4; then OUT/track.csv; atomically."""
+def _write_tracking_outputs(out: Path, pictures, records: list, fps: float, video: bool,
+                            columns=RECORDING_COLUMNS) -> list[Path]:
+    """Run the tracking (through `pictures`, streamed) into OUT/track.mp4; then OUT/track.csv; atomically."""
     import os
 
     from gapflyt.sources.video import write_video
@@ -200,7 +211,7 @@ def _write_recording_outputs(out: Path, pictures, records: list, fps: float, vid
         os.replace(partial, out / "track.mp4")
         written.append(out / "track.mp4")
     csv_partial = out / ".track.partial.csv"
-    _write_track_csv(csv_partial, records, RECORDING_COLUMNS)
+    _write_track_csv(csv_partial, records, columns)
     os.replace(csv_partial, out / "track.csv")
     return [out / "track.csv", *written]
 
@@ -217,7 +228,7 @@ def _track_recording(opened, out: Path, method: str, video: bool, scan_frames: i
     output_folder(out)
     records: list[dict] = []
     with log if log is not None else contextlib.nullcontext():
-        written = _write_recording_outputs(out, _tracked_pictures(tracker, scan, rest, records, video, log),
+        written = _write_tracking_outputs(out, _tracked_pictures(tracker, scan, rest, records, video, log),
                                            records, tracker.fps, video)
     states = [r["state"] for r in records[1:]]
     summary = {"source": opened.source.spec, "source_kind": opened.source.source_kind, "method": method,
@@ -289,41 +300,50 @@ def track(
 
 def _track_rendered(seed: int, out: Path, frames: int, method: str, video: bool, width: int, height: int,
                     log=None) -> None:
-    """``gapflyt track`` without SOURCE: a seeded random scene, scanned, detected and approached."""
-    from gapflyt.bench.track import make_tracker, render_track_sequence, run_tracker, summarize_track
-    from gapflyt.viz.detection import overlay_tracking, save_mp4
+    """``gapflyt track`` without SOURCE: a seeded random scene, scanned, detected and approached.
+
+    Each approach frame is rendered when the tracker asks for it and its
+    overlay goes straight into the video, so memory does not grow with
+    --frames.
+    """
+    from gapflyt.bench.track import FRAME_COLUMNS, make_tracker, render_track_sequence, summarize_track
 
     check_seed_option(seed)
-    config = _config(frames, width, height)
+    config = _config(frames, width, height, frames_kept=False)
     check_output_folder_option(out, "--out")
     t0 = time.perf_counter()
     with exit_status_on_error():
         seq = render_track_sequence(seed, config)
     with exit_status_on_error("cannot start tracking on the detected opening: "):
-        tracker = make_tracker(method, seq.images[0], seq.detection.opening, seq.fps)
-    pictures = []
-
-    def draw(k, step):
-        if video:
-            pictures.append(overlay_tracking(seq.images[k], step, seq.safe_points[k]))
-        if log is not None:
-            log.tracking_step(k / seq.fps, k, seq.images[k], step)
-
-    with log if log is not None else contextlib.nullcontext():
-        records = run_tracker(tracker, seq, on_step=draw)
-    summary = summarize_track(records, config.loss_error_fraction * math.hypot(*seq.shape))
+        tracker = make_tracker(method, seq.reference.image, seq.detection.opening, seq.fps)
     output_folder(out)
-    csv_path = out / "track.csv"
-    _write_track_csv(csv_path, records)
-    written = [str(csv_path)]
-    if video:
-        save_mp4(out / "track.mp4", pictures, fps=seq.fps)
-        written.append(str(out / "track.mp4"))
+    records: list[dict] = []
+    with log if log is not None else contextlib.nullcontext():
+        written = _write_tracking_outputs(out, _rendered_pictures(tracker, seq, records, video, log), records,
+                                          seq.fps, video, FRAME_COLUMNS)
+    summary = summarize_track(records, config.loss_error_fraction * math.hypot(*seq.shape))
     write_json(out / "summary.json", {"seed": seed, "method": method, **summary,
                                       "speed_mps": seq.speed_mps, "z_foreground_m": seq.z_foreground_m,
                                       "z_background_m": seq.z_background_m})
     _print_track_summary(seed, method, seq, records, summary, time.perf_counter() - t0)
-    console.print(escape(f"wrote {', '.join(written)}, {out / 'summary.json'}"), highlight=False)
+    console.print(escape(f"wrote {', '.join(str(p) for p in written)}, {out / 'summary.json'}"), highlight=False)
+
+
+def _rendered_pictures(tracker, seq, records: list, video: bool, log=None):
+    """Track `seq` frame by frame into `records` (logged to `log`); yield the overlays when `video`.
+
+    The video encoder pulls the next overlay, which renders and tracks the
+    next frame: one frame at a time is in memory.
+    """
+    from gapflyt.bench.track import iter_tracker
+    from gapflyt.viz.detection import overlay_tracking
+
+    for frame, step, record in iter_tracker(tracker, seq):
+        records.append(record)
+        if log is not None:
+            log.tracking_step(record["time_s"], record["frame"], frame.image, step)
+        if video:
+            yield _even(overlay_tracking(frame.image, step, frame.safe_point))
 
 
 def _print_track_table(result: dict, frames: int, width: int, height: int) -> None:
@@ -368,7 +388,7 @@ def bench_track(
     check_seed_option(first_seed, "--first-seed", sequences)
     check_output_file_option(json_path, "--json")
     chosen = _check_methods(methods or list(TRACK_METHODS))
-    config = _config(frames, width, height)
+    config = _config(frames, width, height, frames_kept=True)
     t0 = time.perf_counter()
     with progress_bar(f"track {width}x{height}", sequences) as advance:
         result = run_track_benchmark(sequences, first_seed, config, chosen, workers, on_result=advance)

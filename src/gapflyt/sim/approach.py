@@ -18,7 +18,8 @@ from gapflyt.geometry.camera import PinholeCamera, Pose, rotation_about_axis
 from gapflyt.sim.render import Effects, render
 from gapflyt.sim.scene import Scene
 
-__all__ = ["approach_poses", "ApproachSequence", "render_approach"]
+__all__ = ["approach_poses", "ApproachFrame", "ApproachSequence", "ApproachFrames", "render_approach_frame",
+           "render_approach"]
 
 
 #: Correlation of the attitude jitter from one frame to the next (AR(1) coefficient).
@@ -141,6 +142,89 @@ class ApproachSequence:
     camera: PinholeCamera
 
 
+@dataclass(frozen=True)
+class ApproachFrame:
+    """One rendered frame of an approach with its ground truth.
+
+    Attributes
+    ----------
+    image : ndarray of uint8, shape (H, W, 3)
+    gap_mask : ndarray of bool, shape (H, W)
+        True opening.
+    safe_point : (float, float)
+        Median (x, y) of the true opening, px; NaN when the gap is out of view.
+    """
+
+    image: np.ndarray
+    gap_mask: np.ndarray
+    safe_point: tuple
+
+
+def render_approach_frame(scene: Scene, camera: PinholeCamera, pose: Pose, k: int, seed: int = 0,
+                          effects: Effects | None = None) -> ApproachFrame:
+    """Render frame `k` of an approach at `pose` (image noise seeded ``seed + k``).
+
+    Raises
+    ------
+    InvalidInputError
+        If the pose cannot be rendered (e.g. the camera has reached the wall).
+    """
+    try:
+        frame = render(scene, camera, pose, effects=effects, rng=seed + k)
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"cannot render approach frame {k}: {exc}") from exc
+    if frame.gap_mask.any():
+        ys, xs = np.nonzero(frame.gap_mask)
+        safe = (float(np.median(xs)), float(np.median(ys)))
+    else:
+        safe = (math.nan, math.nan)
+    return ApproachFrame(frame.image, frame.gap_mask, safe)
+
+
+class ApproachFrames:
+    """The frames of an approach, rendered one at a time when asked for.
+
+    Memory does not grow with the number of poses: frame ``k`` is rendered
+    by ``frames[k]`` (or in turn by iterating), and kept only with
+    ``keep=True`` (for several passes over a short approach, e.g. one per
+    tracker of a benchmark).
+
+    Parameters
+    ----------
+    scene : Scene
+    camera : PinholeCamera
+    poses : sequence of Pose
+    seed : int
+        Frame ``k`` has image noise seeded ``seed + k``, as in :func:`render_approach`.
+    effects : Effects, optional
+    keep : bool
+        Keep every rendered frame for later calls.
+    """
+
+    def __init__(self, scene: Scene, camera: PinholeCamera, poses, seed: int = 0, effects: Effects | None = None,
+                 keep: bool = False):
+        self.scene, self.camera, self.poses = scene, camera, list(poses)
+        self.seed, self.effects, self.keep = seed, effects, keep
+        self._kept: dict[int, ApproachFrame] = {}
+
+    def __len__(self) -> int:
+        return len(self.poses)
+
+    def __getitem__(self, k: int) -> ApproachFrame:
+        if not -len(self) <= k < len(self):
+            raise IndexError(f"approach frame {k} out of range (0..{len(self) - 1})")
+        k = k % len(self)
+        frame = self._kept.get(k)
+        if frame is None:
+            frame = render_approach_frame(self.scene, self.camera, self.poses[k], k, self.seed, self.effects)
+            if self.keep:
+                self._kept[k] = frame
+        return frame
+
+    def __iter__(self):
+        return (self[k] for k in range(len(self)))
+
+
 def render_approach(
     scene: Scene, camera: PinholeCamera, poses, seed: int = 0, effects: Effects | None = None
 ) -> ApproachSequence:
@@ -170,17 +254,6 @@ def render_approach(
     poses = list(poses)
     if not poses:
         raise InvalidInputError("poses is empty: nothing to render")
-    images, masks, safe = [], [], []
-    for k, pose in enumerate(poses):
-        try:
-            frame = render(scene, camera, pose, effects=effects, rng=seed + k)
-        except InvalidInputError as exc:
-            raise InvalidInputError(f"cannot render approach frame {k}: {exc}") from exc
-        images.append(frame.image)
-        masks.append(frame.gap_mask)
-        if frame.gap_mask.any():
-            ys, xs = np.nonzero(frame.gap_mask)
-            safe.append((float(np.median(xs)), float(np.median(ys))))
-        else:
-            safe.append((math.nan, math.nan))
-    return ApproachSequence(images, masks, np.array(safe, float), poses, camera)
+    frames = list(ApproachFrames(scene, camera, poses, seed, effects))
+    return ApproachSequence([f.image for f in frames], [f.gap_mask for f in frames],
+                            np.array([f.safe_point for f in frames], float), poses, camera)
