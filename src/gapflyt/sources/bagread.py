@@ -31,6 +31,7 @@ from gapflyt.sources.calibration import CameraCalibration, calibration_from_came
 from gapflyt.sources.frame import Frame
 from gapflyt.sources.imagemsg import RAW_ENCODINGS, decode_compressed_image, decode_raw_image
 from gapflyt.sources.imagewire import COMPRESSED_IMAGE_MSGTYPE, IMAGE_MSGTYPE, ImageFields, parse_image_message
+from gapflyt.sources.mcapread import open_mcap
 from gapflyt.sources.posetrack import MAX_MATCH_OFFSET_S, PoseTrack, rotations_from_quaternions
 from gapflyt.sources.selection import FrameSelection, select
 
@@ -157,9 +158,10 @@ class _Bag:
     digest matches the standard one, and the bag's own definitions otherwise.
     """
 
-    def __init__(self, reader, kind: str, spec):
+    def __init__(self, reader, kind: str, spec, folder: Path | None = None):
         self.reader, self.kind, self.spec = reader, kind, spec
         self._stores: dict[int, object] = {}
+        self._mcap = _single_mcap(reader, folder) if kind == "ros2" else None
 
     @property
     def topics(self):
@@ -189,8 +191,22 @@ class _Bag:
         return self.reader.duration
 
     def messages(self, connections=(), start: int | None = None):
-        """``(connection, receive time ns, raw bytes)`` in receive-time order; all connections by default."""
-        return self.reader.messages(connections=connections, start=start)
+        """``(connection, receive time ns, raw bytes)`` in receive-time order; all connections by default.
+
+        A ROS 2 bag of one uncompressed MCAP file is read in place
+        (:mod:`gapflyt.sources.mcapread`: the bytes are views of the mapped
+        file); any other through rosbags (the bytes are copies).
+        """
+        if self._mcap is None:
+            return self.reader.messages(connections=connections, start=start)
+        wanted = list(connections) or list(self.connections)
+        by_channel = {}
+        for channel, (topic, msgtype) in self._mcap.channels.items():
+            conn = next((c for c in wanted if c.topic == topic and c.msgtype == msgtype), None)
+            if conn is not None:
+                by_channel[channel] = conn
+        return ((by_channel[ch], log_time, raw)
+                for ch, log_time, raw in self._mcap.messages(set(by_channel), start))
 
     def deserialize(self, raw, conn):
         """The message `raw` of connection `conn` as rosbags' message object."""
@@ -217,6 +233,14 @@ class _Bag:
                 f"{self.spec}: a {conn.msgtype} message on {conn.topic} cannot be decoded: {exc}") from exc
 
 
+def _single_mcap(reader, folder: Path | None):
+    """The bag's storage file as an in-place MCAP reader, when the bag is one uncompressed MCAP file."""
+    if folder is None or reader.compression_format:
+        return None
+    files = list(folder.glob("*.mcap"))
+    return open_mcap(files[0]) if len(files) == 1 else None
+
+
 @contextmanager
 def open_bag(spec) -> Iterator[_Bag]:
     """The bag `spec` opened with rosbags' reader of its kind; errors as InvalidInputError.
@@ -238,7 +262,7 @@ def open_bag(spec) -> Iterator[_Bag]:
     except (*errors, OSError, ValueError, KeyError) as exc:
         raise InvalidInputError(f"cannot read the bag {spec}: {exc}") from exc
     try:
-        yield _Bag(reader, kind, spec)
+        yield _Bag(reader, kind, spec, paths[0] if kind == "ros2" else None)
     except errors as exc:
         raise InvalidInputError(f"the bag {spec} is corrupt: {exc}") from exc
     finally:
