@@ -34,6 +34,7 @@ assumption) and ``.notes``.
 ``bagread``      rosbags reading: :func:`open_bag`, :func:`bag_info` (``gapflyt bag info``),
                  :func:`scan_bag`, :func:`plan_bag_frames`, :func:`read_bag_frames`
 ``imagewire``    an image message's stamp, encoding, size and pixels (a view) read from its bytes
+``mcapread``     an uncompressed MCAP file's messages as views of the memory-mapped file
 ``imagemsg``     ``sensor_msgs/Image`` encodings and ``CompressedImage`` to and from arrays
 ``posetrack``    :class:`PoseTrack`: recorded poses and nearest-in-time matching
 ``calibration``  :func:`load_calibration` (ROS camera_info YAML, OpenCV YAML, JSON),

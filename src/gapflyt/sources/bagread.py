@@ -9,7 +9,9 @@ before the pixels (:mod:`gapflyt.sources.imagewire`). :func:`read_bag_frames`
 then decodes only the selected images: from the messages the first pass kept
 when they fit in :data:`SCAN_KEEP_BYTES` (a scan, a clip: one pass), else in a
 second pass that stops after the last one. Memory stays bounded by that
-budget plus one image and the recorded poses.
+budget plus one image and the recorded poses. A ROS 2 bag of one
+uncompressed MCAP file is read in place (:mod:`gapflyt.sources.mcapread`),
+its messages views of the mapped file; other bags through rosbags' readers.
 
 Times are the messages' header stamps (the bag's receive time where a stamp
 is zero); a frame's ``time_s`` counts from the image topic's first stamp.
