@@ -163,6 +163,22 @@ def test_detect_in_a_bag_measures_the_gap(recordings, rendered, scene, tmp_path,
 
 
 @pytest.mark.slow
+def test_detect_in_a_bag_logs_the_scan_and_its_path_to_rerun(recordings, tmp_path):
+    """The .rrd of a detection in a bag with odometry: frames, Ξ, O, its contour and the recorded path."""
+    rerun_chunk = pytest.importorskip("rerun.chunk")
+    from gapflyt.viz.rerun import ENTITIES
+
+    result = _invoke("detect", recordings["ros2"], "--ref-index", REF, "--rerun", tmp_path / "d.rrd")
+    assert result.exit_code == 0, result.output
+    rows: dict[str, int] = {}
+    for chunk in rerun_chunk.RrdReader(tmp_path / "d.rrd").stream():
+        rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+    for key in ("image", "xi", "opening", "contour", "trajectory"):
+        assert "/" + ENTITIES[key] in rows, key
+    assert rows["/" + ENTITIES["image"]] == rows["/" + ENTITIES["vehicle"]] == N_SCAN + 1
+
+
+@pytest.mark.slow
 def test_the_recorded_attitude_derotates_the_scan(rotated, scene, tmp_path):
     bag = write_bag(tmp_path / "rot.mcap", _recorded(rotated))
     result = _invoke("detect", bag, "--ref-index", REF, "--out-mask", tmp_path / "o.png",

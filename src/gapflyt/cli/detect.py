@@ -183,6 +183,7 @@ def detect(
         with log:
             log.scan_detection(scan.reference.image, scan.scan_images, det,
                                [f.time_s for f in (scan.reference, *scan.scan)])
+            log.recorded_trajectory((scan.reference, *scan.scan))
     size, why_not = _measure(det, scan, vehicle[0], margin) if det.found else (None, "no gap found")
     print_notes(opened.notes + [n for n in scan.notes if det.found or not n.startswith("no metric size")])
     found = det.found

@@ -21,7 +21,8 @@ Entities (``time`` is the timeline in seconds, ``frame`` the frame number)
 ``command/v{x,y,z}``              the commanded velocity, m/s, as time series (fly, replay; ``cmd_vel``);
                                   ``command/thrust`` N and ``command/{roll,pitch,yaw}`` degrees (``cmd_ctatt``)
 ``mission/phase``                 the mission's phase at each change (fly, replay)
-``world/trajectory``              the vehicle's 3D path; ``world/vehicle`` its position over time
+``world/trajectory``              the vehicle's 3D path; ``world/vehicle`` its position over time (fly, replay;
+                                  detect: a recording's odometry at the scan's frames)
 ``world/foreground_wall``, ``world/background_wall``, ``world/gap``   the walls and the gap in 3D (fly, replay
                                   of a simulated flight)
 """
@@ -250,6 +251,17 @@ class RerunLog:
         for t, p in zip(np.asarray(times_s, dtype=float), pos):
             self.at(float(t))
             self._log("vehicle", self.rr.Points3D([p], colors=[(255, 255, 255)], radii=0.05))
+
+    def recorded_trajectory(self, frames) -> None:
+        """The path of a recording's odometry at its frames (:class:`~gapflyt.sources.frame.Frame` s), when it has one.
+
+        Frames without a recorded position (no odometry, an IMU only) are left out; nothing is
+        logged when none has one or when they carry no times.
+        """
+        pairs = [(f.time_s, f.odometry.position) for f in frames
+                 if f.odometry is not None and f.odometry.position is not None and f.time_s is not None]
+        if pairs:
+            self.trajectory([t for t, _ in pairs], [p for _, p in pairs])
 
     def scene(self, scene) -> None:
         """The foreground wall (a patch around the gap), the background wall and the gap outline, static."""
