@@ -36,13 +36,16 @@ def test_the_stored_model_has_its_provenance_and_every_feature():
     assert "seeds" in CALIBRATION["provenance"] or "0-149" in CALIBRATION["provenance"]
 
 
-def test_confidence_grows_with_depth_contrast_and_area():
+def test_confidence_grows_with_area_and_frames_and_falls_with_rival_openings():
+    # The directions the fits on the benchmark agree on. (Depth contrast is not among them: among openings
+    # that passed the detector's contrast test, a larger contrast is as often a wrong match as a gap.)
     from dataclasses import replace
 
     base = confidence_from_evidence(TYPICAL)
     assert 0.0 < base < 1.0
-    assert confidence_from_evidence(replace(TYPICAL, depth_contrast=2.0)) > base
     assert confidence_from_evidence(replace(TYPICAL, area_fraction=0.005)) < base
+    assert confidence_from_evidence(replace(TYPICAL, n_frames=1)) < base
+    assert confidence_from_evidence(replace(TYPICAL, n_openings=3)) < base
 
 
 def test_fit_recovers_a_known_logistic_model_and_its_confidences_are_calibrated():
@@ -102,3 +105,36 @@ def test_confidence_matches_the_share_right_on_held_out_seeds():
     assert len(conf) >= 10
     # 12 trials: the share right is known to about ±0.1; the mean confidence must agree within 0.15.
     assert abs(np.mean(conf) - np.mean(right)) <= 0.15
+
+
+def test_the_stored_model_loads_from_its_file_and_a_broken_one_is_refused():
+    import json
+
+    from gapflyt.perception.confidence import load_calibration
+
+    assert load_calibration() == CALIBRATION
+    broken = dict(CALIBRATION, weights=CALIBRATION["weights"][:-1])
+    with pytest.raises(InvalidInputError, match="one weight"):
+        load_calibration(json.dumps(broken))
+    with pytest.raises(InvalidInputError, match="provenance"):
+        load_calibration(json.dumps(dict(CALIBRATION, provenance="")))
+
+
+def test_the_calibration_error_of_a_small_sample_has_a_noise_floor():
+    from gapflyt.perception.confidence import calibration_error_spread
+
+    rng = np.random.default_rng(3)
+    confidence = rng.uniform(0.3, 1.0, 100)
+    right = rng.random(100) < confidence  # calibrated by construction
+    small = calibration_error_spread(confidence, right, draws=200)
+    assert small["calibrated_ci95"][0] <= small["ece"] <= small["bootstrap_ci95"][1]
+    # A hundred openings of a perfect model show an ECE of several hundredths; ten times as many, less.
+    assert small["calibrated_mean"] > 0.03
+    many = rng.uniform(0.3, 1.0, 1000)
+    large = calibration_error_spread(many, rng.random(1000) < many, draws=200)
+    assert large["calibrated_mean"] < small["calibrated_mean"] / 2
+    # A model that is overconfident by 0.3 lies far above its noise floor.
+    off = calibration_error_spread(np.minimum(confidence + 0.3, 1.0), right, draws=200)
+    assert off["ece"] > off["calibrated_ci95"][1]
+    with pytest.raises(InvalidInputError):
+        calibration_error_spread([0.5], [True, False])

@@ -8,13 +8,15 @@ how large the opening is, and how many frames were stacked.
 :func:`confidence_from_evidence` maps it to the probability that the opening
 is right (it covers at least 75 % of the gap and puts little outside it), by
 a logistic model fitted on benchmark trials whose truth is known
-(:data:`CALIBRATION`, with its provenance): confidence c means the opening
+(:data:`CALIBRATION`, with its provenance, stored as package data in
+:data:`CALIBRATION_FILE`): confidence c means the opening
 was right about c of the time on those trials. The model is monotone in each
 piece of evidence, and the mission's ``min_confidence`` is a probability.
 
-:func:`fit_calibration` refits it from (evidence, right) pairs and
+:func:`fit_calibration` refits it from (evidence, right) pairs,
 :func:`expected_calibration_error` measures how well confidences match
-outcomes.
+outcomes and :func:`calibration_error_spread` how much of that error a
+finite sample shows by chance.
 """
 
 from __future__ import annotations
@@ -26,8 +28,9 @@ import numpy as np
 
 from gapflyt.errors import InvalidInputError
 
-__all__ = ["OpeningEvidence", "CALIBRATION", "EVIDENCE_FEATURES", "confidence_from_evidence", "fit_calibration",
-           "expected_calibration_error", "reliability_table"]
+__all__ = ["OpeningEvidence", "CALIBRATION", "CALIBRATION_FILE", "EVIDENCE_FEATURES", "load_calibration",
+           "confidence_from_evidence", "fit_calibration", "expected_calibration_error", "reliability_table",
+           "calibration_error_spread"]
 
 #: The model's inputs, in order: natural logarithms of the evidence, each
 #: floored at a small positive value.
@@ -38,22 +41,43 @@ EVIDENCE_FEATURES = ("log_depth_contrast", "log_motion_px", "log_texture", "log_
 _FLOORS = {"depth_contrast": 1e-3, "motion_px": 1e-2, "texture": 1e-2, "area_fraction": 1e-5, "n_frames": 1.0,
            "flow_quality": 1e-3, "n_openings": 1.0}
 
-#: The fitted model (:func:`fit_calibration`): confidence =
-#: 1 / (1 + exp(-(intercept + weights · features))). Refit it with
-#: ``python benchmarks/calibrate_confidence.py --fit`` whenever the detector
-#: changes, and judge it on the report seeds without ``--fit``.
-CALIBRATION = {
-    "features": list(EVIDENCE_FEATURES),
-    "weights": [0.2225, -0.5480, 0.3229, 1.3731, 0.7877, 0.0501, -0.4599],
-    "intercept": 5.6035,
-    "provenance": (
-        "benchmarks/calibrate_confidence.py --fit, 2026-12-15, detector of commit e4fe409 (default "
-        "DetectionParams), 576x384: main openings accepted on the tuning seeds of the shift suite (0-149, 100 "
-        "openings, 72 % right), the own benchmark (0-149) and its low-motion scans (0-79, step x 0.1-0.5), "
-        "the two suites weighted alike; right = coverage >= 0.75 and outside <= 0.10 of the gap, none on walls "
-        "without a gap. L2 1e-2."
-    ),
-}
+#: Where the fitted model lives: package data, written by
+#: ``python benchmarks/calibrate_confidence.py`` (which refits it on the
+#: tuning seeds whenever the detector changes) and read once at import.
+CALIBRATION_FILE = "confidence_model.json"
+
+
+def load_calibration(text: str | None = None) -> dict:
+    """The stored model (:data:`CALIBRATION_FILE`), or the one in `text` (JSON), checked.
+
+    Returns
+    -------
+    dict
+        ``features`` (:data:`EVIDENCE_FEATURES`), ``weights`` (one per
+        feature), ``intercept`` and ``provenance``: confidence =
+        1 / (1 + exp(-(intercept + weights · features))).
+
+    Raises
+    ------
+    InvalidInputError
+        If the model's features are not :data:`EVIDENCE_FEATURES`, a weight
+        is missing or not finite, or it has no provenance.
+    """
+    import json
+    from importlib.resources import files
+
+    if text is None:
+        text = files(__package__).joinpath(CALIBRATION_FILE).read_text(encoding="utf-8")
+    model = json.loads(text)
+    weights = np.asarray(model.get("weights", []), dtype=np.float64)
+    if model.get("features") != list(EVIDENCE_FEATURES) or weights.shape != (len(EVIDENCE_FEATURES),):
+        raise InvalidInputError(f"confidence model: features must be {list(EVIDENCE_FEATURES)} with one weight "
+                                f"each, got {model.get('features')} and {weights.size} weights")
+    if not (np.all(np.isfinite(weights)) and np.isfinite(float(model.get("intercept", np.nan)))):
+        raise InvalidInputError("confidence model: weights and intercept must be finite numbers")
+    if not model.get("provenance"):
+        raise InvalidInputError("confidence model: it has no provenance (what it was fitted on)")
+    return model
 
 
 @dataclass(frozen=True)
@@ -99,6 +123,11 @@ class OpeningEvidence:
     def summary(self) -> dict:
         """JSON-ready (rounded) evidence."""
         return {k: (round(float(v), 4) if isinstance(v, float) else v) for k, v in asdict(self).items()}
+
+
+#: The fitted model (:func:`load_calibration`); refit it with
+#: ``python benchmarks/calibrate_confidence.py`` whenever the detector changes.
+CALIBRATION = load_calibration()
 
 
 def _sigmoid(z):
@@ -190,3 +219,53 @@ def expected_calibration_error(confidence: Sequence[float], right: Sequence[bool
     if not total:
         raise InvalidInputError("expected_calibration_error needs at least one confidence")
     return float(sum(row["count"] * abs(row["share_right"] - row["mean_confidence"]) for row in table) / total)
+
+
+def calibration_error_spread(confidence: Sequence[float], right: Sequence[bool], draws: int = 1000,
+                             seed: int = 0, bins: int = 10) -> dict:
+    """How far the :func:`expected_calibration_error` of a finite sample is from chance.
+
+    The binned ECE of a few hundred openings is noisy and biased upwards: a
+    perfectly calibrated model shows a clearly positive ECE on them.
+
+    Parameters
+    ----------
+    confidence, right : sequences
+        One per opening, as for :func:`expected_calibration_error`.
+    draws : int
+        Resamples for each interval (>= 10).
+    seed : int
+        Seed of the resampling.
+    bins : int
+
+    Returns
+    -------
+    dict
+        ``ece`` (of the sample), ``bootstrap_ci95`` (percentile interval
+        over resamples of the openings with replacement), and
+        ``calibrated_mean``, ``calibrated_ci95``: the ECE that a perfectly
+        calibrated model with these confidences shows on this many openings
+        (outcomes drawn with probability = confidence), its noise floor.
+
+    Raises
+    ------
+    InvalidInputError
+        For no confidences, lengths that differ, or fewer than 10 draws.
+    """
+    c = np.asarray(confidence, dtype=np.float64)
+    y = np.asarray(right, dtype=bool)
+    if c.shape != y.shape or c.size == 0:
+        raise InvalidInputError(f"calibration_error_spread needs one outcome per confidence (>= 1), got "
+                                f"{c.size} and {y.size}")
+    if draws < 10:
+        raise InvalidInputError(f"draws must be >= 10, got {draws}")
+    rng = np.random.default_rng(seed)
+    resampled = []
+    for _ in range(draws):
+        pick = rng.integers(0, c.size, c.size)
+        resampled.append(expected_calibration_error(c[pick], y[pick], bins))
+    calibrated = [expected_calibration_error(c, rng.random(c.size) < c, bins) for _ in range(draws)]
+    return {"ece": expected_calibration_error(c, y, bins), "openings": int(c.size),
+            "bootstrap_ci95": [float(v) for v in np.percentile(resampled, [2.5, 97.5])],
+            "calibrated_mean": float(np.mean(calibrated)),
+            "calibrated_ci95": [float(v) for v in np.percentile(calibrated, [2.5, 97.5])]}
