@@ -45,6 +45,7 @@ import numpy as np
 
 from gapflyt._shared.imaging import image_median
 from gapflyt.errors import InvalidInputError, NoMotionError
+from gapflyt.perception.aperture import TENSOR_SIGMA_FRACTION, aperture_tensor
 from gapflyt.perception.candidates import CLEAR_DEPTH_CONTRAST, CandidateChoice, choose_opening, contour_of
 from gapflyt.perception.confidence import OpeningEvidence, confidence_from_evidence
 from gapflyt.perception.flows import AnalysisScan, at_analysis_size, check_motion, scan_flows
@@ -355,7 +356,11 @@ def _parallax_stage(analysis: AnalysisScan, params: DetectionParams) -> _Stack:
     if params.parallax_model == "lateral" and weights is None and len(used) == len(analysis.flows):
         parallax = mean_mag  # the paper's stack, already computed
     else:
-        parallax = relative_inverse_depth([analysis.flows[k] for k in used], weights, params.parallax_model)
+        tensor = None
+        if params.parallax_model == "translation":
+            tensor = aperture_tensor(analysis.reference, TENSOR_SIGMA_FRACTION * analysis.diagonal_px)
+        parallax = relative_inverse_depth([analysis.flows[k] for k in used], weights, params.parallax_model,
+                                          tensor, params.aperture_weighting)
     sigma = max(0.0, params.smoothing_fraction * analysis.diagonal_px)
     depth_proxy = depth_proxy_from_flow(parallax, smoothing_px=sigma)
     quality = _flow_quality(analysis, used, weights)

@@ -35,6 +35,7 @@ import cv2
 import numpy as np
 
 from gapflyt._shared.imaging import STATS_STRIDE, image_median, pixel_grid
+from gapflyt.perception.aperture import ApertureTensor
 
 #: Share of its typical strength below which the translation field is too weak
 #: (near a FOE) for the flow to measure depth.
@@ -81,12 +82,55 @@ def _centred_grid(h: int, w: int, scale: float):
     return xs, ys
 
 
-def estimate_translation(flow: np.ndarray, samples: int = 1500, iterations: int = 3) -> TranslationEstimate:
+#: Random pairs of flow constraints tried for the robust start of the translation fit,
+#: and how many constraints each is scored on (a random subset: a median needs few).
+TRANSLATION_HYPOTHESES = 100
+TRANSLATION_SCORED_ROWS = 300
+
+
+#: Median residual (sine of the angle between flow and field) under which a
+#: least-squares or lateral direction is accepted without trying pairs: about 1°.
+GOOD_DIRECTION_RESIDUAL = 0.02
+
+
+def _least_median_direction(unit_rows: np.ndarray, trusted: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """The translation direction with the least median residual, among `starts` and pair solutions.
+
+    Any two constraints ``row · V = 0`` fix V as their cross product. Least
+    median of squares over a fixed set of random pairs (a seeded generator:
+    the same flow gives the same answer) tolerates up to half of the
+    vectors being wrong, which a least-squares start does not: on striped
+    walls the flow along the stripes is often a wrong match tens of pixels
+    long, and it would pull the fit to a false focus of expansion. Pairs are
+    only tried when none of the `starts` (rows of unit directions) fits the
+    median vector within :data:`GOOD_DIRECTION_RESIDUAL`.
+    """
+    rng = np.random.default_rng(len(unit_rows))
+    pool = np.flatnonzero(trusted)
+    scored = unit_rows[pool[rng.integers(len(pool), size=min(len(pool), TRANSLATION_SCORED_ROWS))]]
+    medians = np.median(np.abs(scored @ starts.T), axis=0)
+    if medians.min() <= GOOD_DIRECTION_RESIDUAL:
+        return starts[int(np.argmin(medians))]
+    pairs = pool[rng.integers(len(pool), size=(TRANSLATION_HYPOTHESES, 2))]
+    candidates = np.cross(unit_rows[pairs[:, 0]], unit_rows[pairs[:, 1]])
+    lengths = np.linalg.norm(candidates, axis=1)
+    keep = lengths > 1e-9
+    candidates = np.vstack([candidates[keep] / lengths[keep, None], starts])
+    medians = np.median(np.abs(scored @ candidates.T), axis=0)
+    return candidates[int(np.argmin(medians))]
+
+
+def estimate_translation(flow: np.ndarray, samples: int = 1500, iterations: int = 3,
+                         pixel_weights: np.ndarray | None = None) -> TranslationEstimate:
     """Fit the translation direction that best explains `flow` (Ω ≈ 0).
 
     Solves ṗ × a(x) = 0, i.e. ``[v, -u, u·y - v·x] · V = 0`` for every
-    sampled pixel, by the smallest right singular vector, reweighting away
-    vectors that disagree (independently moving or badly matched pixels).
+    sampled pixel: a least-median start (:func:`_least_median_direction`,
+    from the least-squares fit, the purely lateral scan along the median
+    flow and, when neither fits, pairs of constraints), then
+    least squares by the smallest right singular vector on the vectors that
+    agree with it, reweighted `iterations` times (independently moving or
+    badly matched pixels drop out).
 
     Parameters
     ----------
@@ -96,6 +140,11 @@ def estimate_translation(flow: np.ndarray, samples: int = 1500, iterations: int 
         Number of pixels sampled on a regular grid.
     iterations : int
         Reweighting rounds.
+    pixel_weights : ndarray of float32, shape (H, W), optional
+        Trust in each pixel's flow *direction*, in [0, 1] (e.g.
+        :meth:`gapflyt.perception.aperture.ApertureTensor.isotropy`: on
+        stripes only the flow across them is measured, its direction is
+        not); uniform when omitted.
     """
     h, w = flow.shape[:2]
     scale = float(np.hypot(h, w))
@@ -110,26 +159,40 @@ def estimate_translation(flow: np.ndarray, samples: int = 1500, iterations: int 
     if ok.sum() < 3:
         # No motion to read a direction from (a duplicated frame): report none.
         return TranslationEstimate(np.array([1.0, 0.0, 0.0]), None, 0.0, scale)
-    rows = np.column_stack([v, -u, u * ys - v * xs])[ok]
-    norms = mag[ok]
-    weights = np.ones(len(rows))
-    direction = np.array([1.0, 0.0, 0.0])
+    # Each constraint normalised by its flow magnitude: the residual is then
+    # the sine of the angle between flow and translation field.
+    unit_rows = np.column_stack([v, -u, u * ys - v * xs])[ok] / mag[ok, None]
+    prior = np.ones(len(unit_rows)) if pixel_weights is None else pixel_weights[::step, ::step].ravel()[ok]
+    if prior.sum() < 10:
+        prior = np.ones(len(unit_rows))
+    # The fit starts where the texture fixes the flow's direction.
+    trusted = prior >= 0.5 * prior.max()
+    if trusted.sum() < 10:
+        trusted[:] = True
+    lateral = np.array([-np.median(u[ok]), -np.median(v[ok]), 0.0])
+    lateral = lateral / (np.linalg.norm(lateral) or 1.0)
+    least_squares = np.linalg.svd(unit_rows * prior[:, None], full_matrices=False)[2][-1]
+    direction = _least_median_direction(unit_rows, trusted, np.vstack([least_squares, lateral]))
+    weights = prior
     for _ in range(iterations):
-        # Normalise each constraint by its flow magnitude: the residual is
-        # then the sine of the angle between flow and translation field.
-        a = rows / norms[:, None] * weights[:, None]
-        _, _, vt = np.linalg.svd(a, full_matrices=False)
-        direction = vt[-1]
-        resid = np.abs(rows @ direction) / norms
-        cutoff = max(3.0 * np.median(resid), 1e-3)
-        weights = (resid <= cutoff).astype(float)
+        resid = np.abs(unit_rows @ direction)
+        cutoff = max(3.0 * np.median(resid[trusted]), 1e-3)
+        weights = prior * (resid <= cutoff)
         if weights.sum() < 10:
-            weights[:] = 1.0
+            weights = prior
             break
-    # V is defined up to sign: flow must point along +ρ·a with ρ > 0.
-    ax = xs[ok] * direction[2] - direction[0]
-    ay = ys[ok] * direction[2] - direction[1]
-    if np.median(u[ok] * ax + v[ok] * ay) < 0:
+        _, _, vt = np.linalg.svd(unit_rows * weights[:, None], full_matrices=False)
+        direction = vt[-1]
+    return _oriented_estimate(direction, xs[ok], ys[ok], u[ok], v[ok], (h, w), scale,
+                              float(weights.sum() / prior.sum()))
+
+
+def _oriented_estimate(direction, xs, ys, u, v, shape, scale, inlier_fraction) -> TranslationEstimate:
+    """The estimate with V's sign chosen so that flow points along +ρ·a with ρ > 0, and its FOE."""
+    h, w = shape
+    ax = xs * direction[2] - direction[0]
+    ay = ys * direction[2] - direction[1]
+    if np.median(u * ax + v * ay) < 0:
         direction = -direction
     direction = direction / np.linalg.norm(direction)
     foe = None
@@ -138,7 +201,7 @@ def estimate_translation(flow: np.ndarray, samples: int = 1500, iterations: int 
         fy = direction[1] / direction[2] * scale + (h - 1) / 2.0
         if np.isfinite(fx) and np.isfinite(fy) and abs(fx) < 1e6 and abs(fy) < 1e6:
             foe = (float(fx), float(fy))
-    return TranslationEstimate(direction, foe, float(weights.mean()), scale)
+    return TranslationEstimate(direction, foe, inlier_fraction, scale)
 
 
 def photometric_weights(
@@ -169,6 +232,8 @@ def photometric_weights(
 def inverse_depth_from_flows(
     flows: Sequence[np.ndarray],
     weights: Sequence[np.ndarray] | None = None,
+    tensor: ApertureTensor | None = None,
+    aperture_metric: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, list[TranslationEstimate]]:
     """Stacked relative inverse depth ρ from flows of one reference to N frames.
 
@@ -178,24 +243,37 @@ def inverse_depth_from_flows(
     its flow there (and reduces to the mean flow magnitude of the paper for
     lateral scans of equal baselines and unit weights).
 
+    The translation direction of each frame is fitted where the reference's
+    aperture `tensor` T̂ says the flow's direction is measured (its
+    isotropy). With `aperture_metric`, the products are also taken in T̂'s
+    metric, ρ = Σ w_k ṗ_kᵀT̂a_k / Σ w_k a_kᵀT̂a_k: on stripes only the flow
+    across them counts (the component brightness constancy measures), and a
+    frame whose translation runs along the stripes carries no depth there.
+
     Parameters
     ----------
     flows : sequence of ndarray of float32, shape (H, W, 2)
     weights : sequence of ndarray of float32, shape (H, W), optional
         Per-frame, per-pixel confidence in the flow (see
         :func:`photometric_weights`); uniform when omitted.
+    tensor : ApertureTensor, optional
+        :func:`gapflyt.perception.aperture.aperture_tensor` of the reference
+        (uniform trust and the Euclidean metric when omitted).
+    aperture_metric : bool
+        Read ρ in the metric of `tensor` (else the Euclidean one).
 
     Returns
     -------
     inverse_depth : ndarray of float32, shape (H, W)
         ρ in flow pixels per unit of translation field; only ratios matter.
     reliability : ndarray of float32, shape (H, W)
-        Σ |a_k|² relative to its median: near 0 at a FOE, where the flow
-        carries no depth information.
+        Σ w_k a_kᵀT̂a_k relative to its median: near 0 at a FOE, where the
+        flow carries no depth information, and on stripes along the motion.
     translations : list of TranslationEstimate
     """
     h, w = flows[0].shape[:2]
-    estimates = [estimate_translation(f) for f in flows]
+    isotropy = None if tensor is None else tensor.isotropy()
+    estimates = [estimate_translation(f, pixel_weights=isotropy) for f in flows]
     scale = estimates[0].scale_px
     xs, ys = _centred_grid(h, w, scale)
     num = np.zeros((h, w), np.float32)
@@ -207,12 +285,14 @@ def inverse_depth_from_flows(
         # a(x) separates: a row vector for x and a column vector for y.
         ax = xs * vz - vx
         ay = ys * vz - vy
-        if wk is None:
-            num += flow[..., 0] * ax + flow[..., 1] * ay
-            den += ax * ax + ay * ay
+        if tensor is None or not aperture_metric:
+            along = flow[..., 0] * ax + flow[..., 1] * ay
+            strength = ax * ax + ay * ay
         else:
-            num += wk * (flow[..., 0] * ax + flow[..., 1] * ay)
-            den += wk * (ax * ax + ay * ay)
+            along = tensor.bilinear(flow[..., 0], flow[..., 1], ax, ay)
+            strength = tensor.quadratic(ax, ay)
+        num += along if wk is None else wk * along
+        den += strength if wk is None else wk * strength
     typical = image_median(den) or 1.0
     # Near a FOE the field vanishes and the flow says nothing about depth:
     # shrink ρ there towards the scene's median instead of towards 0, which
@@ -258,16 +338,19 @@ def stacked_flow_magnitude(
 
 
 def relative_inverse_depth(
-    flows: Sequence[np.ndarray], weights: Sequence[np.ndarray] | None, model: str
+    flows: Sequence[np.ndarray], weights: Sequence[np.ndarray] | None, model: str,
+    tensor: ApertureTensor | None = None, aperture_metric: bool = True,
 ) -> np.ndarray:
     """Stacked relative inverse depth by the parallax `model`, float32 (H, W).
 
     ``"translation"``: :func:`inverse_depth_from_flows` (forward drift does not
-    read as depth); ``"lateral"``: the paper's :func:`stacked_flow_magnitude`
-    (a purely sideways scan).
+    read as depth), its directions fitted with the aperture `tensor` when
+    given, and in its metric with `aperture_metric`;
+    ``"lateral"``: the paper's :func:`stacked_flow_magnitude` (a purely
+    sideways scan).
     """
     if model == "translation":
-        return inverse_depth_from_flows(flows, weights)[0]
+        return inverse_depth_from_flows(flows, weights, tensor, aperture_metric)[0]
     return stacked_flow_magnitude(flows, weights)[0]
 
 

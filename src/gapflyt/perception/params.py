@@ -42,7 +42,7 @@ _INTERVALS = {
     "min_texture": (0.0, None),
     "min_relative_frame_quality": (0.0, 1.0),
 }
-_BOOLEANS = ("refine_at_analysis_size", "flow_at_analysis_size", "photometric_weighting")
+_BOOLEANS = ("refine_at_analysis_size", "flow_at_analysis_size", "photometric_weighting", "aperture_weighting")
 
 
 @dataclass(frozen=True)
@@ -148,6 +148,11 @@ class DetectionParams:
     min_relative_frame_quality : float
         In [0, 1]: frames whose mean photometric weight is below this share
         of the best frame's are left out of the stack.
+    aperture_weighting : bool
+        With the "translation" model, read the inverse depth in the metric of
+        the reference's structure tensor (:mod:`gapflyt.perception.aperture`):
+        on stripes only the flow across them counts, and the translation
+        direction is fitted where the texture fixes the flow's direction.
 
     Raises
     ------
@@ -189,6 +194,7 @@ class DetectionParams:
     refine_max_frames: int | None = None
     photometric_weighting: bool = True
     min_relative_frame_quality: float = 0.8
+    aperture_weighting: bool = False
 
     def __post_init__(self):
         check_flow_method(self.flow, "flow")
