@@ -80,3 +80,17 @@ def test_photometric_weights_flag_wrong_flow():
     w_bad = photometric_weights(ref, frame, bad)
     assert w_good[:, 8:-8].mean() > 0.95
     assert w_bad[:, 8:-8].mean() < 0.3
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.floats(1.5, 5.0), st.floats(0.0, np.pi))
+def test_frames_of_different_baselines_measure_the_same_inverse_depth(ratio, angle):
+    """A flat wall stays flat where the long baseline's flow is down-weighted (it left the view there)."""
+    h, w = 48, 72
+    v = np.array([np.cos(angle), np.sin(angle), 0.0])
+    inv = np.full((h, w), 0.05)
+    flows = [_translation_flow(h, w, v, inv), _translation_flow(h, w, ratio * v, inv)]
+    weights = [np.ones((h, w), np.float32), np.ones((h, w), np.float32)]
+    weights[1][:12] = 0.05  # the long baseline's matches failed in a band
+    rho, _, _ = inverse_depth_from_flows(flows, weights)
+    assert np.abs(rho / np.median(rho) - 1).max() < 1e-3

@@ -237,11 +237,14 @@ def inverse_depth_from_flows(
 ) -> tuple[np.ndarray, np.ndarray, list[TranslationEstimate]]:
     """Stacked relative inverse depth ρ from flows of one reference to N frames.
 
-    Per frame, ρ_k = (ṗ_k · a_k) / |a_k|²; the stack is the least-squares
-    combination ρ = Σ w_k ṗ_k·a_k / Σ w_k |a_k|², which weights each frame by
-    how much parallax it carries at that pixel and by the confidence `w_k` in
-    its flow there (and reduces to the mean flow magnitude of the paper for
-    lateral scans of equal baselines and unit weights).
+    Per frame, with V_k a unit direction, b_k ρ = (ṗ_k · a_k) / |a_k|², where
+    the frame's baseline b_k is the median of that ratio (the dominant
+    wall's); the stack is ρ = Σ w_k ṗ_k·a_k / Σ w_k b_k |a_k|², which
+    weights each frame by how much parallax it carries at that pixel and by
+    the confidence `w_k` in its flow there, and reduces to the mean flow
+    magnitude of the paper for lateral scans and unit weights. Where the
+    weights differ between frames, frames of different baselines still
+    measure ρ in one unit.
 
     The translation direction of each frame is fitted where the reference's
     aperture `tensor` T̂ says the flow's direction is measured (its
@@ -291,6 +294,12 @@ def inverse_depth_from_flows(
         else:
             along = tensor.bilinear(flow[..., 0], flow[..., 1], ax, ay)
             strength = tensor.quadratic(ax, ay)
+        # V is a unit direction, so ṗ·a/|a|² is ρ times the frame's baseline.
+        # Dividing by the baseline in the denominator only keeps the paper's
+        # weighting of the frames (each by its flow) and measures ρ in one
+        # unit in every frame: else a pixel where the long baselines have
+        # small weights, as at the border they leave the view by, reads as far.
+        strength = strength * _baseline(flow, ax, ay)
         num += along if wk is None else wk * along
         den += strength if wk is None else wk * strength
     typical = image_median(den) or 1.0
@@ -308,6 +317,23 @@ def inverse_depth_from_flows(
     # ρ·|a| has units of pixels: bring ρ back to "flow pixels at a typical field".
     inverse_depth *= np.sqrt(typical / len(flows))
     return inverse_depth.astype(np.float32), (den / typical).astype(np.float32), estimates
+
+
+def _baseline(flow: np.ndarray, ax: np.ndarray, ay: np.ndarray) -> np.float32:
+    """The frame's typical ρ·(its baseline) along the unit-direction field (ax, ay): the median of ṗ·a/|a|².
+
+    Taken where the field is at least a quarter of its typical strength (not at a FOE).
+    """
+    sub = (slice(None, None, STATS_STRIDE), slice(None, None, STATS_STRIDE))
+    fx, fy = flow[sub][..., 0], flow[sub][..., 1]
+    axs, ays = np.broadcast_arrays(ax, ay)
+    axs, ays = axs[sub], ays[sub]
+    strength = axs * axs + ays * ays
+    usable = strength >= RELIABLE_FIELD_SHARE * float(np.median(strength))
+    if not usable.any():
+        return np.float32(1.0)
+    value = float(np.median((fx * axs + fy * ays)[usable] / strength[usable]))
+    return np.float32(value) if value > 1e-6 else np.float32(1.0)
 
 
 def stacked_flow_magnitude(
