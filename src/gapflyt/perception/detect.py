@@ -513,7 +513,7 @@ def _detect_once(reference, frames, flow, params: DetectionParams, max_workers: 
     timings["validate"] = _ms_since(t0)
 
     t = time.perf_counter()
-    flows = scan_flows(scan.reference, scan.frames, flow=flow, max_workers=max_workers)
+    flows = scan_flows(scan.reference, scan.frames, flow=flow, max_workers=max_workers, chain=params.chain_flows)
     timings["flow"] = _ms_since(t)
 
     t = time.perf_counter()

@@ -132,6 +132,11 @@ def as_scan_image(image, name: str) -> tuple[np.ndarray, np.ndarray]:
         As :func:`gapflyt._shared.validation.as_gray_uint8`.
     """
     arr = None if image is None else np.asarray(image)
+    if arr is not None and arr.ndim == 3 and arr.shape[2] in (3, 4) and arr.dtype == np.uint8:
+        # 8-bit colour needs no conversion: one check of the image, one split.
+        as_gray_uint8(arr[..., 0], name)
+        colour = np.ascontiguousarray(arr[..., :3])
+        return channel_mean_gray(cv2.split(colour)), colour
     if arr is not None and arr.ndim == 3 and arr.shape[2] in (3, 4) and arr.dtype != object:
         channels = [as_gray_uint8(arr[..., c], name) for c in range(3)]
         return channel_mean_gray(channels), np.dstack(channels)

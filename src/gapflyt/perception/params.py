@@ -42,7 +42,8 @@ _INTERVALS = {
     "min_texture": (0.0, None),
     "min_relative_frame_quality": (0.0, 1.0),
 }
-_BOOLEANS = ("refine_at_analysis_size", "flow_at_analysis_size", "photometric_weighting", "aperture_weighting")
+_BOOLEANS = ("refine_at_analysis_size", "flow_at_analysis_size", "photometric_weighting", "aperture_weighting",
+             "chain_flows")
 
 
 @dataclass(frozen=True)
@@ -153,6 +154,10 @@ class DetectionParams:
         the reference's structure tensor (:mod:`gapflyt.perception.aperture`):
         on stripes only the flow across them counts, and the translation
         direction is fitted where the texture fixes the flow's direction.
+    chain_flows : bool
+        Match a scan frame far from the reference through the nearer scan
+        frames and compose the flows
+        (:func:`gapflyt.perception.flows.scan_flows`): each flow spans one step.
 
     Raises
     ------
@@ -195,6 +200,7 @@ class DetectionParams:
     photometric_weighting: bool = True
     min_relative_frame_quality: float = 0.8
     aperture_weighting: bool = False
+    chain_flows: bool = True
 
     def __post_init__(self):
         check_flow_method(self.flow, "flow")
