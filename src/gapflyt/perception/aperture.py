@@ -6,7 +6,7 @@ the flow along the stripes is whatever the flow method interpolated into it,
 and on a repetitive pattern it is often a wrong match. The local structure
 tensor of the reference,
 
-    T(x) = G_σ * (∇I ∇Iᵀ),
+    T(x) = B_σ * (∇I ∇Iᵀ)   (B_σ: a box window of standard deviation σ),
 
 has one large eigenvalue across such stripes and a small one along them.
 Normalised and floored by a share ε of its typical trace,
@@ -77,7 +77,7 @@ def aperture_tensor(gray: np.ndarray, sigma_px: float, floor_share: float = TENS
     ----------
     gray : ndarray of uint8 or float, shape (H, W)
     sigma_px : float
-        Standard deviation of the Gaussian window, pixels (> 0).
+        Standard deviation of the window (a box of width √12 σ), pixels (> 0).
     floor_share : float
         ε as a share of the median of tr T (> 0).
 
@@ -88,10 +88,11 @@ def aperture_tensor(gray: np.ndarray, sigma_px: float, floor_share: float = TENS
     image = gray.astype(np.float32)
     gx = cv2.Sobel(image, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
     gy = cv2.Sobel(image, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
-    sigma = max(float(sigma_px), 0.5)
-    txx = cv2.GaussianBlur(gx * gx, (0, 0), sigma)
-    txy = cv2.GaussianBlur(gx * gy, (0, 0), sigma)
-    tyy = cv2.GaussianBlur(gy * gy, (0, 0), sigma)
+    # A box of the Gaussian's standard deviation (width √12 σ), all three
+    # products in one pass: the window only sets the scale of the texture.
+    width = max(3, 2 * int(round(np.sqrt(12.0) * max(float(sigma_px), 0.5) / 2.0)) + 1)
+    products = cv2.merge([gx * gx, gx * gy, gy * gy])
+    txx, txy, tyy = cv2.split(cv2.boxFilter(products, -1, (width, width)))
     eps = np.float32(max(floor_share * image_median(txx + tyy), 1e-6))
     norm = 2.0 / (txx + tyy + 2.0 * eps)
     return ApertureTensor((txx + eps) * norm, txy * norm, (tyy + eps) * norm)

@@ -513,7 +513,8 @@ def _detect_once(reference, frames, flow, params: DetectionParams, max_workers: 
     timings["validate"] = _ms_since(t0)
 
     t = time.perf_counter()
-    flows = scan_flows(scan.reference, scan.frames, flow=flow, max_workers=max_workers, chain=params.chain_flows)
+    flows = scan_flows(scan.reference, scan.frames, flow=flow, max_workers=max_workers, chain=params.chain_flows,
+                       shifts_px=scan.shifts_px)
     timings["flow"] = _ms_since(t)
 
     t = time.perf_counter()
@@ -524,7 +525,8 @@ def _detect_once(reference, frames, flow, params: DetectionParams, max_workers: 
     notes = list(scan.notes) + [f"scan frame {scan.frame_numbers[k]} left out: no motion against the reference"
                                 for k in range(len(flows)) if k not in moving]
     numbers = [scan.frame_numbers[k] for k in moving]
-    scan = replace(scan, frames=[scan.frames[k] for k in moving], frame_numbers=numbers)
+    scan = replace(scan, frames=[scan.frames[k] for k in moving], frame_numbers=numbers,
+                   shifts_px=scan.shifts_px[moving])
     flows = [flows[k] for k in moving]
     analysis = replace(analysis, frames=[analysis.frames[k] for k in moving],
                        flows=[analysis.flows[k] for k in moving])

@@ -96,6 +96,7 @@ def scan_flows(
     flow=DEFAULT_FLOW_METHOD,
     max_workers: int = 2,
     chain: bool = False,
+    shifts_px: np.ndarray | None = None,
 ) -> list[np.ndarray]:
     """Dense flow from `reference` to each of `frames`.
 
@@ -118,6 +119,10 @@ def scan_flows(
         Threads for the flows (OpenCV releases the GIL).
     chain : bool
         Chain the flows of far frames through nearer ones.
+    shifts_px : ndarray of float, shape (N, 2), optional
+        Each frame's dominant shift from `reference`, pixels, when already
+        measured (:attr:`gapflyt.perception.frames.ScanImages.shifts_px`);
+        else :func:`dominant_shifts`.
 
     Returns
     -------
@@ -127,7 +132,8 @@ def scan_flows(
     predecessor = [-1] * len(frames)
     if chain and isinstance(flow, str) and len(frames) > 1:
         min_shift = CHAIN_MIN_SHIFT_FRACTION * float(np.hypot(*reference.shape))
-        predecessor = chain_order(dominant_shifts(reference, frames), min_shift)
+        shifts = dominant_shifts(reference, frames) if shifts_px is None else np.asarray(shifts_px, float)
+        predecessor = chain_order(shifts, min_shift)
     sources = [reference if p < 0 else frames[p] for p in predecessor]
     if max_workers > 1 and len(frames) > 1:
         pool = _flow_pool(min(max_workers, len(frames)))

@@ -29,7 +29,8 @@ from gapflyt.perception.parallax import photometric_weights
 
 __all__ = [
     "ScanImages", "frame_list", "channel_mean_gray", "as_scan_image", "texture_level", "check_texture",
-    "EXPOSURE_QUANTILES_PCT", "EXPOSURE_FIT_SHORT_SIDE_PX", "MIN_EXPOSURE_LEVEL", "MIN_GAIN_CONSISTENCY", "MIN_MATCHED_FLOW_QUALITY", "match_exposure", "flow_scale", "prepare_scan", "resize_image", "resize_mask", "select_frames",
+    "EXPOSURE_QUANTILES_PCT", "EXPOSURE_FIT_SHORT_SIDE_PX", "MIN_EXPOSURE_LEVEL", "MIN_GAIN_CONSISTENCY", "MIN_MATCHED_FLOW_QUALITY", "match_exposure",
+    "match_exposure_and_shift", "exposure_fit_copy", "flow_scale", "prepare_scan", "resize_image", "resize_mask", "select_frames",
 ]
 
 
@@ -56,6 +57,10 @@ class ScanImages:
         How many scan frames were given.
     notes : list of str
         Frames left out and why.
+    shifts_px : ndarray of float, shape (len(frames), 2)
+        Dominant shift (dx, dy) of each of `frames` from the reference, flow
+        pixels: the phase correlation the exposure fit measures anyway
+        (:func:`match_exposure`), which orders the chained flows.
     """
 
     reference: np.ndarray
@@ -66,6 +71,7 @@ class ScanImages:
     frame_numbers: list[int]
     n_given: int
     notes: list[str]
+    shifts_px: np.ndarray
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -217,21 +223,39 @@ def match_exposure(reference: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray
     gain : float
         ``matched ≈ gain · frame`` (1 when left as it is).
     """
+    matched, gain, _ = match_exposure_and_shift(reference, frame)
+    return matched, gain
+
+
+def exposure_fit_copy(image: np.ndarray) -> np.ndarray:
+    """`image` reduced (never enlarged) to a short side of :data:`EXPOSURE_FIT_SHORT_SIDE_PX`, the exposure fit's size."""
+    shrink = min(1.0, EXPOSURE_FIT_SHORT_SIDE_PX / min(image.shape))
+    if shrink >= 1.0:
+        return image
+    size = (max(1, round(image.shape[1] * shrink)), max(1, round(image.shape[0] * shrink)))
+    return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+
+
+def match_exposure_and_shift(reference: np.ndarray, frame: np.ndarray, small_reference: np.ndarray | None = None,
+                             ) -> tuple[np.ndarray, float, np.ndarray]:
+    """:func:`match_exposure`, and the dominant shift (dx, dy) of `frame` from `reference` it was fitted under, pixels.
+
+    `small_reference` is :func:`exposure_fit_copy` of `reference` when the
+    caller fits several frames to it (computed here when omitted).
+    """
     # The gain is a global property: a copy of about the analysis size is
     # enough to fit it, and keeps the fit's cost small at any input size.
-    shrink = min(1.0, EXPOSURE_FIT_SHORT_SIDE_PX / min(reference.shape))
-    small_ref, small_frame = reference, frame
-    if shrink < 1.0:
-        size = (max(1, round(reference.shape[1] * shrink)), max(1, round(reference.shape[0] * shrink)))
-        small_ref = cv2.resize(reference, size, interpolation=cv2.INTER_AREA)
-        small_frame = cv2.resize(frame, size, interpolation=cv2.INTER_AREA)
-    ref_part, frame_part = _overlap(small_ref, small_frame)
+    small_ref = exposure_fit_copy(reference) if small_reference is None else small_reference
+    small_frame = exposure_fit_copy(frame)
+    shrink = small_ref.shape[0] / reference.shape[0]
+    ref_part, frame_part, small_shift = _overlap(small_ref, small_frame)
+    shift = np.asarray(small_shift, dtype=np.float64) / shrink
     q_frame = np.percentile(frame_part, EXPOSURE_QUANTILES_PCT).astype(np.float64)
     q_ref = np.percentile(ref_part, EXPOSURE_QUANTILES_PCT).astype(np.float64)
     # Dark levels carry the sensor's noise and black level more than the exposure.
     lit = q_frame >= MIN_EXPOSURE_LEVEL
     if np.count_nonzero(lit) < len(q_frame) // 2:
-        return frame, 1.0  # a dark frame: too little light to fit a gain on
+        return frame, 1.0, shift  # a dark frame: too little light to fit a gain on
     ratios = q_ref[lit] / q_frame[lit]
     gain = float(np.median(ratios))
     spread = float(np.median(np.abs(ratios - gain)))
@@ -239,12 +263,12 @@ def match_exposure(reference: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray
     # parallax of a forward motion, surfaces entering the view) scatters the
     # ratios instead, and is no reason to touch the frame.
     if abs(gain - 1.0) * q_frame[-1] < 1.0 or abs(gain - 1.0) < MIN_GAIN_CONSISTENCY * spread:
-        return frame, 1.0
-    return cv2.convertScaleAbs(frame, alpha=gain, beta=0.0), gain
+        return frame, 1.0, shift
+    return cv2.convertScaleAbs(frame, alpha=gain, beta=0.0), gain, shift
 
 
-def _overlap(reference: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The parts of the two frames that see the same surfaces under their dominant shift.
+def _overlap(reference: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
+    """The parts of the two frames that see the same surfaces under their dominant shift, and the shift (dx, dy).
 
     The shift is the phase correlation's peak (the near wall's motion, which
     fills most of the view); what entered or left the view is cut off, so
@@ -254,10 +278,10 @@ def _overlap(reference: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray, np.n
     h, w = reference.shape
     sx, sy = int(round(dx)), int(round(dy))
     if abs(sx) >= w // 2 or abs(sy) >= h // 2:
-        return reference, frame
+        return reference, frame, (dx, dy)
     ref_part = reference[max(0, -sy):h - max(0, sy), max(0, -sx):w - max(0, sx)]
     frame_part = frame[max(0, sy):h - max(0, -sy), max(0, sx):w - max(0, -sx)]
-    return ref_part, frame_part
+    return ref_part, frame_part, (dx, dy)
 
 
 def flow_scale(shape: tuple[int, int], analysis_short_side_px: int, flow_at_analysis_size: bool) -> float:
@@ -324,16 +348,20 @@ def prepare_scan(
     if not textured:
         check_texture(grays[0], min_texture, "every scan frame" if len(grays) > 1 else names[0], analysis_short_side_px)
     notes = [f"{names[k]} left out: no texture to match to the reference" for k in range(len(grays)) if k not in textured]
-    grays = [match_exposure(ref_gray, grays[k])[0] for k in textured]
+    small_reference = exposure_fit_copy(ref_gray)
+    matched = [match_exposure_and_shift(ref_gray, grays[k], small_reference) for k in textured]
+    grays = [m[0] for m in matched]
     h, w = ref_gray.shape
     scale = flow_scale((h, w), analysis_short_side_px, flow_at_analysis_size)
+    shifts = np.array([m[2] for m in matched], dtype=np.float64).reshape(-1, 2) * scale
     if scale != 1.0:
         size = (int(round(w * scale)), int(round(h * scale)))
         interpolation = cv2.INTER_LINEAR if scale > 1.0 else cv2.INTER_AREA
         ref_gray = resize_image(ref_gray, size, interpolation)
         grays = [resize_image(g, size, interpolation) for g in grays]
         ref_image = resize_image(ref_image, size, interpolation)
-    return ScanImages(ref_gray, grays, ref_image, (h, w), scale, [k + 1 for k in textured], len(frames), notes)
+    return ScanImages(ref_gray, grays, ref_image, (h, w), scale, [k + 1 for k in textured], len(frames), notes,
+                      shifts)
 
 
 def resize_image(img: np.ndarray, size: tuple[int, int], interpolation: int) -> np.ndarray:

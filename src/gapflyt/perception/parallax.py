@@ -239,12 +239,15 @@ def inverse_depth_from_flows(
 
     Per frame, with V_k a unit direction, b_k ρ = (ṗ_k · a_k) / |a_k|², where
     the frame's baseline b_k is the median of that ratio (the dominant
-    wall's); the stack is ρ = Σ w_k ṗ_k·a_k / Σ w_k b_k |a_k|², which
-    weights each frame by how much parallax it carries at that pixel and by
-    the confidence `w_k` in its flow there, and reduces to the mean flow
-    magnitude of the paper for lateral scans and unit weights. Where the
-    weights differ between frames, frames of different baselines still
-    measure ρ in one unit.
+    wall's); the stack is ρ = Σ w_k ṗ_k·a_k / b_k / Σ w_k |a_k|², which
+    weights each frame by the strength of its translation field at that
+    pixel (small near a FOE) and by the confidence `w_k` in its flow there,
+    and is proportional to the mean flow magnitude of the paper for lateral
+    scans and unit weights. Where the weights differ between frames, frames
+    of different baselines still measure ρ in one unit. (The frames count
+    alike rather than by their baselines: over a long baseline a flow
+    method smears a small far region into the wall's flow, measured on the
+    shift suite's tuning seeds.)
 
     The translation direction of each frame is fitted where the reference's
     aperture `tensor` T̂ says the flow's direction is measured (its
@@ -294,12 +297,12 @@ def inverse_depth_from_flows(
         else:
             along = tensor.bilinear(flow[..., 0], flow[..., 1], ax, ay)
             strength = tensor.quadratic(ax, ay)
-        # V is a unit direction, so ṗ·a/|a|² is ρ times the frame's baseline.
-        # Dividing by the baseline in the denominator only keeps the paper's
-        # weighting of the frames (each by its flow) and measures ρ in one
-        # unit in every frame: else a pixel where the long baselines have
-        # small weights, as at the border they leave the view by, reads as far.
-        strength = strength * _baseline(flow, ax, ay)
+        # V is a unit direction, so ṗ·a/|a|² is ρ times the frame's baseline:
+        # divided by it, every frame measures ρ in one unit (else a pixel
+        # where the long baselines have small weights, as at the border they
+        # leave the view by or in a small far region whose flow they smear
+        # into the wall's, reads as far or as near), and each counts alike.
+        along = along / _baseline(flow, ax, ay)
         num += along if wk is None else wk * along
         den += strength if wk is None else wk * strength
     typical = image_median(den) or 1.0
