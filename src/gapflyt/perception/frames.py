@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from gapflyt._shared.limits import check_image_size
 from gapflyt._shared.validation import as_gray_uint8, check_same_shape
 from gapflyt.errors import InvalidInputError, NoTextureError
 from gapflyt.perception.parallax import photometric_weights
@@ -115,6 +116,16 @@ def channel_mean_gray(channels: Sequence[np.ndarray]) -> np.ndarray:
     return (total // 3).astype(np.uint8)
 
 
+#: (c0 + c1 + c2 − 1) / 3, rounded, is ⌊(c0 + c1 + c2) / 3⌋ for integer sums
+#: (the fraction is never ½): :func:`channel_mean_gray` in one OpenCV pass.
+_MEAN_OF_CHANNELS = np.array([[1.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0, -1.0 / 3.0]])
+
+
+def _channel_mean_gray_uint8(colour: np.ndarray) -> np.ndarray:
+    """:func:`channel_mean_gray` of a contiguous uint8 (H, W, 3) image, uint8 (H, W)."""
+    return cv2.transform(colour, _MEAN_OF_CHANNELS)
+
+
 def as_scan_image(image, name: str) -> tuple[np.ndarray, np.ndarray]:
     """(gray, image): a checked frame as channel-symmetric gray and as uint8 colour (or gray).
 
@@ -139,10 +150,11 @@ def as_scan_image(image, name: str) -> tuple[np.ndarray, np.ndarray]:
     """
     arr = None if image is None else np.asarray(image)
     if arr is not None and arr.ndim == 3 and arr.shape[2] in (3, 4) and arr.dtype == np.uint8:
-        # 8-bit colour needs no conversion: one check of the image, one split.
-        as_gray_uint8(arr[..., 0], name)
+        # 8-bit colour needs no conversion: a check of its size, and the
+        # channels' mean in one pass.
+        check_image_size(arr.shape[1], arr.shape[0], name)
         colour = np.ascontiguousarray(arr[..., :3])
-        return channel_mean_gray(cv2.split(colour)), colour
+        return _channel_mean_gray_uint8(colour), colour
     if arr is not None and arr.ndim == 3 and arr.shape[2] in (3, 4) and arr.dtype != object:
         channels = [as_gray_uint8(arr[..., c], name) for c in range(3)]
         return channel_mean_gray(channels), np.dstack(channels)

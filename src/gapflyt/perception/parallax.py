@@ -84,13 +84,25 @@ def _centred_grid(h: int, w: int, scale: float):
 
 #: Random pairs of flow constraints tried for the robust start of the translation fit,
 #: and how many constraints each is scored on (a random subset: a median needs few).
-TRANSLATION_HYPOTHESES = 100
-TRANSLATION_SCORED_ROWS = 300
+TRANSLATION_HYPOTHESES = 50
+TRANSLATION_SCORED_ROWS = 200
 
 
 #: Median residual (sine of the angle between flow and field) under which a
 #: least-squares or lateral direction is accepted without trying pairs: about 1°.
 GOOD_DIRECTION_RESIDUAL = 0.02
+
+
+def _middle(values: np.ndarray) -> np.ndarray:
+    """The middle order statistic of `values` along axis 0 (the median, the upper one for even counts)."""
+    k = len(values) // 2
+    return np.partition(values, k, axis=0)[k]
+
+
+def _null_direction(rows: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """The unit V minimising Σ (w_i rows_i · V)²: the smallest eigenvector of the 3×3 normal matrix."""
+    weighted = rows * weights[:, None]
+    return np.linalg.eigh(weighted.T @ weighted)[1][:, 0]
 
 
 def _least_median_direction(unit_rows: np.ndarray, trusted: np.ndarray, starts: np.ndarray) -> np.ndarray:
@@ -108,7 +120,7 @@ def _least_median_direction(unit_rows: np.ndarray, trusted: np.ndarray, starts: 
     rng = np.random.default_rng(len(unit_rows))
     pool = np.flatnonzero(trusted)
     scored = unit_rows[pool[rng.integers(len(pool), size=min(len(pool), TRANSLATION_SCORED_ROWS))]]
-    medians = np.median(np.abs(scored @ starts.T), axis=0)
+    medians = _middle(np.abs(scored @ starts.T))
     if medians.min() <= GOOD_DIRECTION_RESIDUAL:
         return starts[int(np.argmin(medians))]
     pairs = pool[rng.integers(len(pool), size=(TRANSLATION_HYPOTHESES, 2))]
@@ -116,7 +128,7 @@ def _least_median_direction(unit_rows: np.ndarray, trusted: np.ndarray, starts: 
     lengths = np.linalg.norm(candidates, axis=1)
     keep = lengths > 1e-9
     candidates = np.vstack([candidates[keep] / lengths[keep, None], starts])
-    medians = np.median(np.abs(scored @ candidates.T), axis=0)
+    medians = _middle(np.abs(scored @ candidates.T))
     return candidates[int(np.argmin(medians))]
 
 
@@ -169,20 +181,19 @@ def estimate_translation(flow: np.ndarray, samples: int = 1500, iterations: int 
     trusted = prior >= 0.5 * prior.max()
     if trusted.sum() < 10:
         trusted[:] = True
-    lateral = np.array([-np.median(u[ok]), -np.median(v[ok]), 0.0])
+    lateral = np.array([-_middle(u[ok]), -_middle(v[ok]), 0.0])
     lateral = lateral / (np.linalg.norm(lateral) or 1.0)
-    least_squares = np.linalg.svd(unit_rows * prior[:, None], full_matrices=False)[2][-1]
+    least_squares = _null_direction(unit_rows, prior)
     direction = _least_median_direction(unit_rows, trusted, np.vstack([least_squares, lateral]))
     weights = prior
     for _ in range(iterations):
         resid = np.abs(unit_rows @ direction)
-        cutoff = max(3.0 * np.median(resid[trusted]), 1e-3)
+        cutoff = max(3.0 * _middle(resid[trusted]), 1e-3)
         weights = prior * (resid <= cutoff)
         if weights.sum() < 10:
             weights = prior
             break
-        _, _, vt = np.linalg.svd(unit_rows * weights[:, None], full_matrices=False)
-        direction = vt[-1]
+        direction = _null_direction(unit_rows, weights)
     return _oriented_estimate(direction, xs[ok], ys[ok], u[ok], v[ok], (h, w), scale,
                               float(weights.sum() / prior.sum()))
 
@@ -192,7 +203,7 @@ def _oriented_estimate(direction, xs, ys, u, v, shape, scale, inlier_fraction) -
     h, w = shape
     ax = xs * direction[2] - direction[0]
     ay = ys * direction[2] - direction[1]
-    if np.median(u * ax + v * ay) < 0:
+    if _middle(u * ax + v * ay) < 0:
         direction = -direction
     direction = direction / np.linalg.norm(direction)
     foe = None
@@ -264,7 +275,8 @@ def inverse_depth_from_flows(
         :func:`photometric_weights`); uniform when omitted.
     tensor : ApertureTensor, optional
         :func:`gapflyt.perception.aperture.aperture_tensor` of the reference
-        (uniform trust and the Euclidean metric when omitted).
+        (uniform trust and the Euclidean metric when omitted); of a reduced
+        copy of it, it only weights the translation fit (no metric).
     aperture_metric : bool
         Read ρ in the metric of `tensor` (else the Euclidean one).
 
@@ -278,7 +290,13 @@ def inverse_depth_from_flows(
     translations : list of TranslationEstimate
     """
     h, w = flows[0].shape[:2]
-    isotropy = None if tensor is None else tensor.isotropy()
+    isotropy = None
+    if tensor is not None:
+        isotropy = tensor.isotropy()
+        if isotropy.shape != (h, w):
+            # A tensor of a reduced copy: only the translation fit's samples read it.
+            isotropy = cv2.resize(isotropy, (w, h), interpolation=cv2.INTER_NEAREST)
+            aperture_metric = False
     estimates = [estimate_translation(f, pixel_weights=isotropy) for f in flows]
     scale = estimates[0].scale_px
     xs, ys = _centred_grid(h, w, scale)
@@ -322,12 +340,17 @@ def inverse_depth_from_flows(
     return inverse_depth.astype(np.float32), (den / typical).astype(np.float32), estimates
 
 
+#: Pixel stride of the samples a frame's baseline is read from.
+BASELINE_STRIDE = 4
+
+
 def _baseline(flow: np.ndarray, ax: np.ndarray, ay: np.ndarray) -> np.float32:
     """The frame's typical ρ·(its baseline) along the unit-direction field (ax, ay): the median of ṗ·a/|a|².
 
-    Taken where the field is at least a quarter of its typical strength (not at a FOE).
+    Taken where the field is at least a quarter of its typical strength (not
+    at a FOE), on every :data:`BASELINE_STRIDE`-th pixel: one number per frame.
     """
-    sub = (slice(None, None, STATS_STRIDE), slice(None, None, STATS_STRIDE))
+    sub = (slice(None, None, BASELINE_STRIDE), slice(None, None, BASELINE_STRIDE))
     fx, fy = flow[sub][..., 0], flow[sub][..., 1]
     axs, ays = np.broadcast_arrays(ax, ay)
     axs, ays = axs[sub], ays[sub]
