@@ -45,6 +45,7 @@ import numpy as np
 
 from gapflyt._shared.imaging import image_median
 from gapflyt.errors import InvalidInputError, NoMotionError
+from gapflyt.perception.aperture import TENSOR_SIGMA_FRACTION, aperture_tensor
 from gapflyt.perception.candidates import CLEAR_DEPTH_CONTRAST, CandidateChoice, choose_opening, contour_of
 from gapflyt.perception.confidence import OpeningEvidence, confidence_from_evidence
 from gapflyt.perception.flows import AnalysisScan, at_analysis_size, check_motion, scan_flows
@@ -355,7 +356,15 @@ def _parallax_stage(analysis: AnalysisScan, params: DetectionParams) -> _Stack:
     if params.parallax_model == "lateral" and weights is None and len(used) == len(analysis.flows):
         parallax = mean_mag  # the paper's stack, already computed
     else:
-        parallax = relative_inverse_depth([analysis.flows[k] for k in used], weights, params.parallax_model)
+        tensor = None
+        if params.parallax_model == "translation":
+            # Without the metric the tensor only weights the translation fit's
+            # samples (every few pixels): half the size is enough.
+            image = analysis.reference if params.aperture_weighting else cv2.pyrDown(analysis.reference)
+            tensor = aperture_tensor(image, TENSOR_SIGMA_FRACTION * analysis.diagonal_px * image.shape[0]
+                                     / analysis.shape[0])
+        parallax = relative_inverse_depth([analysis.flows[k] for k in used], weights, params.parallax_model,
+                                          tensor, params.aperture_weighting)
     sigma = max(0.0, params.smoothing_fraction * analysis.diagonal_px)
     depth_proxy = depth_proxy_from_flow(parallax, smoothing_px=sigma)
     quality = _flow_quality(analysis, used, weights)
@@ -508,7 +517,8 @@ def _detect_once(reference, frames, flow, params: DetectionParams, max_workers: 
     timings["validate"] = _ms_since(t0)
 
     t = time.perf_counter()
-    flows = scan_flows(scan.reference, scan.frames, flow=flow, max_workers=max_workers)
+    flows = scan_flows(scan.reference, scan.frames, flow=flow, max_workers=max_workers, chain=params.chain_flows,
+                       shifts_px=scan.shifts_px)
     timings["flow"] = _ms_since(t)
 
     t = time.perf_counter()
@@ -519,7 +529,8 @@ def _detect_once(reference, frames, flow, params: DetectionParams, max_workers: 
     notes = list(scan.notes) + [f"scan frame {scan.frame_numbers[k]} left out: no motion against the reference"
                                 for k in range(len(flows)) if k not in moving]
     numbers = [scan.frame_numbers[k] for k in moving]
-    scan = replace(scan, frames=[scan.frames[k] for k in moving], frame_numbers=numbers)
+    scan = replace(scan, frames=[scan.frames[k] for k in moving], frame_numbers=numbers,
+                   shifts_px=scan.shifts_px[moving])
     flows = [flows[k] for k in moving]
     analysis = replace(analysis, frames=[analysis.frames[k] for k in moving],
                        flows=[analysis.flows[k] for k in moving])
