@@ -28,6 +28,7 @@ from gapflyt._shared.imaging import image_percentile
 from gapflyt.geometry.morphology import disk, fill_holes, radius_from_fraction, signed_distance
 from gapflyt.perception.parallax import xi_from_depth_proxy
 from gapflyt.perception.params import DetectionParams
+from gapflyt.perception.stepcut import grow_to_step_middle
 
 __all__ = [
     "CandidateBlobs", "CandidateChoice", "far_side_span", "edge_candidates", "level_candidates",
@@ -345,9 +346,16 @@ def _search(depth_proxy: np.ndarray, xi: np.ndarray, params: DetectionParams, di
                 key = why.split(" (")[0]
                 rejections[key] = rejections.get(key, 0) + 1
                 continue
-            accepted.append((score, contrast, _grown(blobs, lab)))
+            accepted.append((score, contrast, _step_cut(_grown(blobs, lab), depth_proxy, params, diag)))
     kept = _distinct_gaps(accepted)
     return CandidateChoice([m for _, _, m in kept], [c for _, c, _ in kept], rejections, cut, cut_contrast)
+
+
+def _step_cut(mask: np.ndarray, depth_proxy: np.ndarray, params: DetectionParams, diag: float) -> np.ndarray:
+    """`mask` cut at the middle of its own depth step (``params.step_cut_fraction``; None: as it is)."""
+    if params.step_cut_fraction is None:
+        return mask
+    return grow_to_step_middle(mask, depth_proxy, diag, params.step_cut_fraction, params.step_cut_reach)
 
 
 def _grown(blobs: CandidateBlobs, label: int) -> np.ndarray:

@@ -148,6 +148,14 @@ class DetectionParams:
     min_relative_frame_quality : float
         In [0, 1]: frames whose mean photometric weight is below this share
         of the best frame's are left out of the stack.
+    step_cut_fraction : float or None
+        In (0, 1): each accepted candidate is grown into the nearby pixels
+        beyond this share of its own depth step, from its rim's level (0) to
+        its inside's (1) (:func:`gapflyt.perception.stepcut.grow_to_step_middle`);
+        None leaves the candidates as the sources cut them.
+    step_cut_reach : float
+        Greater than 0: that growth stays within this many of the
+        candidate's equivalent radii.
 
     Raises
     ------
@@ -189,6 +197,8 @@ class DetectionParams:
     refine_max_frames: int | None = None
     photometric_weighting: bool = True
     min_relative_frame_quality: float = 0.8
+    step_cut_fraction: float | None = 0.5
+    step_cut_reach: float = 1.0
 
     def __post_init__(self):
         check_flow_method(self.flow, "flow")
@@ -209,6 +219,9 @@ class DetectionParams:
         for name in _BOOLEANS:
             check_bool(getattr(self, name), name)
         check_integer(self.refine_max_frames, "refine_max_frames", 1, allow_none=True)
+        if self.step_cut_fraction is not None:
+            check_real(self.step_cut_fraction, "step_cut_fraction", 0.0, 1.0, low_open=True, high_open=True)
+        check_real(self.step_cut_reach, "step_cut_reach", 0.0, None, low_open=True)
 
     @property
     def refine_method(self) -> str | None:

@@ -1,0 +1,107 @@
+"""An opening cut at the middle of its own depth step.
+
+The candidate sources cut the depth proxy at levels that are shares of the
+whole image's far-side span (and at Ξ's edges). A gap whose far side reads
+nearer than the farthest region in view, or whose thin parts the flow smears
+towards the wall (the arms of a U, the horns of a crescent, a slot), falls
+partly below those levels: the candidate is the gap's farthest core only.
+
+The paper cuts the depth proxy at the middle of the depth step. Done per
+candidate, with the step measured at the candidate itself (the median depth
+inside it against that of the ring of wall around it), the cut follows the
+gap's own contour: the candidate is grown into the connected pixels nearby
+that lie beyond that middle. The growth is refused where it leaks (it would
+reach the image border, or more than :data:`MAX_STEP_GROWTH` times the
+candidate): then the middle of the step does not enclose one gap.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from gapflyt.geometry.morphology import bounding_slices, fill_holes, signed_distance
+
+__all__ = ["MAX_STEP_GROWTH", "step_levels", "grow_to_step_middle"]
+
+#: Growth at the step's middle is kept only up to this many times the candidate's area.
+MAX_STEP_GROWTH = 3.0
+
+
+def _ring_radius(area: int, diag: float) -> int:
+    """Width of the ring of wall around a candidate, pixels (as the candidate checks use)."""
+    return int(max(2, round(0.02 * diag), round(0.25 * np.sqrt(area / np.pi))))
+
+
+def step_levels(mask: np.ndarray, depth_proxy: np.ndarray, diag: float) -> tuple[float, float]:
+    """(inside, rim): median depth proxy in the candidate's core and in the ring of wall around it.
+
+    Parameters
+    ----------
+    mask : ndarray of bool, shape (h, w)
+        The candidate.
+    depth_proxy : ndarray of float32, shape (h, w)
+    diag : float
+        Image diagonal, pixels.
+    """
+    area = int(mask.sum())
+    ring_r = _ring_radius(area, diag)
+    rows, cols = bounding_slices(mask, ring_r + 3)
+    sd = signed_distance(mask[rows, cols])
+    proxy = depth_proxy[rows, cols]
+    core = sd > 0.3 * np.sqrt(area / np.pi)
+    inside = core if core.sum() >= 0.1 * area else sd > 0
+    ring = (sd <= -2) & (sd > -(ring_r + 2))
+    if not ring.any():
+        return float(np.median(proxy[inside])), float(np.median(proxy[inside]))
+    return float(np.median(proxy[inside])), float(np.median(proxy[ring]))
+
+
+def grow_to_step_middle(mask: np.ndarray, depth_proxy: np.ndarray, diag: float, fraction: float = 0.5,
+                        reach_fraction: float = 1.0) -> np.ndarray:
+    """`mask` grown into the nearby pixels beyond the middle of its own depth step.
+
+    Parameters
+    ----------
+    mask : ndarray of bool, shape (h, w)
+        An accepted candidate.
+    depth_proxy : ndarray of float32, shape (h, w)
+    diag : float
+        Image diagonal, pixels.
+    fraction : float
+        In (0, 1): where between the rim's level (0) and the inside's (1) the step is cut.
+    reach_fraction : float
+        The growth stays within this many equivalent radii of the candidate.
+
+    Returns
+    -------
+    ndarray of bool, shape (h, w)
+        The grown candidate, holes filled; `mask` itself where the cut leaks
+        or the candidate does not stand out from its rim.
+    """
+    area = int(mask.sum())
+    if area == 0:
+        return mask
+    inside, rim = step_levels(mask, depth_proxy, diag)
+    if inside <= rim:
+        return mask
+    level = rim + fraction * (inside - rim)
+    reach = int(max(2, round(reach_fraction * np.sqrt(area / np.pi))))
+    rows, cols = bounding_slices(mask, reach + 1)
+    sub = mask[rows, cols]
+    near = signed_distance(sub) > -reach
+    beyond = (depth_proxy[rows, cols] > level) & near
+    n, labels = cv2.connectedComponents((beyond | sub).astype(np.uint8), connectivity=8)
+    keep = np.unique(labels[sub])
+    grown_sub = np.isin(labels, keep[keep > 0])
+    h, w = mask.shape
+    touches = (rows.start == 0 and grown_sub[0].any()) or (cols.start == 0 and grown_sub[:, 0].any()) or \
+        (rows.stop == h and grown_sub[-1].any()) or (cols.stop == w and grown_sub[:, -1].any())
+    if touches and not ((rows.start == 0 and sub[0].any()) or (cols.start == 0 and sub[:, 0].any())
+                        or (rows.stop == h and sub[-1].any()) or (cols.stop == w and sub[:, -1].any())):
+        return mask
+    if grown_sub.sum() > MAX_STEP_GROWTH * area:
+        return mask
+    grown = mask.copy()
+    grown[rows, cols] |= grown_sub
+    return fill_holes(grown)
