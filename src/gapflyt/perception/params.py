@@ -197,8 +197,8 @@ class DetectionParams:
     refine_max_frames: int | None = None
     photometric_weighting: bool = True
     min_relative_frame_quality: float = 0.8
-    step_cut_fraction: float | None = 0.5
-    step_cut_reach: float = 1.0
+    step_cut_fraction: float | None = 0.25
+    step_cut_reach: float = 1.5
 
     def __post_init__(self):
         check_flow_method(self.flow, "flow")
