@@ -1,5 +1,6 @@
 """Boundary refinement methods on a rendered scan."""
 
+import cv2
 import numpy as np
 import pytest
 
@@ -12,6 +13,7 @@ from gapflyt.perception.metrics import score_detection
 from gapflyt.perception.refine import (
     REFINE_METHODS,
     appearance_separation,
+    choose_refinement,
     refine_opening,
 )
 
@@ -60,3 +62,43 @@ def test_refine_rejects_bad_input(scan):
         refine_opening(raw.unrefined_opening, ref.image, method="layers")
     with pytest.raises(InvalidInputError, match="NaN"):
         refine_opening(np.full(raw.unrefined_opening.shape, np.nan), ref.image, method="grabcut")
+
+
+def _two_tone(inside_value: int, outside_value: int, size=(120, 160), seed=0):
+    """A gray image with a disc of one textured tone inside another: (image, disc mask)."""
+    rng = np.random.default_rng(seed)
+    h, w = size
+    yy, xx = np.mgrid[:h, :w]
+    disc = (yy - h // 2) ** 2 + (xx - w // 2) ** 2 < 30 ** 2
+    image = np.where(disc, inside_value, outside_value) + rng.integers(-20, 21, size)
+    return np.clip(image, 0, 255).astype(np.uint8), disc
+
+
+def test_auto_snaps_with_colour_only_where_the_walls_look_different():
+    alike, disc = _two_tone(120, 120)
+    assert choose_refinement(disc, alike) == "layers"
+    assert choose_refinement(disc, alike, upsampled=True) == "layers"
+    different, disc = _two_tone(40, 200)
+    assert choose_refinement(disc, different) == "layers+grabcut"
+    # In upsampled frames motion is weak at the boundary: colour alone on a small crop.
+    assert choose_refinement(disc, different, upsampled=True) == "grabcut"
+    big = np.zeros((400, 600), bool)
+    big[50:350, 100:500] = True
+    big_different = np.where(big, 40, 200).astype(np.uint8)
+    big_different[::2, ::2] += 15  # some texture
+    assert choose_refinement(big, big_different, upsampled=True) == "layers+grabcut"
+
+
+@pytest.mark.slow
+def test_the_colour_snap_stays_within_its_band(scan):
+    """layers+grabcut moves the contour of the layers test by at most the snap band (2 x 0.15 of its band)."""
+    ref, grays, flows, raw = scan
+    from gapflyt.perception.refine import GRABCUT_SNAP_FRACTION, layers_band_radius_px
+
+    layered = refine_opening(raw.unrefined_opening, ref.image, method="layers", frames=grays, flows=flows)
+    snapped = refine_opening(raw.unrefined_opening, ref.image, method="layers+grabcut", frames=grays, flows=flows)
+    reach = 2 * max(1, round(GRABCUT_SNAP_FRACTION * layers_band_radius_px(raw.unrefined_opening))) + 1
+    grown = cv2.dilate(layered.astype(np.uint8), np.ones((2 * reach + 1, 2 * reach + 1), np.uint8)) > 0
+    shrunk = cv2.erode(layered.astype(np.uint8), np.ones((2 * reach + 1, 2 * reach + 1), np.uint8)) > 0
+    assert not np.any(snapped & ~grown)
+    assert np.all(snapped[shrunk])

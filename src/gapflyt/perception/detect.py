@@ -380,11 +380,15 @@ def _refinement_inputs(scan: ScanImages, flows: list, analysis: AnalysisScan, pa
     return (fw, fh), scan.reference_image, scan.frames, flows
 
 
-def _refine(opening, image, frames, flows, stack: _Stack, params: DetectionParams, record: dict) -> np.ndarray:
-    """O refined by ``params.refine_method`` on the stack's frames (the most moving ones when limited)."""
+def _refine(opening, image, frames, flows, stack: _Stack, params: DetectionParams, record: dict,
+            upsampled: bool = False) -> np.ndarray:
+    """O refined by ``params.refine_method`` on the stack's frames (the most moving ones when limited).
+
+    `upsampled`: the frames were upsampled for the flow (``"auto"`` then trusts colour more).
+    """
     method = params.refine_method
     if method == "auto":
-        method = choose_refinement(opening, image)
+        method = choose_refinement(opening, image, upsampled=upsampled)
     record.setdefault("refine_used", []).append(method)
     used = stack.frames_used
     if params.refine_max_frames is not None and len(used) > params.refine_max_frames:
@@ -437,7 +441,7 @@ def _final_openings(choice: CandidateChoice, scan: ScanImages, flows: list, anal
         unrefined = resize_mask(extended, size)
         refined = unrefined
         if params.refine:
-            refined = _refine(unrefined, image, frames, refine_flows, stack, params, record)
+            refined = _refine(unrefined, image, frames, refine_flows, stack, params, record, scan.scale > 1.0)
             refined = refined | (unrefined & blank)
         if not refined.any():
             result.emptied += 1

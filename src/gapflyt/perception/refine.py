@@ -9,14 +9,19 @@ the pixels of a narrow band around the detected contour:
     an image segmentation (OpenCV GrabCut) seeded by the flow-based mask:
     the opening's core is sure background-wall, the far rim sure foreground.
 ``"auto"`` (default)
-    ``"grabcut"`` where the wall and what is seen through the gap differ in
-    colour (:func:`appearance_separation`) and the gap spans few enough
-    pixels for GrabCut to be cheap (``GRABCUT_MAX_PIXELS``), ``"layers"``
-    otherwise. Colour is decisive when the textures differ, even at 48×72
-    where motion evidence is weak, and misleading when they do not (a
-    newspaper-covered wall in front of another, as in the paper's
-    experiments), where the motion test still places the contour; on large
-    gaps the motion test alone is accurate and much faster than GrabCut.
+    ``"layers+grabcut"`` where the wall and what is seen through the gap
+    differ in colour (:func:`appearance_separation`), ``"layers"``
+    otherwise, and ``"grabcut"`` alone on small colour-separated gaps in
+    frames upsampled for the flow (48×72), where motion evidence is weak.
+    Motion places the contour (moving it by up to three band widths, which
+    the eroded arms of a star or a crescent need); colour then snaps it in a
+    narrow band, decisive where the textures differ (a dark or blank far
+    side, whose flow the wall's motion fills in) and misleading where they
+    do not (a newspaper-covered wall in front of another, as in the paper's
+    experiments), where the motion test alone decides. On the shift suite's
+    tuning seeds this passes 111 of 150 scenes where GrabCut alone on small
+    colour-separated gaps and layers elsewhere passed 104 (BENCHMARKS.md,
+    issue 10).
 ``"layers+grabcut"``
     ``"layers"``, then GrabCut in a narrow band around its contour.
 ``"layers"``
@@ -71,8 +76,18 @@ MIN_APPEARANCE_SEPARATION = 0.4
 #: GrabCut works on at most this many pixels (larger crops are reduced).
 GRABCUT_MAX_PIXELS = 12000
 
-#: Half-width of the GrabCut band of ``"layers+grabcut"``, as a share of the layers band.
-GRABCUT_SNAP_FRACTION = 0.25
+#: Half-width of the GrabCut band of ``"layers+grabcut"``, as a share of the
+#: layers band: GrabCut re-decides twice this around the motion's contour. At
+#: 0.25 the snap followed the paper of a real wall into the paper of the wall
+#: behind it (scene B: 524 px outside the window); at 0.15 it stays within
+#: the step that motion left open (25 px; shift tuning 111 of 150 instead of 113).
+GRABCUT_SNAP_FRACTION = 0.15
+
+#: The snap of ``"layers+grabcut"`` segments at most this many pixels, in one
+#: GrabCut iteration: it only re-decides a band a few pixels wide that motion
+#: has placed, so it needs a fraction of the full GrabCut's work (at 12000 px
+#: and two iterations it cost about twice as much and passed the same tuning scenes).
+GRABCUT_SNAP_MAX_PIXELS = 8000
 
 #: Band re-decisions of ``"layers"``; each may move the contour by one band radius.
 LAYERS_MAX_ITERATIONS = 3
@@ -312,21 +327,26 @@ def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX
     return refined
 
 
-def choose_refinement(opening: np.ndarray, image: np.ndarray, band_radius: int | None = None) -> str:
-    """The method ``"auto"`` stands for with this opening and image: "grabcut" or "layers".
+def choose_refinement(opening: np.ndarray, image: np.ndarray, band_radius: int | None = None,
+                      upsampled: bool = False) -> str:
+    """The method ``"auto"`` stands for with this opening and image.
 
-    GrabCut when the wall and what is seen through the gap differ in colour
-    (:func:`appearance_separation` ≥ ``MIN_APPEARANCE_SEPARATION``) and the
-    crop around the gap is at most ``GRABCUT_MAX_PIXELS``; the layers test
-    otherwise.
+    Where the wall and what is seen through the gap look alike
+    (:func:`appearance_separation` < ``MIN_APPEARANCE_SEPARATION``) colour
+    tells nothing: ``"layers"``. Otherwise ``"layers+grabcut"``, the colour
+    snap after the motion test; but in frames that were `upsampled` for the
+    flow, whose motion evidence at the boundary spans several input pixels,
+    ``"grabcut"`` alone where the crop around the gap is at most
+    ``GRABCUT_MAX_PIXELS`` (BENCHMARKS.md, the 48×72 sweep).
     """
     snap = band_radius or band_radius_px(opening)
-    rows, cols = bounding_slices(opening, 2 * snap + 4)
-    if (rows.stop - rows.start) * (cols.stop - cols.start) > GRABCUT_MAX_PIXELS:
-        return "layers"
     if appearance_separation(image, opening, snap) < MIN_APPEARANCE_SEPARATION:
         return "layers"
-    return "grabcut"
+    if upsampled:
+        rows, cols = bounding_slices(opening, 2 * snap + 4)
+        if (rows.stop - rows.start) * (cols.stop - cols.start) <= GRABCUT_MAX_PIXELS:
+            return "grabcut"
+    return "layers+grabcut"
 
 
 def refine_opening(
@@ -387,4 +407,4 @@ def refine_opening(
     # then place it exactly, in a band too narrow to go astray where both
     # walls look alike.
     snap = max(1, int(round(GRABCUT_SNAP_FRACTION * radius)))
-    return _grabcut(layered, image, snap, iterations=2)
+    return _grabcut(layered, image, snap, iterations=1, max_pixels=GRABCUT_SNAP_MAX_PIXELS)
