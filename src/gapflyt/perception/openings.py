@@ -27,7 +27,7 @@ import numpy as np
 
 from gapflyt.track.safepoint import largest_inscribed_ellipse
 
-__all__ = ["BORDER_DIRECTIONS", "BorderCut", "border_cut_of", "vehicle_fit", "rank_openings"]
+__all__ = ["BORDER_DIRECTIONS", "RANKING_MAX_SIDE_PX", "BorderCut", "border_cut_of", "vehicle_fit", "rank_openings"]
 
 #: Unit step in image axes (x right, y down) that brings more of a gap cut
 #: at each border into view: move (or turn) towards that border.
@@ -100,11 +100,17 @@ def border_cut_of(visible: np.ndarray, depth_contrast: float, margin_px: int = 1
     return BorderCut(edges, visible, direction, float(depth_contrast))
 
 
+#: Openings are ranked on masks of at most this many pixels on their longer
+#: side: the ranking compares sizes (a pixel of 128 is under 1 % of the
+#: opening), and the search costs about the square of the side.
+RANKING_MAX_SIDE_PX = 128
+
+
 def vehicle_fit(opening: np.ndarray) -> float:
     """Major semi-axis (pixels) of the largest vehicle ellipse inside `opening`, tilt-penalised; 0 if empty."""
     if not opening.any():
         return 0.0
-    return largest_inscribed_ellipse(opening).score
+    return largest_inscribed_ellipse(opening, max_side_px=RANKING_MAX_SIDE_PX).score
 
 
 def rank_openings(openings: Sequence[np.ndarray]) -> tuple[list[int], list[float | None]]:
