@@ -158,6 +158,14 @@ class DetectionParams:
         Match a scan frame far from the reference through the nearer scan
         frames and compose the flows
         (:func:`gapflyt.perception.flows.scan_flows`): each flow spans one step.
+    step_cut_fraction : float or None
+        In (0, 1): each accepted candidate is grown into the nearby pixels
+        beyond this share of its own depth step, from its rim's level (0) to
+        its inside's (1) (:func:`gapflyt.perception.stepcut.grow_to_step_middle`);
+        None leaves the candidates as the sources cut them.
+    step_cut_reach : float
+        Greater than 0: that growth stays within this many of the
+        candidate's equivalent radii.
 
     Raises
     ------
@@ -201,6 +209,8 @@ class DetectionParams:
     min_relative_frame_quality: float = 0.8
     aperture_weighting: bool = False
     chain_flows: bool = True
+    step_cut_fraction: float | None = 0.25
+    step_cut_reach: float = 1.5
 
     def __post_init__(self):
         check_flow_method(self.flow, "flow")
@@ -221,6 +231,9 @@ class DetectionParams:
         for name in _BOOLEANS:
             check_bool(getattr(self, name), name)
         check_integer(self.refine_max_frames, "refine_max_frames", 1, allow_none=True)
+        if self.step_cut_fraction is not None:
+            check_real(self.step_cut_fraction, "step_cut_fraction", 0.0, 1.0, low_open=True, high_open=True)
+        check_real(self.step_cut_reach, "step_cut_reach", 0.0, None, low_open=True)
 
     @property
     def refine_method(self) -> str | None:
