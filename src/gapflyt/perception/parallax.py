@@ -302,6 +302,7 @@ def inverse_depth_from_flows(
     xs, ys = _centred_grid(h, w, scale)
     num = np.zeros((h, w), np.float32)
     den = np.zeros((h, w), np.float32)
+    field = den if tensor is None or not aperture_metric else np.zeros((h, w), np.float32)
     if weights is None:
         weights = [None] * len(flows)
     for flow, est, wk in zip(flows, estimates, weights):
@@ -309,12 +310,13 @@ def inverse_depth_from_flows(
         # a(x) separates: a row vector for x and a column vector for y.
         ax = xs * vz - vx
         ay = ys * vz - vy
-        if tensor is None or not aperture_metric:
+        if field is den:
             along = flow[..., 0] * ax + flow[..., 1] * ay
             strength = ax * ax + ay * ay
         else:
             along = tensor.bilinear(flow[..., 0], flow[..., 1], ax, ay)
             strength = tensor.quadratic(ax, ay)
+            field += ax * ax + ay * ay if wk is None else wk * (ax * ax + ay * ay)
         # V is a unit direction, so ṗ·a/|a|² is ρ times the frame's baseline:
         # divided by it, every frame measures ρ in one unit (else a pixel
         # where the long baselines have small weights, as at the border they
@@ -323,7 +325,9 @@ def inverse_depth_from_flows(
         along = along / _baseline(flow, ax, ay)
         num += along if wk is None else wk * along
         den += strength if wk is None else wk * strength
-    typical = image_median(den) or 1.0
+    # The typical strength is the field's alone: on a wall striped along the
+    # motion, where the metric leaves little, ρ is then drawn to the prior.
+    typical = image_median(field) or 1.0
     # Near a FOE the field vanishes and the flow says nothing about depth:
     # shrink ρ there towards the scene's median instead of towards 0, which
     # would read as "infinitely far" and fake an opening at the FOE. Where
