@@ -358,11 +358,7 @@ def _parallax_stage(analysis: AnalysisScan, params: DetectionParams) -> _Stack:
     else:
         tensor = None
         if params.parallax_model == "translation":
-            # Without the metric the tensor only weights the translation fit's
-            # samples (every few pixels): half the size is enough.
-            image = analysis.reference if params.aperture_weighting else cv2.pyrDown(analysis.reference)
-            tensor = aperture_tensor(image, TENSOR_SIGMA_FRACTION * analysis.diagonal_px * image.shape[0]
-                                     / analysis.shape[0])
+            tensor = aperture_tensor(analysis.reference, TENSOR_SIGMA_FRACTION * analysis.diagonal_px)
         parallax = relative_inverse_depth([analysis.flows[k] for k in used], weights, params.parallax_model,
                                           tensor, params.aperture_weighting)
     sigma = max(0.0, params.smoothing_fraction * analysis.diagonal_px)
