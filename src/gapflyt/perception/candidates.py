@@ -346,8 +346,10 @@ def _search(depth_proxy: np.ndarray, xi: np.ndarray, params: DetectionParams, di
                 key = why.split(" (")[0]
                 rejections[key] = rejections.get(key, 0) + 1
                 continue
-            accepted.append((score, contrast, _step_cut(_grown(blobs, lab), depth_proxy, params, diag)))
-    kept = _distinct_gaps(accepted)
+            accepted.append((score, contrast, _grown(blobs, lab)))
+    # One step cut per gap (the nested candidates of a gap would grow alike);
+    # gaps whose cuts then meet are one gap.
+    kept = _distinct_gaps([(sc, c, _step_cut(m, depth_proxy, params, diag)) for sc, c, m in _distinct_gaps(accepted)])
     return CandidateChoice([m for _, _, m in kept], [c for _, c, _ in kept], rejections, cut, cut_contrast)
 
 

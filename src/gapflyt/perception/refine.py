@@ -86,8 +86,9 @@ GRABCUT_SNAP_FRACTION = 0.15
 #: The snap of ``"layers+grabcut"`` segments at most this many pixels, in one
 #: GrabCut iteration: it only re-decides a band a few pixels wide that motion
 #: has placed, so it needs a fraction of the full GrabCut's work (at 12000 px
-#: and two iterations it cost about twice as much and passed the same tuning scenes).
-GRABCUT_SNAP_MAX_PIXELS = 8000
+#: and two iterations it cost about four times as much and passed the same
+#: tuning scenes; at 2000 px it loses one and scene B gains 1 % of its window outside).
+GRABCUT_SNAP_MAX_PIXELS = 4000
 
 #: Band re-decisions of ``"layers"``; each may move the contour by one band radius.
 LAYERS_MAX_ITERATIONS = 3

@@ -33,6 +33,15 @@ def _ring_radius(area: int, diag: float) -> int:
     return int(max(2, round(0.02 * diag), round(0.25 * np.sqrt(area / np.pi))))
 
 
+def _levels_on_crop(sd: np.ndarray, proxy: np.ndarray, area: int, ring_r: int) -> tuple[float, float]:
+    """(inside, rim) medians on a crop whose signed distance to the candidate is `sd`."""
+    core = sd > 0.3 * np.sqrt(area / np.pi)
+    inside = core if core.sum() >= 0.1 * area else sd > 0
+    ring = (sd <= -2) & (sd > -(ring_r + 2))
+    inside_level = float(np.median(proxy[inside]))
+    return inside_level, (float(np.median(proxy[ring])) if ring.any() else inside_level)
+
+
 def step_levels(mask: np.ndarray, depth_proxy: np.ndarray, diag: float) -> tuple[float, float]:
     """(inside, rim): median depth proxy in the candidate's core and in the ring of wall around it.
 
@@ -47,14 +56,14 @@ def step_levels(mask: np.ndarray, depth_proxy: np.ndarray, diag: float) -> tuple
     area = int(mask.sum())
     ring_r = _ring_radius(area, diag)
     rows, cols = bounding_slices(mask, ring_r + 3)
-    sd = signed_distance(mask[rows, cols])
-    proxy = depth_proxy[rows, cols]
-    core = sd > 0.3 * np.sqrt(area / np.pi)
-    inside = core if core.sum() >= 0.1 * area else sd > 0
-    ring = (sd <= -2) & (sd > -(ring_r + 2))
-    if not ring.any():
-        return float(np.median(proxy[inside])), float(np.median(proxy[inside]))
-    return float(np.median(proxy[inside])), float(np.median(proxy[ring]))
+    return _levels_on_crop(signed_distance(mask[rows, cols]), depth_proxy[rows, cols], area, ring_r)
+
+
+def _touches_border(mask: np.ndarray, rows: slice, cols: slice, shape: tuple[int, int]) -> bool:
+    """Whether `mask` (a crop at `rows`, `cols` of an image of `shape`) reaches the image border."""
+    h, w = shape
+    return bool((rows.start == 0 and mask[0].any()) or (cols.start == 0 and mask[:, 0].any())
+                or (rows.stop == h and mask[-1].any()) or (cols.stop == w and mask[:, -1].any()))
 
 
 def grow_to_step_middle(mask: np.ndarray, depth_proxy: np.ndarray, diag: float, fraction: float = 0.5,
@@ -82,23 +91,21 @@ def grow_to_step_middle(mask: np.ndarray, depth_proxy: np.ndarray, diag: float, 
     area = int(mask.sum())
     if area == 0:
         return mask
-    inside, rim = step_levels(mask, depth_proxy, diag)
+    ring_r = _ring_radius(area, diag)
+    reach = int(max(2, round(reach_fraction * np.sqrt(area / np.pi))))
+    # One crop and one distance map serve the levels and the growth.
+    rows, cols = bounding_slices(mask, max(reach + 1, ring_r + 3))
+    sub = mask[rows, cols]
+    sd = signed_distance(sub)
+    proxy = depth_proxy[rows, cols]
+    inside, rim = _levels_on_crop(sd, proxy, area, ring_r)
     if inside <= rim:
         return mask
-    level = rim + fraction * (inside - rim)
-    reach = int(max(2, round(reach_fraction * np.sqrt(area / np.pi))))
-    rows, cols = bounding_slices(mask, reach + 1)
-    sub = mask[rows, cols]
-    near = signed_distance(sub) > -reach
-    beyond = (depth_proxy[rows, cols] > level) & near
-    n, labels = cv2.connectedComponents((beyond | sub).astype(np.uint8), connectivity=8)
+    beyond = (proxy > rim + fraction * (inside - rim)) & (sd > -reach)
+    _, labels = cv2.connectedComponents((beyond | sub).astype(np.uint8), connectivity=8)
     keep = np.unique(labels[sub])
     grown_sub = np.isin(labels, keep[keep > 0])
-    h, w = mask.shape
-    touches = (rows.start == 0 and grown_sub[0].any()) or (cols.start == 0 and grown_sub[:, 0].any()) or \
-        (rows.stop == h and grown_sub[-1].any()) or (cols.stop == w and grown_sub[:, -1].any())
-    if touches and not ((rows.start == 0 and sub[0].any()) or (cols.start == 0 and sub[:, 0].any())
-                        or (rows.stop == h and sub[-1].any()) or (cols.stop == w and sub[:, -1].any())):
+    if _touches_border(grown_sub, rows, cols, mask.shape) and not _touches_border(sub, rows, cols, mask.shape):
         return mask
     if grown_sub.sum() > MAX_STEP_GROWTH * area:
         return mask
