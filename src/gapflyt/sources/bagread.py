@@ -237,7 +237,7 @@ class _Bag:
 
 def _single_mcap(reader, folder: Path | None):
     """The bag's storage file as an in-place MCAP reader, when the bag is one uncompressed MCAP file."""
-    if folder is None or reader.compression_format:
+    if folder is None or reader.compression_format or any(folder.glob("*.db3")):
         return None
     files = list(folder.glob("*.mcap"))
     return open_mcap(files[0]) if len(files) == 1 else None
