@@ -4,7 +4,11 @@ Strategies draw image files (sizes, 8/16-bit, gray/RGB/RGBA, black, noise,
 duplicated and shifted frames, non-image files), paths with rich markup and
 non-ASCII characters, and option values (valid, out of range, not numbers,
 NaN) for ``detect``, ``scene``, ``bench detect``, ``fly``, ``track`` and
-``report``. Every case must end with exit 0, 2 or 3, within
+``report``. Most ``detect`` cases are valid but odd scans (:func:`odd_scans`:
+a textured wall moving over a farther one, at odd and small sizes, gray or
+colour, 8 or 16 bits, PNG or JPEG, with duplicated, black, noise or
+brightened frames among them) so that they reach a whole detection rather
+than an early refusal. Every case must end with exit 0, 2 or 3, within
 :data:`CASE_SECONDS` and :data:`CASE_PEAK_MB` of traced memory.
 
 The test runs :data:`EXAMPLES` cases (``GAPFLYT_FUZZ_EXAMPLES`` changes it);
@@ -79,6 +83,84 @@ def _write_image(path: Path, image: np.ndarray) -> None:
     path.write_bytes(buf.tobytes() if ok else b"not an image")
 
 
+#: Frame sizes (W, H) of the odd scans: small, odd, wide and tall ones.
+ODD_SCAN_SIZES = ((16, 16), (17, 23), (33, 65), (64, 48), (101, 77), (96, 96), (160, 120), (241, 180), (320, 240),
+                  (300, 64))
+
+
+def _texture(rng: np.random.Generator, kind: str, h: int, w: int) -> np.ndarray:
+    """A float texture in [0, 1] of shape (h, w): smooth noise, stripes, checks or nearly flat."""
+    import cv2
+
+    if kind == "stripes":
+        period = rng.uniform(3, 20)
+        x = np.arange(w)[None, :] * np.cos(rng.uniform(0, np.pi)) + np.arange(h)[:, None] * rng.uniform(-1, 1)
+        return 0.5 + 0.5 * np.sin(2 * np.pi * x / period)
+    if kind == "checks":
+        cell = int(rng.integers(2, 12))
+        return ((np.arange(h)[:, None] // cell + np.arange(w)[None, :] // cell) % 2).astype(float)
+    noise = rng.random((h, w))
+    if kind == "flat":
+        return 0.5 + 0.01 * noise
+    smooth = cv2.GaussianBlur(noise, (0, 0), rng.uniform(0.5, 4))
+    return (smooth - smooth.min()) / max(np.ptp(smooth), 1e-9)
+
+
+@st.composite
+def odd_scans(draw) -> tuple[list[np.ndarray], str]:
+    """Frames of a valid but odd scan and the file ending to write them with.
+
+    A near wall with a hole moves over a far wall (more pixels per frame
+    for the near one: parallax); frames after the first are now and then a
+    duplicate of the reference, all black, noise or brightened.
+    """
+    w, h = draw(st.sampled_from(ODD_SCAN_SIZES))
+    if draw(st.booleans()):
+        w, h = h, w
+    rng = np.random.default_rng(draw(st.integers(0, 2**16)))
+    n = draw(st.integers(2, 5))
+    near_step, far_step = draw(st.sampled_from([(3, 1), (5, 2), (2, 1), (8, 3), (1, 0)]))
+    pad = near_step * n + 2
+    near = _texture(rng, draw(st.sampled_from(["smooth", "smooth", "stripes", "checks", "flat"])), h, w + pad)
+    far = _texture(rng, draw(st.sampled_from(["smooth", "smooth", "stripes", "checks"])), h, w + pad)
+    hole = np.zeros((h, w + pad), bool)
+    hh, hw = max(h // 3, 2), max(w // 3, 2)
+    y0, x0 = int(rng.integers(0, h - hh + 1)), int(rng.integers(0, w - hw + 1))
+    hole[y0:y0 + hh, x0:x0 + hw] = True
+    colour = draw(st.sampled_from([None, 3]))
+    bits16 = draw(st.sampled_from([False, False, False, True]))
+    top = 65535 if bits16 else 255
+    frames = []
+    for k in range(n):
+        view = np.where(np.roll(hole, k * near_step, axis=1), np.roll(far, k * far_step, axis=1),
+                        np.roll(near * 0.8 + 0.1, k * near_step, axis=1))[:, pad // 2: pad // 2 + w]
+        odd = draw(st.sampled_from(["none"] * 7 + ["duplicate", "black", "noise", "bright"])) if k else "none"
+        if odd == "duplicate":
+            view = frames[0].astype(float) / top if colour is None else frames[0][..., 0].astype(float) / top
+        elif odd == "black":
+            view = np.zeros_like(view)
+        elif odd == "noise":
+            view = rng.random(view.shape)
+        elif odd == "bright":
+            view = np.clip(view * 1.4 + 0.1, 0, 1)
+        image = np.round(view * top).astype(np.uint16 if bits16 else np.uint8)
+        frames.append(image if colour is None else np.dstack([image, image[::-1, ::-1] // 2 + top // 4, image]))
+    ending = ".png" if bits16 else draw(st.sampled_from([".png", ".png", ".jpg"]))
+    return frames, ending
+
+
+@st.composite
+def odd_scan_files(draw, folder: Path) -> list[str]:
+    """An odd scan (:func:`odd_scans`) written as image files with unusual names."""
+    frames, ending = draw(odd_scans())
+    paths = []
+    for k, image in enumerate(frames):
+        name = f"{k}{draw(names)}{ending}"
+        _write_image(folder / name, image)
+        paths.append(name)
+    return paths
+
+
 @st.composite
 def input_files(draw, folder: Path) -> list[str]:
     """2–5 files for ``detect``: images, and now and then a garbage, empty or missing file."""
@@ -113,7 +195,15 @@ def _options(draw, spec: dict) -> list[str]:
 def cli_cases(draw, folder: Path) -> list[str]:
     """The arguments of one command line; files it needs are written into `folder`."""
     out_paths = st.one_of(names.map(lambda n: n + ".json"), st.sampled_from([".", "sub/x.json", "0[a]"]))
-    command = draw(st.sampled_from(["detect"] * 4 + ["scene", "bench-detect", "fly", "track", "report"]))
+    command = draw(st.sampled_from(["detect"] * 7 + ["scene", "bench-detect", "fly", "track", "report"]))
+    if command == "detect" and draw(st.integers(0, 9)) < 7:
+        # A valid but odd scan with valid options: it should reach a whole detection.
+        files = draw(odd_scan_files(folder))
+        return ["detect", *files, *_options(draw, {
+            "--flow": st.sampled_from(["dis-fast", "dis-ultrafast", "dis-balanced", "farneback"]),
+            "--refine": st.sampled_from(["none", "auto", "layers"]), "--preset": st.sampled_from(["fast"]),
+            "--ref-index": st.integers(0, len(files) - 1).map(str),
+            "--out-json": names.map(lambda n: n + ".json"), "--out-mask": names.map(lambda n: n + ".png")})]
     if command == "detect":
         flows = st.sampled_from(["dis-fast", "dis-ultrafast", "farneback", "nope", "[red]x", ""])
         return ["detect", *draw(input_files(folder)), *_options(draw, {
@@ -175,3 +265,31 @@ def test_generated_command_lines_never_end_in_a_traceback(tmp_path_factory, data
     assert "Traceback" not in output
     assert seconds < CASE_SECONDS, f"{args} took {seconds:.1f} s"
     assert peak_mb < CASE_PEAK_MB, f"{args} traced {peak_mb:.0f} MB"
+
+
+#: Scans the fuzzing found that broke ``detect`` (frames as PNG files, ``fuzz_regressions/<case>/<k>.png``).
+REGRESSIONS = Path(__file__).with_name("fuzz_regressions")
+
+
+def _detect_regression(case: str, *options: str):
+    frames = sorted((REGRESSIONS / case).glob("*.png"), key=lambda p: int(p.stem))
+    return runner.invoke(app, ["detect", *map(str, frames), *options])
+
+
+# Both fail until the detector's fix (perception, owned elsewhere) is merged; strict, so that the fix shows
+# as XPASS and the marks are removed then.
+@pytest.mark.xfail(strict=True, reason="perception.refine._AffineFitter.fit: np.linalg.solve on collinear samples")
+def test_a_tiny_16_bit_scan_with_the_fast_preset_gives_no_traceback():
+    # 16×16 16-bit gray frames: the layers refinement fits an affine motion to samples on one line.
+    result = _detect_regression("singular_fit", "--preset", "fast")
+    assert result.exception is None or isinstance(result.exception, SystemExit), repr(result.exception)
+    assert result.exit_code in ALLOWED_EXITS
+
+
+@pytest.mark.xfail(strict=True, reason="perception.detect: refinement empties the opening, found stays true")
+def test_an_opening_that_refinement_empties_is_no_gap():
+    # 16×16 colour frames, the last the reference: GrabCut leaves no pixel of the opening (issue 13, point 3).
+    result = _detect_regression("empty_refinement", "--ref-index", "4")
+    assert result.exception is None or isinstance(result.exception, SystemExit), repr(result.exception)
+    assert result.exit_code in (2, 3), result.output
+    assert "nan" not in result.output.lower()
