@@ -1,16 +1,12 @@
-"""Frames that do not come: the gap's servo target predicted by odometry; a scan window that starts again."""
+"""A frame that does not come: the gap's servo target predicted by odometry from the last tracked safe point."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from gapflyt.control.visual_servo import VisualServoVelocityPID
-from gapflyt.mission import GapFlytMission, MissionConfig, MissionPhase
 from gapflyt.mission.gap_track import PREDICTION_HORIZON_S, GapTrack
-from gapflyt.vehicle.airframe import BEBOP2_TX2_BODY
-from gapflyt.vehicle.camera_mount import CameraFrame, CameraMount
-from gapflyt.vehicle.interface import VehicleInterface
+from gapflyt.vehicle.camera_mount import CameraMount
 from gapflyt.vehicle.state import VehicleState
 
 
@@ -46,30 +42,3 @@ def test_predicted_target_follows_the_odometry_and_expires():
     assert moved.error_m[1] == pytest.approx(same.error_m[1], abs=5e-3)
     assert track.predicted_target(_state(PREDICTION_HORIZON_S + 0.01, [0.1, 0.5, 1.0])) is None
 
-
-class _Interface(VehicleInterface):
-    """The least a mission needs of its vehicle: velocity commands, a body, a speed-up distance."""
-
-    control_abstraction = "cmd_vel"
-    mass_kg = 0.68
-    body = BEBOP2_TX2_BODY
-
-    def speed_up_distance_m(self, speed_mps, from_speed_mps=0.0):
-        return 0.3 * abs(speed_mps - from_speed_mps)
-
-
-@pytest.mark.parametrize("missing", [False, True])
-def test_a_scan_window_with_a_missing_frame_starts_again(missing):
-    """Scan frames are spaced by count: a window with a frame missing would space them unevenly."""
-    mount = CameraMount()
-    mission = GapFlytMission(MissionConfig(hover_s=0.0, scan_settle_s=0.0), _Interface(), mount,
-                             VisualServoVelocityPID())
-    mission.update(_state(0.0, [0.0, 0.0, 1.0]))
-    assert mission.phase is MissionPhase.SCAN and mission.scans == 1
-    blank = np.full((mount.camera.height, mount.camera.width, 3), 128, np.uint8)
-    period = 1.0 / mount.frame_rate_hz
-    for i in range(mission.scan_window_frames):
-        t = (i + (1 if missing and i >= 6 else 0)) * period  # the frame after the sixth is lost
-        mission.on_frame(CameraFrame(i, t, blank), _state(t, [0.0, 0.0, 1.0]))
-    # A whole window is analysed (a blank one shows no gap: the next scan starts); a broken one is still filling.
-    assert mission.scans == (1 if missing else 2)

@@ -55,8 +55,6 @@ _SCAN_DIRECTION = np.array([1.0, 0.0, 1.0]) / math.sqrt(2.0)
 _STOPPED_SPEED_MPS = 0.05
 #: Longest wait for the vehicle to stop before it scans again, seconds.
 _RECOVER_TIMEOUT_S = 2.0
-#: Frame periods between two scan frames beyond which one is missing (a lost video frame; jitter stays below).
-_SCAN_GAP_PERIODS = 1.5
 
 
 class GapFlytMission:
@@ -167,10 +165,6 @@ class GapFlytMission:
         """Use a camera frame (None: none could be taken) with the state estimate at its time."""
         self.estimate = estimate
         if self.phase is MissionPhase.SCAN:
-            if frame is not None and self._scan_frames and \
-                    frame.time_s - self._scan_frames[-1][0].time_s > _SCAN_GAP_PERIODS / self.mount.frame_rate_hz:
-                # A frame went missing: the scan's frames are spaced by count, so the window starts again here.
-                self._scan_frames = []
             if frame is not None:
                 self._scan_frames.append((frame, estimate))
                 self.scan_positions.append(estimate.position.copy())
