@@ -278,7 +278,7 @@ def reliability_png(parts: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(5.5, 5.5), dpi=100)
+    fig, ax = plt.subplots(figsize=(6, 7.5), dpi=100)
     ax.plot([0, 1], [0, 1], "k--", lw=1, label="perfect calibration")
     for name, part in parts.items():
         if not part.get("openings"):
@@ -291,7 +291,8 @@ def reliability_png(parts: dict, path: Path) -> None:
     ax.set_title("Detection confidence on the report seeds")
     ax.set_xlim(0, 1)
     ax.set_ylim(0, 1.02)
-    ax.legend(loc="upper left", fontsize=7)
+    # Below the axes: the curves fill the square.
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), fontsize=7)
     fig.tight_layout()
     partial = path.with_name(f".{path.name}.partial.png")
     fig.savefig(partial)
