@@ -291,5 +291,6 @@ def test_an_opening_that_refinement_empties_is_no_gap():
     # 16×16 colour frames, the last the reference: GrabCut leaves no pixel of the opening (issue 13, point 3).
     result = _detect_regression("empty_refinement", "--ref-index", "4")
     assert result.exception is None or isinstance(result.exception, SystemExit), repr(result.exception)
-    assert result.exit_code in (2, 3), result.output
+    assert result.exit_code in ALLOWED_EXITS, result.output
+    assert "gap found: 0 px" not in result.output
     assert "nan" not in result.output.lower()
