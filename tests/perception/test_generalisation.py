@@ -22,10 +22,10 @@ from gapflyt.perception.detect import detect_gap
 INDEPENDENT = ("data", "independent-scenes")
 SCENE_B = ("data", "gapflyt-real", "scene-b")
 
-#: Today's figures (default preset, 2026-12-15): 19 of 24 scenes pass (development
-#: half 10/12, held-out half 9/12), DR 0.75, AFP 0.004; scene B IoU 0.821 with 43 px
-#: outside the window.
-MIN_INDEPENDENT_PASSED = 18
+#: Today's figures (default preset, 2026-12-15, det-candidates): 21 of 24 scenes pass
+#: (development half 11/12, held-out half 10/12), DR 0.85, AFP 0.014; scene B IoU 0.842
+#: with 31 px outside the window.
+MIN_INDEPENDENT_PASSED = 20
 MAX_INDEPENDENT_AFP = 0.03
 MIN_SCENE_B_IOU = 0.78
 #: Pixels outside the window that scene B may hold: the label is drawn by hand to about ±5 px.
