@@ -28,7 +28,7 @@ from gapflyt._shared.imaging import image_percentile
 from gapflyt.geometry.morphology import disk, fill_holes, radius_from_fraction, signed_distance
 from gapflyt.perception.parallax import xi_from_depth_proxy
 from gapflyt.perception.params import DetectionParams
-from gapflyt.perception.stepcut import grow_to_step_middle
+from gapflyt.perception.stepcut import grow_to_step_middle, levels_on_crop, ring_radius_px
 
 __all__ = [
     "CandidateBlobs", "CandidateChoice", "far_side_span", "edge_candidates", "level_candidates",
@@ -230,8 +230,7 @@ def score_candidate(
     if why:
         return 0.0, 0.0, why
     x, y, bw, bh, area = (int(v) for v in stats_row)
-    eq_radius = np.sqrt(area / np.pi)
-    ring_r = int(max(2, round(0.02 * diag), round(0.25 * eq_radius)))
+    ring_r = ring_radius_px(area, diag)
     rows = slice(max(0, y - ring_r - 3), min(h, y + bh + ring_r + 3))
     cols = slice(max(0, x - ring_r - 3), min(w, x + bw + ring_r + 3))
     blob = labels[rows, cols] == label
@@ -240,13 +239,7 @@ def score_candidate(
     solidity = area / max(hull_area, 1.0)
     if solidity < params.min_solidity:
         return 0.0, 0.0, f"not solid enough ({solidity:.2f})"
-    sd = signed_distance(blob)
-    ring = (sd <= -2) & (sd > -(ring_r + 2))
-    core = sd > 0.3 * eq_radius
-    inside = core if core.sum() >= 0.1 * area else blob
-    proxy = depth_proxy[rows, cols]
-    inside_level = float(np.median(proxy[inside]))
-    rim_level = float(np.median(proxy[ring]))
+    inside_level, rim_level = levels_on_crop(signed_distance(blob), depth_proxy[rows, cols], area, ring_r)
     contrast = inside_level / max(rim_level, 1e-6) - 1.0
     if contrast < params.min_depth_contrast:
         return 0.0, contrast, f"not farther than its rim (contrast {contrast:.2f})"

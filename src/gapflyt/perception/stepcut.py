@@ -22,19 +22,32 @@ import numpy as np
 
 from gapflyt.geometry.morphology import bounding_slices, fill_holes, signed_distance
 
-__all__ = ["MAX_STEP_GROWTH", "step_levels", "grow_to_step_middle"]
+__all__ = ["MAX_STEP_GROWTH", "ring_radius_px", "levels_on_crop", "step_levels", "grow_to_step_middle"]
 
 #: Growth at the step's middle is kept only up to this many times the candidate's area.
 MAX_STEP_GROWTH = 3.0
 
 
-def _ring_radius(area: int, diag: float) -> int:
-    """Width of the ring of wall around a candidate, pixels (as the candidate checks use)."""
+def ring_radius_px(area: int, diag: float) -> int:
+    """Width of the ring of wall around a candidate of `area` pixels, pixels: 2 % of the diagonal, or a
+    quarter of its equivalent radius when larger (the candidate checks and the step cut use it)."""
     return int(max(2, round(0.02 * diag), round(0.25 * np.sqrt(area / np.pi))))
 
 
-def _levels_on_crop(sd: np.ndarray, proxy: np.ndarray, area: int, ring_r: int) -> tuple[float, float]:
-    """(inside, rim) medians on a crop whose signed distance to the candidate is `sd`."""
+def levels_on_crop(sd: np.ndarray, proxy: np.ndarray, area: int, ring_r: int) -> tuple[float, float]:
+    """(inside, rim): median depth proxy in a candidate's core and in the ring of wall around it.
+
+    Parameters
+    ----------
+    sd : ndarray of float32, shape (h, w)
+        Signed distance to the candidate's contour on a crop (positive inside).
+    proxy : ndarray of float32, shape (h, w)
+        The depth proxy on the same crop.
+    area : int
+        The candidate's area, pixels.
+    ring_r : int
+        :func:`ring_radius_px` of the candidate.
+    """
     core = sd > 0.3 * np.sqrt(area / np.pi)
     inside = core if core.sum() >= 0.1 * area else sd > 0
     ring = (sd <= -2) & (sd > -(ring_r + 2))
@@ -54,9 +67,9 @@ def step_levels(mask: np.ndarray, depth_proxy: np.ndarray, diag: float) -> tuple
         Image diagonal, pixels.
     """
     area = int(mask.sum())
-    ring_r = _ring_radius(area, diag)
+    ring_r = ring_radius_px(area, diag)
     rows, cols = bounding_slices(mask, ring_r + 3)
-    return _levels_on_crop(signed_distance(mask[rows, cols]), depth_proxy[rows, cols], area, ring_r)
+    return levels_on_crop(signed_distance(mask[rows, cols]), depth_proxy[rows, cols], area, ring_r)
 
 
 def _touches_border(mask: np.ndarray, rows: slice, cols: slice, shape: tuple[int, int]) -> bool:
@@ -91,14 +104,14 @@ def grow_to_step_middle(mask: np.ndarray, depth_proxy: np.ndarray, diag: float, 
     area = int(mask.sum())
     if area == 0:
         return mask
-    ring_r = _ring_radius(area, diag)
+    ring_r = ring_radius_px(area, diag)
     reach = int(max(2, round(reach_fraction * np.sqrt(area / np.pi))))
     # One crop and one distance map serve the levels and the growth.
     rows, cols = bounding_slices(mask, max(reach + 1, ring_r + 3))
     sub = mask[rows, cols]
     sd = signed_distance(sub)
     proxy = depth_proxy[rows, cols]
-    inside, rim = _levels_on_crop(sd, proxy, area, ring_r)
+    inside, rim = levels_on_crop(sd, proxy, area, ring_r)
     if inside <= rim:
         return mask
     beyond = (proxy > rim + fraction * (inside - rim)) & (sd > -reach)
