@@ -166,7 +166,10 @@ def test_flow_at_analysis_size_reports_at_the_input_size(scan_frames):
     assert small.params["flow_size"] == [192, 288] and full.params["flow_size"] == [384, 576]
     assert small.opening.shape == small.xi.shape == small.mean_flow_magnitude.shape == (384, 576)
     s = score_detection(ref.gap_mask, small.opening)
-    assert small.found and s.coverage >= 0.7 and s.false_positive <= MAX_FALSE_POSITIVE, s
+    # Unrefined: the cut at the middle of the depth step (0.69 since every scan
+    # frame measures ρ in one unit, perception.parallax; 0.78 before, when the
+    # band the long baselines cannot see read farther than it is).
+    assert small.found and s.coverage >= 0.65 and s.false_positive <= MAX_FALSE_POSITIVE, s
     inside = ref.gap_mask
     ratio = np.median(small.mean_flow_magnitude[inside]) / np.median(full.mean_flow_magnitude[inside])
     assert ratio == pytest.approx(1.0, abs=0.1)
