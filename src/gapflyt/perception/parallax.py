@@ -290,58 +290,74 @@ def inverse_depth_from_flows(
     translations : list of TranslationEstimate
     """
     h, w = flows[0].shape[:2]
-    isotropy = None
-    if tensor is not None:
-        isotropy = tensor.isotropy()
-        if isotropy.shape != (h, w):
-            # A tensor of a reduced copy: only the translation fit's samples read it.
-            isotropy = cv2.resize(isotropy, (w, h), interpolation=cv2.INTER_NEAREST)
-            aperture_metric = False
+    isotropy = None if tensor is None else _isotropy_at(tensor, (h, w))
+    aperture_metric = aperture_metric and tensor is not None and tensor.xx.shape == (h, w)
     estimates = [estimate_translation(f, pixel_weights=isotropy) for f in flows]
     scale = estimates[0].scale_px
     xs, ys = _centred_grid(h, w, scale)
     num = np.zeros((h, w), np.float32)
     den = np.zeros((h, w), np.float32)
-    field = den if tensor is None or not aperture_metric else np.zeros((h, w), np.float32)
+    field = np.zeros((h, w), np.float32) if aperture_metric else den
     if weights is None:
         weights = [None] * len(flows)
     for flow, est, wk in zip(flows, estimates, weights):
-        vx, vy, vz = est.direction.astype(np.float32)
-        # a(x) separates: a row vector for x and a column vector for y.
-        ax = xs * vz - vx
-        ay = ys * vz - vy
-        if field is den:
-            along = flow[..., 0] * ax + flow[..., 1] * ay
-            strength = ax * ax + ay * ay
-        else:
-            along = tensor.bilinear(flow[..., 0], flow[..., 1], ax, ay)
-            strength = tensor.quadratic(ax, ay)
-            field += ax * ax + ay * ay if wk is None else wk * (ax * ax + ay * ay)
-        # V is a unit direction, so ṗ·a/|a|² is ρ times the frame's baseline:
-        # divided by it, every frame measures ρ in one unit (else a pixel
-        # where the long baselines have small weights, as at the border they
-        # leave the view by or in a small far region whose flow they smear
-        # into the wall's, reads as far or as near), and each counts alike.
-        along = along / _baseline(flow, ax, ay)
+        along, strength, euclidean = _frame_terms(flow, est.direction, xs, ys, tensor if aperture_metric else None)
         num += along if wk is None else wk * along
         den += strength if wk is None else wk * strength
+        if field is not den:
+            field += euclidean if wk is None else wk * euclidean
     # The typical strength is the field's alone: on a wall striped along the
     # motion, where the metric leaves little, ρ is then drawn to the prior.
     typical = image_median(field) or 1.0
-    # Near a FOE the field vanishes and the flow says nothing about depth:
-    # shrink ρ there towards the scene's median instead of towards 0, which
-    # would read as "infinitely far" and fake an opening at the FOE. Where
-    # the field is strong enough (a quarter of its typical strength) ρ is
-    # left exact.
+    inverse_depth = _drawn_to_prior(num, den, typical)
+    # ρ·|a| has units of pixels: bring ρ back to "flow pixels at a typical field".
+    inverse_depth *= np.sqrt(typical / len(flows))
+    return inverse_depth.astype(np.float32), (den / typical).astype(np.float32), estimates
+
+
+def _frame_terms(flow: np.ndarray, direction: np.ndarray, xs: np.ndarray, ys: np.ndarray,
+                 tensor: ApertureTensor | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One frame's (ṗ·a / b, |a|², |a|²_Euclidean), in the metric of `tensor` when given (float32 (H, W))."""
+    vx, vy, vz = direction.astype(np.float32)
+    # a(x) separates: a row vector for x and a column vector for y.
+    ax = xs * vz - vx
+    ay = ys * vz - vy
+    euclidean = ax * ax + ay * ay
+    if tensor is None:
+        along, strength = flow[..., 0] * ax + flow[..., 1] * ay, euclidean
+    else:
+        along, strength = tensor.bilinear(flow[..., 0], flow[..., 1], ax, ay), tensor.quadratic(ax, ay)
+    # V is a unit direction, so ṗ·a/|a|² is ρ times the frame's baseline b:
+    # divided by it, every frame measures ρ in one unit (else a pixel where
+    # the long baselines have small weights, as at the border they leave the
+    # view by or in a small far region whose flow they smear into the wall's,
+    # reads as far or as near), and each counts alike.
+    return along / _baseline(flow, ax, ay), strength, euclidean
+
+
+def _isotropy_at(tensor: ApertureTensor, shape: tuple[int, int]) -> np.ndarray:
+    """The tensor's isotropy at `shape` (H, W): a tensor of a reduced copy is read at the nearest pixel."""
+    isotropy = tensor.isotropy()
+    if isotropy.shape != shape:
+        isotropy = cv2.resize(isotropy, (shape[1], shape[0]), interpolation=cv2.INTER_NEAREST)
+    return isotropy
+
+
+def _drawn_to_prior(num: np.ndarray, den: np.ndarray, typical: float) -> np.ndarray:
+    """num / den, drawn towards the scene's median ratio where den is below a share of `typical`.
+
+    Near a FOE the field vanishes and the flow says nothing about depth:
+    shrink ρ there towards the scene's median instead of towards 0, which
+    would read as "infinitely far" and fake an opening at the FOE. Where
+    the field is strong enough (:data:`RELIABLE_FIELD_SHARE` of its typical
+    strength) ρ is left exact.
+    """
     reliable = den >= RELIABLE_FIELD_SHARE * typical
     sub = (slice(None, None, STATS_STRIDE), slice(None, None, STATS_STRIDE))
     ratio = num[sub][reliable[sub]] / den[sub][reliable[sub]]
     prior = float(np.median(ratio)) if ratio.size else 0.0
     prior_weight = np.maximum(RELIABLE_FIELD_SHARE * typical - den, 0.0)
-    inverse_depth = (num + prior_weight * prior) / (den + prior_weight)
-    # ρ·|a| has units of pixels: bring ρ back to "flow pixels at a typical field".
-    inverse_depth *= np.sqrt(typical / len(flows))
-    return inverse_depth.astype(np.float32), (den / typical).astype(np.float32), estimates
+    return (num + prior_weight * prior) / (den + prior_weight)
 
 
 #: Pixel stride of the samples a frame's baseline is read from.
