@@ -276,9 +276,8 @@ def _detect_regression(case: str, *options: str):
     return runner.invoke(app, ["detect", *map(str, frames), *options])
 
 
-# Both fail until the detector's fix (perception, owned elsewhere) is merged; strict, so that the fix shows
-# as XPASS and the marks are removed then.
-@pytest.mark.xfail(strict=True, reason="perception.refine._AffineFitter.fit: np.linalg.solve on collinear samples")
+# Regressions the fuzz suite found (2026-12-15): a singular affine fit in the layers refinement, and a
+# "found" opening that refinement emptied.
 def test_a_tiny_16_bit_scan_with_the_fast_preset_gives_no_traceback():
     # 16×16 16-bit gray frames: the layers refinement fits an affine motion to samples on one line.
     result = _detect_regression("singular_fit", "--preset", "fast")
@@ -286,7 +285,6 @@ def test_a_tiny_16_bit_scan_with_the_fast_preset_gives_no_traceback():
     assert result.exit_code in ALLOWED_EXITS
 
 
-@pytest.mark.xfail(strict=True, reason="perception.detect: refinement empties the opening, found stays true")
 def test_an_opening_that_refinement_empties_is_no_gap():
     # 16×16 colour frames, the last the reference: GrabCut leaves no pixel of the opening (issue 13, point 3).
     result = _detect_regression("empty_refinement", "--ref-index", "4")

@@ -482,12 +482,17 @@ def _outcome(choice: CandidateChoice, found: _Openings, input_shape, scan_eviden
     """(ranked openings, their unrefined masks, border cut, reason) at the input size."""
     h, w = input_shape
     masks = [resize_mask(m, (w, h)) for m in found.masks]
-    order, fits = rank_openings(masks)
+    # An opening of a few refinement pixels can vanish at a smaller input size: it is no opening there.
+    kept = [k for k, m in enumerate(masks) if m.any()]
+    emptied = found.emptied + len(masks) - len(kept)
+    masks, contrasts = [masks[k] for k in kept], [found.contrasts[k] for k in kept]
+    unrefined_masks = [found.unrefined[k] for k in kept]
+    order, fits = rank_openings(masks) if masks else ([], [])
     evidence = [OpeningEvidence(depth_contrast=float(c), area_fraction=float(m.mean()), n_openings=len(masks),
-                                **scan_evidence) for m, c in zip(masks, found.contrasts)]
-    openings = [Opening(masks[k], found.contrasts[k], confidence_from_evidence(evidence[k]), fits[k], evidence[k])
+                                **scan_evidence) for m, c in zip(masks, contrasts)]
+    openings = [Opening(masks[k], contrasts[k], confidence_from_evidence(evidence[k]), fits[k], evidence[k])
                 for k in order]
-    unrefined = [resize_mask(found.unrefined[k], (w, h)) for k in order]
+    unrefined = [resize_mask(unrefined_masks[k], (w, h)) for k in order]
     cut = None
     if choice.border_cut is not None:
         cut_area = int(choice.border_cut.sum())
@@ -501,7 +506,7 @@ def _outcome(choice: CandidateChoice, found: _Openings, input_shape, scan_eviden
         return [], [], cut, cut.reason
     if openings:
         return openings, unrefined, None, ""
-    if found.emptied:
+    if emptied:
         return [], [], None, "the boundary refinement left no pixel of the opening"
     return [], [], None, choice.reason
 

@@ -232,14 +232,22 @@ class _AffineFitter:
         design = self.design
         # Least squares by the normal equations (a 3x3 solve): three unknowns
         # over ~1000 samples, and lstsq's SVD was most of the refinement's time.
-        coef = np.linalg.solve(design.T @ design, design.T @ target)
+        coef = _least_squares(design, target)
         resid = np.linalg.norm(design @ coef - target, axis=1)
         # Flow smeared across the contour is the outlier here: drop the worst, refit once.
         keep = resid <= max(2.5 * np.median(resid), 0.05)
         if keep.sum() >= 6:
-            kept = design[keep]
-            coef = np.linalg.solve(kept.T @ kept, kept.T @ target[keep])
+            coef = _least_squares(design[keep], target[keep])
         return coef.T
+
+
+def _least_squares(design: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Coefficients (3, 2) minimising |design @ coef - target|: the normal equations, or where the
+    samples lie on one line (a sliver of a mask in a tiny image) the minimum-norm solution."""
+    try:
+        return np.linalg.solve(design.T @ design, design.T @ target)
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(design, target, rcond=None)[0]
 
 
 def _warp_matrix(motion: np.ndarray, origin: tuple[int, int]) -> np.ndarray:
