@@ -1,5 +1,11 @@
 """TS²P's flow stage: dense flow from the reference to each scan frame, and its analysis-size copy.
 
+A frame far from the reference is reached through the scan frames between
+them, one step at a time, and the flows are composed (:func:`scan_flows`
+with ``chain``): over a long baseline a flow method's coarse-to-fine search
+follows the dominant wall and gives the far side seen through a gap the
+wall's flow.
+
 References
 ----------
 .. [1] N. J. Sanket, C. D. Singh, K. Ganguly, C. Fermüller, Y. Aloimonos,

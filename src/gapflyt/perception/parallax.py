@@ -14,6 +14,14 @@ shows a false "far" blob at the FOE. Estimating a(x) from the flow itself
 ṗ × a(x) = 0) and dividing it out gives ρ for any translation; for a purely
 lateral scan it is exactly the paper's flow magnitude.
 
+The direction is fitted robustly (:func:`estimate_translation`: a
+least-median start, then reweighted least squares), where the reference's
+structure tensor (:mod:`gapflyt.perception.aperture`) says the flow's
+direction is measured: on stripes a flow method's guess along them is often
+a long wrong match. Each frame's ρ is divided by its baseline (V is only a
+direction), so that frames of different baselines measure ρ in one unit
+wherever their weights differ.
+
 From the stacked inverse depth, :func:`depth_proxy_from_flow` gives an image
 proportional to depth and :func:`xi_from_depth_proxy` its gradient magnitude
 Ξ, large exactly on the contour of the gap.
