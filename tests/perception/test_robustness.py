@@ -133,8 +133,6 @@ def test_channel_order_gray_and_scan_order_give_the_same_main_gap(scan):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="JPEG q95 gives IoU 0.92 with the PNG result on this scan (2026-12-15), below 0.95",
-                   strict=False)
 def test_jpeg_q95_gives_the_same_main_gap(scan):
     reference, others = scan
 
