@@ -25,9 +25,9 @@ SCENE_B = ("data", "gapflyt-real", "scene-b")
 #: Today's figures (default preset, 2026-12-15, det-candidates): 21 of 24 scenes pass
 #: (development half 11/12, held-out half 10/12), DR 0.85, AFP 0.014; scene B IoU 0.842
 #: with 31 px outside the window.
-MIN_INDEPENDENT_PASSED = 20
+MIN_INDEPENDENT_PASSED = 21
 MAX_INDEPENDENT_AFP = 0.03
-MIN_SCENE_B_IOU = 0.78
+MIN_SCENE_B_IOU = 0.80
 #: Pixels outside the window that scene B may hold: the label is drawn by hand to about ±5 px.
 MAX_SCENE_B_OUTSIDE_FRACTION = 0.01
 #: The same frames in another form must give the same main gap (issue 10, point 5).

@@ -78,7 +78,8 @@ def test_a_candidate_that_does_not_stand_out_is_left_alone():
 
 
 @pytest.mark.parametrize("field, value", [("step_cut_fraction", 0.0), ("step_cut_fraction", 1.0),
-                                          ("step_cut_fraction", "half"), ("step_cut_reach", 0.0)])
+                                          ("upsampled_step_cut_fraction", 1.5), ("step_cut_fraction", "half"),
+                                          ("step_cut_reach", 0.0)])
 def test_step_cut_parameters_are_checked(field, value):
     with pytest.raises(InvalidInputError, match=field):
         DetectionParams(**{field: value})

@@ -342,15 +342,19 @@ def _search(depth_proxy: np.ndarray, xi: np.ndarray, params: DetectionParams, di
             accepted.append((score, contrast, _grown(blobs, lab)))
     # One step cut per gap (the nested candidates of a gap would grow alike);
     # gaps whose cuts then meet are one gap.
-    kept = _distinct_gaps([(sc, c, _step_cut(m, depth_proxy, params, diag)) for sc, c, m in _distinct_gaps(accepted)])
+    kept = _distinct_gaps([(sc, c, _step_cut(m, depth_proxy, params, diag, upsampled))
+                           for sc, c, m in _distinct_gaps(accepted)])
     return CandidateChoice([m for _, _, m in kept], [c for _, c, _ in kept], rejections, cut, cut_contrast)
 
 
-def _step_cut(mask: np.ndarray, depth_proxy: np.ndarray, params: DetectionParams, diag: float) -> np.ndarray:
-    """`mask` cut at the middle of its own depth step (``params.step_cut_fraction``; None: as it is)."""
-    if params.step_cut_fraction is None:
+def _step_cut(mask: np.ndarray, depth_proxy: np.ndarray, params: DetectionParams, diag: float,
+              upsampled: bool) -> np.ndarray:
+    """`mask` cut at its own depth step (``params.step_cut_fraction``, or ``upsampled_step_cut_fraction`` for
+    upsampled frames; None: as it is)."""
+    fraction = params.upsampled_step_cut_fraction if upsampled else params.step_cut_fraction
+    if fraction is None:
         return mask
-    return grow_to_step_middle(mask, depth_proxy, diag, params.step_cut_fraction, params.step_cut_reach)
+    return grow_to_step_middle(mask, depth_proxy, diag, fraction, params.step_cut_reach)
 
 
 def _grown(blobs: CandidateBlobs, label: int) -> np.ndarray:

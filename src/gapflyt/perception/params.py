@@ -162,7 +162,20 @@ class DetectionParams:
         In (0, 1): each accepted candidate is grown into the nearby pixels
         beyond this share of its own depth step, from its rim's level (0) to
         its inside's (1) (:func:`gapflyt.perception.stepcut.grow_to_step_middle`);
-        None leaves the candidates as the sources cut them.
+        None leaves the candidates as the sources cut them. Near the wall's
+        level (0.1) rather than the step's middle: the flow's support carries
+        the wall's motion a few pixels into the gap (and the wall hides a band
+        of the far side in the longer baselines), so the measured step sits
+        inside the true contour and a mid-step cut makes every opening too
+        small (shift tuning seeds 0-149: 116/150 passed at 0.25, 118 at 0.1;
+        independent dev half 10/12 -> 11/12; 0.05 raised AFP).
+    upsampled_step_cut_fraction : float or None
+        The same share for frames upsampled to the analysis size (small
+        inputs): there the flow's smear spans a fraction of an input pixel, so
+        the measured step lies on the true contour and a cut near the wall's
+        level only adds rim pixels, a large share of a small gap (48x72
+        benchmark scenes: mean AFP 0.24 at 0.1). Their candidates already
+        include the low ``upsampled_level_fractions``.
     step_cut_reach : float
         Greater than 0: that growth stays within this many of the
         candidate's equivalent radii.
@@ -209,7 +222,8 @@ class DetectionParams:
     min_relative_frame_quality: float = 0.8
     aperture_weighting: bool = False
     chain_flows: bool = True
-    step_cut_fraction: float | None = 0.25
+    step_cut_fraction: float | None = 0.1
+    upsampled_step_cut_fraction: float | None = 0.25
     step_cut_reach: float = 1.5
 
     def __post_init__(self):
@@ -231,8 +245,9 @@ class DetectionParams:
         for name in _BOOLEANS:
             check_bool(getattr(self, name), name)
         check_integer(self.refine_max_frames, "refine_max_frames", 1, allow_none=True)
-        if self.step_cut_fraction is not None:
-            check_real(self.step_cut_fraction, "step_cut_fraction", 0.0, 1.0, low_open=True, high_open=True)
+        for name in ("step_cut_fraction", "upsampled_step_cut_fraction"):
+            if getattr(self, name) is not None:
+                check_real(getattr(self, name), name, 0.0, 1.0, low_open=True, high_open=True)
         check_real(self.step_cut_reach, "step_cut_reach", 0.0, None, low_open=True)
 
     @property
