@@ -90,5 +90,5 @@ def test_detect_and_track_log_their_entities(tmp_path):
     assert result.exit_code == 0, result.output
     rows = _entities(tmp_path / "track.rrd")
     assert rows["/" + ENTITIES["image"]] == 8 and rows["/" + ENTITIES["safe_point"]] >= 7
-    assert {"/" + ENTITIES[k] for k in ("foreground", "background", "foe", "contour", "opening")} <= set(rows)
-    assert rows["/" + ENTITIES["opening"]] == 1  # the reference's
+    assert {"/" + ENTITIES[k] for k in ("foreground", "background", "foe", "contour", "opening", "xi")} <= set(rows)
+    assert rows["/" + ENTITIES["opening"]] == 1 and rows["/" + ENTITIES["xi"]] == 1  # the reference's

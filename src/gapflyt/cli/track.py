@@ -164,14 +164,15 @@ def _frame_rate(head, opened) -> float:
     return CAMERA_FRAME_RATE_HZ / opened.source.selection.step
 
 
-def _tracked_pictures(tracker, scan, frames, records: list, video: bool, log=None):
-    """Step `tracker` through `frames`, appending a record each (logged to `log`); yield the overlays when `video`."""
+def _tracked_pictures(tracker, scan, frames, records: list, video: bool, log=None, xi=None):
+    """Step `tracker` through `frames`, appending a record each (logged to `log`, with the detection's Ξ `xi` on
+    the reference); yield the overlays when `video`."""
     from gapflyt.sources.scan import derotate_frame
     from gapflyt.viz.detection import overlay_tracking
 
     records.append(_step_record(scan.reference, tracker.last_step, False, float("nan")))
     if log is not None:
-        log.tracking_step(scan.reference.time_s, scan.reference.index, scan.reference.image, tracker.last_step)
+        log.tracking_step(scan.reference.time_s, scan.reference.index, scan.reference.image, tracker.last_step, xi)
     if video:
         yield _even(overlay_tracking(scan.reference.image, tracker.last_step))
     previous = scan.reference.time_s
@@ -228,7 +229,7 @@ def _track_recording(opened, out: Path, method: str, video: bool, scan_frames: i
     output_folder(out)
     records: list[dict] = []
     with log if log is not None else contextlib.nullcontext():
-        written = _write_tracking_outputs(out, _tracked_pictures(tracker, scan, rest, records, video, log),
+        written = _write_tracking_outputs(out, _tracked_pictures(tracker, scan, rest, records, video, log, det.xi),
                                            records, tracker.fps, video)
     states = [r["state"] for r in records[1:]]
     summary = {"source": opened.source.spec, "source_kind": opened.source.source_kind, "method": method,
@@ -341,7 +342,8 @@ def _rendered_pictures(tracker, seq, records: list, video: bool, log=None):
     for frame, step, record in iter_tracker(tracker, seq):
         records.append(record)
         if log is not None:
-            log.tracking_step(record["time_s"], record["frame"], frame.image, step)
+            log.tracking_step(record["time_s"], record["frame"], frame.image, step,
+                              seq.detection.xi if record["frame"] == 0 else None)
         if video:
             yield _even(overlay_tracking(frame.image, step, frame.safe_point))
 

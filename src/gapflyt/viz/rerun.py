@@ -10,8 +10,8 @@ failed run leaves no half-written ``.rrd``. rerun is an optional extra:
 Entities (``time`` is the timeline in seconds, ``frame`` the frame number)
 --------------------------------------------------------------------------
 ``camera/image``                  the frames (RGB)
-``camera/xi``                     Ξ, the gradient magnitude of the inverse stacked flow (detect; fly and
-                                  replay: each accepted detection, at its reference frame)
+``camera/xi``                     Ξ, the gradient magnitude of the inverse stacked flow (detect; track: the
+                                  reference's; fly and replay: each accepted detection, at its reference frame)
 ``camera/image/opening``          the opening O as a segmentation mask (detect, fly, replay; track: the reference's)
 ``camera/image/contour``          its contour C, or the tracked opening's outline (track, fly, replay)
 ``camera/image/foreground``       F corners, ``camera/image/background`` B corners (track; fly and replay
@@ -195,16 +195,17 @@ class RerunLog:
             self.at(times[k], k)
             self.image(image)
 
-    def tracking_step(self, time_s: float | None, frame: int, image: np.ndarray, step) -> None:
+    def tracking_step(self, time_s: float | None, frame: int, image: np.ndarray, step, xi=None) -> None:
         """One :class:`~gapflyt.track.step.TrackStep` on its frame: the image, F/B corners, FOE, safe point, O's outline.
 
-        On the reference step (``frame_index`` 0) the opening O it starts from is logged too.
+        On the reference step (``frame_index`` 0) the opening O it starts from is logged too, with the
+        detection's Ξ (`xi`, float (H, W)) where given.
         """
         self.at(time_s, frame)
         self.image(image)
         self.track(step.corners_foreground, step.corners_background, _foe(step), step.safe_point_filtered)
         if step.frame_index == 0:
-            self.detection(None, step.opening, None)
+            self.detection(xi, step.opening, None)
         self.contour(outline(step.opening))
 
     # -- mission ----------------------------------------------------------------------------
