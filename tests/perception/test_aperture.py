@@ -67,7 +67,10 @@ def test_flow_along_the_stripes_does_not_change_the_inverse_depth():
     mean_fine, max_fine = errors(inverse_depth_from_flows([flow], tensor=aperture_tensor(ref, 3.0, 0.01))[0])
     assert mean_fine < 0.005 and max_fine < 0.05
     plain_mean, plain_max = errors(inverse_depth_from_flows([flow], tensor=tensor, aperture_metric=False)[0])
-    assert plain_mean > 0.15 and plain_max > 1.0
+    # In the Euclidean metric the epipolar weight draws the guesses to the wall's
+    # depth (test_parallax): right on the wall, wrong in the far region (before
+    # it, the guesses read as depth: mean error above 0.15, largest above 1).
+    assert mean_fine < plain_mean < 0.1 and plain_max > 0.3
 
 
 def test_translation_fit_ignores_long_wrong_matches():

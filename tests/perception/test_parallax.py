@@ -94,3 +94,26 @@ def test_frames_of_different_baselines_measure_the_same_inverse_depth(ratio, ang
     weights[1][:12] = 0.05  # the long baseline's matches failed in a band
     rho, _, _ = inverse_depth_from_flows(flows, weights)
     assert np.abs(rho / np.median(rho) - 1).max() < 1e-3
+
+
+def test_flow_off_the_epipolar_line_reads_as_the_wall_not_as_far():
+    """Along stripes a flow method guesses: vectors across the motion are no evidence of a far surface.
+
+    A wall with a far region; in a band of the wall the flow's component
+    along the (horizontal) stripes is replaced by a wrong match pointing back
+    and across the diagonal scan, as DIS returns there. Projected on the
+    translation field it would read as far (the false "gap runs out of the
+    image" of striped walls); the far region, on the epipolar line, keeps
+    reading far.
+    """
+    h, w = 96, 144
+    inv = _two_depth_scene(h, w)
+    v = np.array([-0.7, -0.7, 0.0])
+    flow = _translation_flow(h, w, v, inv)
+    wall_flow = float(np.median(flow[..., 1]))
+    flow[75:90, :, 0] = -2.0 * wall_flow  # the guess along the stripes, backwards
+    rho, _, _ = inverse_depth_from_flows([flow])
+    wall = float(np.median(rho[inv > 0.01]))
+    assert np.abs(rho[75:90] / wall - 1.0).max() < 0.1
+    far = rho[35:55, 55:95] / wall
+    assert np.all(far < 0.5)

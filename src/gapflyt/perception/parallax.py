@@ -20,7 +20,9 @@ structure tensor (:mod:`gapflyt.perception.aperture`) says the flow's
 direction is measured: on stripes a flow method's guess along them is often
 a long wrong match. Each frame's ρ is divided by its baseline (V is only a
 direction), so that frames of different baselines measure ρ in one unit
-wherever their weights differ.
+wherever their weights differ. A flow vector far off its epipolar line (such
+a guess) is no depth measurement: it votes for the wall instead
+(:func:`_epipolar_consistency`).
 
 From the stacked inverse depth, :func:`depth_proxy_from_flow` gives an image
 proportional to depth and :func:`xi_from_depth_proxy` its gradient magnitude
@@ -94,6 +96,11 @@ def _centred_grid(h: int, w: int, scale: float):
 #: and how many constraints each is scored on (a random subset: a median needs few).
 TRANSLATION_HYPOTHESES = 50
 TRANSLATION_SCORED_ROWS = 200
+
+
+#: A residual above this many times the typical (median) one marks an outlier
+#: of the translation model (the fit's reweighting, :func:`_epipolar_consistency`).
+INLIER_SPREAD = 3.0
 
 
 #: Median residual (sine of the angle between flow and field) under which a
@@ -196,7 +203,7 @@ def estimate_translation(flow: np.ndarray, samples: int = 1500, iterations: int 
     weights = prior
     for _ in range(iterations):
         resid = np.abs(unit_rows @ direction)
-        cutoff = max(3.0 * _middle(resid[trusted]), 1e-3)
+        cutoff = max(INLIER_SPREAD * _middle(resid[trusted]), 1e-3)
         weights = prior * (resid <= cutoff)
         if weights.sum() < 10:
             weights = prior
@@ -305,19 +312,24 @@ def inverse_depth_from_flows(
     xs, ys = _centred_grid(h, w, scale)
     num = np.zeros((h, w), np.float32)
     den = np.zeros((h, w), np.float32)
-    field = np.zeros((h, w), np.float32) if aperture_metric else den
+    field = np.zeros((h, w), np.float32)
+    guessed = np.zeros((h, w), np.float32)  # the share of den whose flow is off the epipolar line
     if weights is None:
         weights = [None] * len(flows)
     for flow, est, wk in zip(flows, estimates, weights):
         along, strength, euclidean = _frame_terms(flow, est.direction, xs, ys, tensor if aperture_metric else None)
-        num += along if wk is None else wk * along
-        den += strength if wk is None else wk * strength
-        if field is not den:
-            field += euclidean if wk is None else wk * euclidean
+        # In the tensor's metric the guess along stripes does not count already.
+        consistent = np.float32(1.0) if aperture_metric else _epipolar_consistency(flow, est.direction, xs, ys)
+        photometric = np.float32(1.0) if wk is None else wk
+        trusted = photometric * consistent
+        num += trusted * along
+        den += trusted * strength
+        guessed += (photometric - trusted) * strength
+        field += photometric * euclidean
     # The typical strength is the field's alone: on a wall striped along the
     # motion, where the metric leaves little, ρ is then drawn to the prior.
     typical = image_median(field) or 1.0
-    inverse_depth = _drawn_to_prior(num, den, typical)
+    inverse_depth = _drawn_to_prior(num, den, typical, guessed)
     # ρ·|a| has units of pixels: bring ρ back to "flow pixels at a typical field".
     inverse_depth *= np.sqrt(typical / len(flows))
     return inverse_depth.astype(np.float32), (den / typical).astype(np.float32), estimates
@@ -343,6 +355,62 @@ def _frame_terms(flow: np.ndarray, direction: np.ndarray, xs: np.ndarray, ys: np
     return along / _baseline(flow, ax, ay), strength, euclidean
 
 
+#: Distance of a frame's flow from the translation field's admissible vectors
+#: (ρ·a with ρ ≥ 0), in units of the wall's inverse depth, at which the flow's
+#: trust as a depth measurement is halved (:func:`_epipolar_consistency`).
+#: Chosen on the shift suite's tuning seeds (0.2 / 0.3 / 0.5 / 1.0: 120 / 120 /
+#: 117 / 118 of 150 passed, 118 without the weight).
+EPIPOLAR_TOLERANCE = 0.3
+
+
+def _epipolar_consistency(flow: np.ndarray, direction: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """Per-pixel trust in one frame's flow as a depth measurement: 1 on the epipolar line, → 0 far from it.
+
+    A rigid scene seen by a translating camera moves along a(x) only, by
+    ρ·a with ρ ≥ 0. A flow vector far across that line, or pointing back
+    along it, is no measurement of depth: the flow method guessed (along
+    stripes, where brightness constancy fixes only the component across
+    them, DIS returns matches tens of pixels long in any direction). Its
+    projection on a would read as a far surface. The distance from the
+    nearest admissible vector, divided by the frame's baseline and |a| (so
+    that it is in units of the wall's inverse depth, the wall being 1), is
+    turned into the weight 1 / (1 + (e / t)⁴): flat near the line, where the
+    flow's noise lies, and falling fast beyond. The tolerance t is
+    :data:`EPIPOLAR_TOLERANCE`, or :data:`INLIER_SPREAD` times the frame's
+    median e where that is larger (a rotating camera, real lenses).
+    Where every frame guesses, ρ is drawn to the scene's prior (the wall):
+    see :func:`_drawn_to_prior`.
+
+    Parameters
+    ----------
+    flow : ndarray of float32, shape (H, W, 2)
+        Pixels.
+    direction : ndarray, shape (3,)
+        The frame's :attr:`TranslationEstimate.direction`.
+    xs, ys : ndarray of float32, shapes (1, W) and (H, 1)
+        Centred, normalised coordinates (:func:`_centred_grid`).
+
+    Returns
+    -------
+    ndarray of float32, shape (H, W)
+        In (0, 1].
+    """
+    vx, vy, vz = direction.astype(np.float32)
+    ax = xs * vz - vx
+    ay = ys * vz - vy
+    norm = np.sqrt(ax * ax + ay * ay) + np.float32(1e-9)
+    along = (flow[..., 0] * ax + flow[..., 1] * ay) / norm
+    across = (flow[..., 1] * ax - flow[..., 0] * ay) / norm
+    off_line = np.sqrt(across * across + np.minimum(along, 0.0) ** 2)
+    # In units of the wall's flow there: ρ_wall = 1 reads as |ṗ| = b·|a|.
+    error = off_line / (_baseline(flow, ax, ay) * norm)
+    # A rotation of the camera (or a lens the model ignores) moves every pixel
+    # off its line by a similar amount: a guess stands out from the frame's
+    # own typical residual, as in the translation fit's reweighting.
+    tolerance = max(EPIPOLAR_TOLERANCE, INLIER_SPREAD * image_median(error))
+    return (1.0 / (1.0 + (error / np.float32(tolerance)) ** 4)).astype(np.float32)
+
+
 def _isotropy_at(tensor: ApertureTensor, shape: tuple[int, int]) -> np.ndarray:
     """The tensor's isotropy at `shape` (H, W): a tensor of a reduced copy is read at the nearest pixel."""
     isotropy = tensor.isotropy()
@@ -351,20 +419,25 @@ def _isotropy_at(tensor: ApertureTensor, shape: tuple[int, int]) -> np.ndarray:
     return isotropy
 
 
-def _drawn_to_prior(num: np.ndarray, den: np.ndarray, typical: float) -> np.ndarray:
+def _drawn_to_prior(num: np.ndarray, den: np.ndarray, typical: float,
+                    guessed: np.ndarray | None = None) -> np.ndarray:
     """num / den, drawn towards the scene's median ratio where den is below a share of `typical`.
 
     Near a FOE the field vanishes and the flow says nothing about depth:
     shrink ρ there towards the scene's median instead of towards 0, which
     would read as "infinitely far" and fake an opening at the FOE. Where
     the field is strong enough (:data:`RELIABLE_FIELD_SHARE` of its typical
-    strength) ρ is left exact.
+    strength) ρ is left exact. The weight `guessed` (that of the flows off
+    the epipolar line, see :func:`_epipolar_consistency`) votes for the
+    prior too: a guess of the flow method is no evidence of depth.
     """
     reliable = den >= RELIABLE_FIELD_SHARE * typical
     sub = (slice(None, None, STATS_STRIDE), slice(None, None, STATS_STRIDE))
     ratio = num[sub][reliable[sub]] / den[sub][reliable[sub]]
     prior = float(np.median(ratio)) if ratio.size else 0.0
     prior_weight = np.maximum(RELIABLE_FIELD_SHARE * typical - den, 0.0)
+    if guessed is not None:
+        prior_weight = np.maximum(prior_weight, guessed)
     return (num + prior_weight * prior) / (den + prior_weight)
 
 
