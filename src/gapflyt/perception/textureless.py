@@ -108,4 +108,21 @@ def extend_into_textureless(opening: np.ndarray, untrusted: np.ndarray, max_area
         grown |= labels == lab
     if grown is opening or np.array_equal(grown, opening):
         return opening
-    return fill_holes(grown)
+    return fill_holes(_without_thin_parts(grown, opening))
+
+
+def _without_thin_parts(grown: np.ndarray, opening: np.ndarray) -> np.ndarray:
+    """`grown` less the blank parts narrower than the texture window, and what they alone joined to `opening`.
+
+    Texture is measured over a window (:data:`TEXTURE_WINDOW_FRACTION` of
+    the diagonal): a blank strip narrower than it is a stretch of weak wall
+    texture between two textured ones, not a far side seen through the gap,
+    which the wall encloses as a solid region. Such strips would join the
+    opening to the blank specks of the wall around it.
+    """
+    radius = radius_from_fraction(TEXTURE_WINDOW_FRACTION, float(np.hypot(*grown.shape)))
+    solid = cv2.morphologyEx(grown.astype(np.uint8), cv2.MORPH_OPEN, disk(radius)).astype(bool)
+    kept = opening | (solid & ~opening)
+    _, labels = cv2.connectedComponents(kept.astype(np.uint8), connectivity=8)
+    touching = np.unique(labels[opening])
+    return np.isin(labels, touching[touching > 0])
