@@ -91,7 +91,8 @@ def test_auto_snaps_with_colour_only_where_the_walls_look_different():
 
 @pytest.mark.slow
 def test_the_colour_snap_stays_within_its_band(scan):
-    """layers+grabcut moves the contour of the layers test by at most the snap band (2 x 0.15 of its band)."""
+    """layers+grabcut moves the contour of the layers test by at most the snap band (2 x 0.15 of its band)
+    where the far side is textured (behind a blank one it also decides the unseen rim, test below)."""
     ref, grays, flows, raw = scan
     from gapflyt.perception.refine import GRABCUT_SNAP_FRACTION, layers_band_radius_px
 
@@ -102,3 +103,39 @@ def test_the_colour_snap_stays_within_its_band(scan):
     shrunk = cv2.erode(layered.astype(np.uint8), np.ones((2 * reach + 1, 2 * reach + 1), np.uint8)) > 0
     assert not np.any(snapped & ~grown)
     assert np.all(snapped[shrunk])
+
+
+def _dark_far_side_scan(shift_px=6, n_frames=3, seed=0):
+    """A textured wall with a round gap onto a dark, blank far side, scanned to one side only.
+
+    Returns (reference, frames, gap mask). The wall and its hole move by
+    `shift_px` per frame; what is seen through the hole is uniform, so its
+    own motion shows nowhere, as with a dark room behind the gap.
+    """
+    rng = np.random.default_rng(seed)
+    h, w = 192, 288
+    margin = shift_px * n_frames + 4
+    wall = cv2.GaussianBlur((rng.random((h, w + margin)) * 255).astype(np.float32), (0, 0), 1.5)
+    wall = (wall - wall.mean()) * 3 + 128
+    yy, xx = np.mgrid[:h, :w]
+
+    def frame(shift):
+        hole = (yy - h / 2) ** 2 + (xx - shift - w / 2) ** 2 < 45 ** 2
+        image = wall[:, margin - shift: margin - shift + w].copy()
+        image[hole] = 20
+        return np.clip(image + rng.normal(0, 2, (h, w)), 0, 255).astype(np.uint8), hole
+
+    reference, gap = frame(0)
+    return reference, [frame(shift_px * k)[0] for k in range(1, n_frames + 1)], gap
+
+
+def test_colour_decides_the_rim_no_frame_saw_behind_a_blank_far_side():
+    """With the reference at one end of the scan the wall pixels next to the trailing contour are never seen
+    through the hole, and a blank far side looks alike under both motions: the motion test leaves them, and
+    the colour snap decides them (before: coverage 0.87 from the eroded 0.64)."""
+    reference, frames, gap = _dark_far_side_scan()
+    flows = scan_flows(reference, frames)
+    eroded = cv2.erode(gap.astype(np.uint8), np.ones((15, 15), np.uint8)) > 0
+    out = refine_opening(eroded, reference, method="layers+grabcut", frames=frames, flows=flows)
+    score = score_detection(gap, out)
+    assert score.coverage >= 0.93 and score.false_positive <= 0.01, score

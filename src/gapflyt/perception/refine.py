@@ -127,18 +127,21 @@ def _largest_component(mask: np.ndarray, seed: np.ndarray) -> np.ndarray:
     return fill_holes(labels == keep)
 
 
-def _grabcut(opening, image, radius, iterations=3, max_pixels=GRABCUT_MAX_PIXELS):
+def _grabcut(opening, image, radius, iterations=3, max_pixels=GRABCUT_MAX_PIXELS, undecided=None):
     """GrabCut in a band of ±2·`radius` around the contour of `opening` (crop only).
 
     A crop larger than `max_pixels` is segmented at a reduced scale (GrabCut's
     cost grows with the pixel count); the result is brought back and only the
     band is taken from it, so the loss is sub-pixel at the reduced scale.
+    `undecided` (bool, shape of `opening`): pixels that GrabCut re-decides
+    too (those the motion test could not).
     """
-    rows, cols = bounding_slices(opening, 2 * radius + 4)
+    rows, cols = bounding_slices(opening if undecided is None else opening | undecided, 2 * radius + 4)
     sub_open = opening[rows, cols]
     sd = signed_distance(sub_open)
-    core = sd > 2 * radius
-    band = sd > -2 * radius
+    open_up = np.zeros(sd.shape, bool) if undecided is None else undecided[rows, cols]
+    core = (sd > 2 * radius) & ~open_up
+    band = (sd > -2 * radius) | open_up
     if not core.any() or band.all():
         return opening
     rgb = image if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2RGB)
@@ -158,6 +161,10 @@ def _grabcut(opening, image, radius, iterations=3, max_pixels=GRABCUT_MAX_PIXELS
     mask[sd_small > -radius_small] = cv2.GC_PR_BGD
     mask[sd_small > 0] = cv2.GC_PR_FGD
     mask[sd_small > radius_small] = cv2.GC_FGD
+    if undecided is not None:
+        small_open_up = open_up if shrink >= 1.0 else cv2.resize(
+            open_up.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
+        mask[small_open_up] = np.where(sd_small[small_open_up] > 0, cv2.GC_PR_FGD, cv2.GC_PR_BGD)
     if not (mask == cv2.GC_FGD).any() or not (mask == cv2.GC_BGD).any():
         return opening
     bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
@@ -169,7 +176,7 @@ def _grabcut(opening, image, radius, iterations=3, max_pixels=GRABCUT_MAX_PIXELS
     inside = ((mask == cv2.GC_FGD) | (mask == cv2.GC_PR_FGD)).astype(np.float32)
     if shrink < 1.0:
         inside = cv2.resize(inside, (w, h), interpolation=cv2.INTER_LINEAR)
-    sub = np.where(band & ~core, inside >= 0.5, core)
+    sub = np.where(band & ~core, inside >= 0.5, core & sub_open)
     refined = np.zeros_like(opening)
     refined[rows, cols] = _largest_component(sub, core)
     return refined
@@ -277,7 +284,7 @@ def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX
     core = _AffineFitter(sd > radius, origin)
     rim = _AffineFitter((sd <= -radius) & (sd > -(2 * radius + 2)), origin)
     if len(core) < 12 or len(rim) < 12:
-        return opening
+        return opening, None
     # Near-per-pixel decisions: a wide window would let the more strongly
     # textured layer win pixels of the other next to the contour.
     window = 3
@@ -286,7 +293,7 @@ def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX
     # Per usable frame: (error under background motion) - (error under
     # foreground motion), and the relative motion that says where the
     # background point lands with respect to the moving hole.
-    margins, relative = [], []
+    margins, relative, floors = [], [], []
     for frame, flow in zip(frames, flows):
         flow_crop = flow[rows, cols]
         bg_motion, fg_motion = core.fit(flow_crop), rim.fit(flow_crop)
@@ -294,17 +301,22 @@ def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX
         # Where the two layers move alike this frame cannot tell them apart.
         if np.abs(rel @ centre).max() < 0.3:
             continue
-        margins.append(
-            _layer_errors(ref_crop, frame, bg_motion, origin, window)
-            - _layer_errors(ref_crop, frame, fg_motion, origin, window)
-        )
+        bg_error = _layer_errors(ref_crop, frame, bg_motion, origin, window)
+        fg_error = _layer_errors(ref_crop, frame, fg_motion, origin, window)
+        margins.append(bg_error - fg_error)
+        # The error each layer's own motion leaves on it (noise, interpolation).
+        floors.append(np.median(np.concatenate([bg_error[core.ys, core.xs], fg_error[rim.ys, rim.xs]])))
         # The hole mask lives in crop coordinates: shift the warp accordingly.
         to_crop = _warp_matrix(rel, origin)
         to_crop[:, 2] -= origin
         relative.append(to_crop)
     if not margins:
-        return opening
+        return opening, None
     plain_vote = np.sum(margins, axis=0) < 0
+    # Where the far side is blank or dark, its own pixels favour its motion by
+    # less than the error either motion leaves (the floor): then the motion
+    # test cannot place the contour where no frame saw the pixel through the hole.
+    blank_far_side = -float(np.median(np.mean(margins, axis=0)[core.ys, core.xs])) < float(np.median(floors))
     current = sub
     for _ in range(max_iterations):
         # A background pixel is seen in a scan frame only where it lands
@@ -319,6 +331,7 @@ def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX
             vote += visible * margin
             seen += visible
         background_wins = np.where(seen > 0, vote < 0, plain_vote)
+        unseen = seen == 0
         sd = signed_distance(current)
         core_now = sd > radius
         band = (sd > -radius) & ~core_now
@@ -333,7 +346,22 @@ def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX
             break
     refined = np.zeros_like(opening)
     refined[rows, cols] = current
-    return refined
+    undecided = np.zeros_like(opening)
+    if blank_far_side:
+        undecided[rows, cols] = _unseen_rim(current, unseen, radius)
+    return refined, undecided
+
+
+def _unseen_rim(current: np.ndarray, unseen: np.ndarray, radius: int) -> np.ndarray:
+    """Pixels within `radius` outside `current` that no frame saw through the hole (bool, crop).
+
+    Behind a blank far side, their plain vote compares a background motion
+    that lands them on the wall with a wall motion that lands them on the
+    same blank far side: it always says "wall", so the layers test leaves
+    them undecided.
+    """
+    sd = signed_distance(current)
+    return unseen & (sd <= 0) & (sd >= -radius)
 
 
 def choose_refinement(opening: np.ndarray, image: np.ndarray, band_radius: int | None = None,
@@ -409,11 +437,32 @@ def refine_opening(
     radius = band_radius or layers_band_radius_px(opening)
     # The same channel-symmetric gray as the scan frames (detection's frames stage).
     gray = image if image.ndim == 2 else channel_mean_gray([image[..., c] for c in range(3)])
-    layered = _layers(opening, gray, frames, flows, radius)
+    layered, undecided = _layers(opening, gray, frames, flows, radius)
     if method == "layers" or not layered.any():
         return layered
     # Motion has put the contour within a few pixels; colour and image edges
     # then place it exactly, in a band too narrow to go astray where both
-    # walls look alike.
+    # walls look alike, and decide the pixels the motion test could not.
     snap = max(1, int(round(GRABCUT_SNAP_FRACTION * radius)))
-    return _grabcut(layered, image, snap, iterations=1, max_pixels=GRABCUT_SNAP_MAX_PIXELS)
+    if undecided is not None and undecided.any():
+        undecided &= _nearer_the_far_side(layered, image, radius)
+    return _grabcut(layered, image, snap, iterations=1, max_pixels=GRABCUT_SNAP_MAX_PIXELS,
+                    undecided=undecided)
+
+
+def _nearer_the_far_side(opening: np.ndarray, image: np.ndarray, radius: int) -> np.ndarray:
+    """Bool (H, W): pixels whose local colour (3×3 mean) is nearer the median colour of the opening's core
+    (more than `radius` inside) than that of the wall's rim (`radius` to ``2·radius`` outside); False
+    farther than ``2·radius + 4`` px from the opening, or where either is empty."""
+    rows, cols = bounding_slices(opening, 2 * radius + 4)
+    sd = signed_distance(opening[rows, cols])
+    crop = image[rows, cols].astype(np.float32)
+    crop = crop[..., None] if crop.ndim == 2 else crop[..., :3]
+    local = cv2.blur(crop, (3, 3)).reshape(crop.shape)
+    core, rim = sd > radius, (sd < -radius) & (sd > -2 * radius)
+    nearer = np.zeros(opening.shape, bool)
+    if core.any() and rim.any():
+        to_core = np.linalg.norm(local - np.median(crop[core], axis=0), axis=-1)
+        to_rim = np.linalg.norm(local - np.median(crop[rim], axis=0), axis=-1)
+        nearer[rows, cols] = to_core < to_rim
+    return nearer
