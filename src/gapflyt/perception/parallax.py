@@ -317,9 +317,11 @@ def inverse_depth_from_flows(
     if weights is None:
         weights = [None] * len(flows)
     for flow, est, wk in zip(flows, estimates, weights):
-        along, strength, euclidean = _frame_terms(flow, est.direction, xs, ys, tensor if aperture_metric else None)
+        along, strength, euclidean, baseline = _frame_terms(flow, est.direction, xs, ys,
+                                                            tensor if aperture_metric else None)
         # In the tensor's metric the guess along stripes does not count already.
-        consistent = np.float32(1.0) if aperture_metric else _epipolar_consistency(flow, est.direction, xs, ys)
+        consistent = np.float32(1.0) if aperture_metric else _epipolar_consistency(
+            flow, est.direction, xs, ys, along, euclidean, baseline)
         photometric = np.float32(1.0) if wk is None else wk
         trusted = photometric * consistent
         num += trusted * along
@@ -336,8 +338,9 @@ def inverse_depth_from_flows(
 
 
 def _frame_terms(flow: np.ndarray, direction: np.ndarray, xs: np.ndarray, ys: np.ndarray,
-                 tensor: ApertureTensor | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One frame's (ṗ·a / b, |a|², |a|²_Euclidean), in the metric of `tensor` when given (float32 (H, W))."""
+                 tensor: ApertureTensor | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.float32]:
+    """One frame's (ṗ·a / b, |a|², |a|²_Euclidean) in the metric of `tensor` when given (float32 (H, W)),
+    and its baseline b."""
     vx, vy, vz = direction.astype(np.float32)
     # a(x) separates: a row vector for x and a column vector for y.
     ax = xs * vz - vx
@@ -352,7 +355,8 @@ def _frame_terms(flow: np.ndarray, direction: np.ndarray, xs: np.ndarray, ys: np
     # the long baselines have small weights, as at the border they leave the
     # view by or in a small far region whose flow they smear into the wall's,
     # reads as far or as near), and each counts alike.
-    return along / _baseline(flow, ax, ay), strength, euclidean
+    baseline = _baseline(flow, ax, ay)
+    return along / baseline, strength, euclidean, baseline
 
 
 #: Distance of a frame's flow from the translation field's admissible vectors
@@ -363,7 +367,8 @@ def _frame_terms(flow: np.ndarray, direction: np.ndarray, xs: np.ndarray, ys: np
 EPIPOLAR_TOLERANCE = 0.3
 
 
-def _epipolar_consistency(flow: np.ndarray, direction: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+def _epipolar_consistency(flow: np.ndarray, direction: np.ndarray, xs: np.ndarray, ys: np.ndarray,
+                          along: np.ndarray, euclidean: np.ndarray, baseline: np.float32) -> np.ndarray:
     """Per-pixel trust in one frame's flow as a depth measurement: 1 on the epipolar line, → 0 far from it.
 
     A rigid scene seen by a translating camera moves along a(x) only, by
@@ -389,6 +394,8 @@ def _epipolar_consistency(flow: np.ndarray, direction: np.ndarray, xs: np.ndarra
         The frame's :attr:`TranslationEstimate.direction`.
     xs, ys : ndarray of float32, shapes (1, W) and (H, 1)
         Centred, normalised coordinates (:func:`_centred_grid`).
+    along, euclidean, baseline
+        The frame's ṗ·a / b, |a|² and b (:func:`_frame_terms`, Euclidean metric).
 
     Returns
     -------
@@ -396,19 +403,17 @@ def _epipolar_consistency(flow: np.ndarray, direction: np.ndarray, xs: np.ndarra
         In (0, 1].
     """
     vx, vy, vz = direction.astype(np.float32)
-    ax = xs * vz - vx
-    ay = ys * vz - vy
-    norm = np.sqrt(ax * ax + ay * ay) + np.float32(1e-9)
-    along = (flow[..., 0] * ax + flow[..., 1] * ay) / norm
-    across = (flow[..., 1] * ax - flow[..., 0] * ay) / norm
-    off_line = np.sqrt(across * across + np.minimum(along, 0.0) ** 2)
-    # In units of the wall's flow there: ρ_wall = 1 reads as |ṗ| = b·|a|.
-    error = off_line / (_baseline(flow, ax, ay) * norm)
+    across = (flow[..., 1] * (xs * vz - vx) - flow[..., 0] * (ys * vz - vy)) / baseline
+    behind = np.minimum(along, 0.0)
+    # Squared, in units of the wall's flow there (ρ_wall = 1 reads as |ṗ| = b·|a|):
+    # (distance / |a|)² / (b |a|)² with the products divided by b already.
+    error2 = (across * across + behind * behind) / (euclidean * euclidean + np.float32(1e-18))
     # A rotation of the camera (or a lens the model ignores) moves every pixel
     # off its line by a similar amount: a guess stands out from the frame's
     # own typical residual, as in the translation fit's reweighting.
-    tolerance = max(EPIPOLAR_TOLERANCE, INLIER_SPREAD * image_median(error))
-    return (1.0 / (1.0 + (error / np.float32(tolerance)) ** 4)).astype(np.float32)
+    tolerance2 = np.float32(max(EPIPOLAR_TOLERANCE, INLIER_SPREAD * np.sqrt(image_median(error2))) ** 2)
+    ratio2 = error2 / tolerance2
+    return 1.0 / (1.0 + ratio2 * ratio2)
 
 
 def _isotropy_at(tensor: ApertureTensor, shape: tuple[int, int]) -> np.ndarray:

@@ -316,7 +316,8 @@ def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX
     # Where the far side is blank or dark, its own pixels favour its motion by
     # less than the error either motion leaves (the floor): then the motion
     # test cannot place the contour where no frame saw the pixel through the hole.
-    blank_far_side = -float(np.median(np.mean(margins, axis=0)[core.ys, core.xs])) < float(np.median(floors))
+    blank_far_side = -float(np.median(np.mean([m[core.ys, core.xs] for m in margins], axis=0))) < float(
+        np.median(floors))
     current = sub
     for _ in range(max_iterations):
         # A background pixel is seen in a scan frame only where it lands
