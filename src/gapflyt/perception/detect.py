@@ -53,9 +53,9 @@ from gapflyt.perception.frames import ScanImages, prepare_scan, resize_image, re
 from gapflyt.perception.openings import BorderCut, border_cut_of, rank_openings
 from gapflyt.perception.parallax import (
     depth_proxy_from_flow,
+    mean_of_magnitudes,
     photometric_weights,
     relative_inverse_depth,
-    stacked_flow_magnitude,
     xi_from_depth_proxy,
 )
 from gapflyt.perception.params import (
@@ -327,15 +327,17 @@ def _ms_since(t: float) -> float:
 
 
 def _moving_frames(analysis: AnalysisScan, to_input_px: float, min_motion_px: float,
-                   min_scan_motion_px: float) -> list[int]:
-    """Indices of the frames whose median flow reaches `min_motion_px` input pixels.
+                   min_scan_motion_px: float) -> tuple[list[int], list[np.ndarray], list[float]]:
+    """Indices of the frames whose median flow reaches `min_motion_px` input pixels, and the flow
+    magnitude of every frame and its median, analysis pixels (the stack reuses them).
 
     Raises
     ------
     NoMotionError
         When no frame moved, or none by `min_scan_motion_px` analysis pixels.
     """
-    medians = [image_median(cv2.magnitude(f[..., 0], f[..., 1])) for f in analysis.flows]
+    magnitudes = [cv2.magnitude(f[..., 0], f[..., 1]) for f in analysis.flows]
+    medians = [image_median(m) for m in magnitudes]
     check_motion(medians, to_input_px, min_motion_px)
     if max(medians) < min_scan_motion_px:
         raise NoMotionError(
@@ -343,12 +345,14 @@ def _moving_frames(analysis: AnalysisScan, to_input_px: float, min_motion_px: fl
             f"{max(medians) * to_input_px:.2f} px ({max(medians):.2f} px of {min(analysis.shape)} on the short side "
             f"< {min_scan_motion_px}); the camera must translate further during the scan"
         )
-    return [k for k, m in enumerate(medians) if m * to_input_px >= min_motion_px]
+    return [k for k, m in enumerate(medians) if m * to_input_px >= min_motion_px], magnitudes, medians
 
 
-def _parallax_stage(analysis: AnalysisScan, params: DetectionParams) -> _Stack:
-    """Frame selection, stacked relative inverse depth, depth proxy and Ξ."""
-    mean_mag, medians = stacked_flow_magnitude(analysis.flows)
+def _parallax_stage(analysis: AnalysisScan, params: DetectionParams, magnitudes: list[np.ndarray],
+                    medians: list[float]) -> _Stack:
+    """Frame selection, stacked relative inverse depth, depth proxy and Ξ (`magnitudes`, `medians`: of
+    each of ``analysis.flows``, as :func:`~gapflyt.perception.parallax.stacked_flow_magnitude` gives them)."""
+    mean_mag = mean_of_magnitudes(magnitudes)
     used, weights = select_frames(
         analysis.reference, analysis.frames, analysis.flows,
         min_relative_quality=params.min_relative_frame_quality, weighting=params.photometric_weighting,
@@ -530,7 +534,8 @@ def _detect_once(reference, frames, flow, params: DetectionParams, max_workers: 
     analysis = at_analysis_size(scan.reference, scan.frames, flows, params.analysis_short_side_px)
     # Flow magnitudes in input pixels (the flow ran rescaled, the analysis shrunk).
     to_input_px = 1.0 / (scan.scale * analysis.shrink)
-    moving = _moving_frames(analysis, to_input_px, params.min_motion_px, params.min_scan_motion_px)
+    moving, magnitudes, medians = _moving_frames(analysis, to_input_px, params.min_motion_px,
+                                                 params.min_scan_motion_px)
     notes = list(scan.notes) + [f"scan frame {scan.frame_numbers[k]} left out: no motion against the reference"
                                 for k in range(len(flows)) if k not in moving]
     numbers = [scan.frame_numbers[k] for k in moving]
@@ -539,7 +544,7 @@ def _detect_once(reference, frames, flow, params: DetectionParams, max_workers: 
     flows = [flows[k] for k in moving]
     analysis = replace(analysis, frames=[analysis.frames[k] for k in moving],
                        flows=[analysis.flows[k] for k in moving])
-    stack = _parallax_stage(analysis, params)
+    stack = _parallax_stage(analysis, params, [magnitudes[k] for k in moving], [medians[k] for k in moving])
     timings["xi"] = _ms_since(t)
 
     t = time.perf_counter()

@@ -54,7 +54,7 @@ PARALLAX_MODELS = ("translation", "lateral")
 
 __all__ = [
     "PARALLAX_MODELS", "TranslationEstimate", "estimate_translation", "photometric_weights",
-    "inverse_depth_from_flows", "stacked_flow_magnitude", "relative_inverse_depth", "depth_proxy_from_flow",
+    "inverse_depth_from_flows", "stacked_flow_magnitude", "mean_of_magnitudes", "relative_inverse_depth", "depth_proxy_from_flow",
     "xi_from_depth_proxy",
 ]
 
@@ -410,11 +410,17 @@ def stacked_flow_magnitude(
         Median flow magnitude of each frame, pixels (a motion check).
     """
     mags = [cv2.magnitude(f[..., 0], f[..., 1]) for f in flows]
+    return mean_of_magnitudes(mags, weights), [image_median(m) for m in mags]
+
+
+def mean_of_magnitudes(magnitudes: Sequence[np.ndarray], weights: Sequence[np.ndarray] | None = None) -> np.ndarray:
+    """The temporal stack of per-frame flow magnitudes (float32 (H, W) each): their mean, float32 (H, W).
+
+    Weighted per pixel by `weights` when given (see :func:`stacked_flow_magnitude`).
+    """
     if weights is None:
-        stack = np.mean(mags, axis=0, dtype=np.float32)
-    else:
-        stack = (sum(w * m for w, m in zip(weights, mags)) / np.maximum(sum(weights), 1e-6)).astype(np.float32)
-    return stack, [image_median(m) for m in mags]
+        return np.mean(magnitudes, axis=0, dtype=np.float32)
+    return (sum(w * m for w, m in zip(weights, magnitudes)) / np.maximum(sum(weights), 1e-6)).astype(np.float32)
 
 
 def relative_inverse_depth(

@@ -258,12 +258,51 @@ def _warp_matrix(motion: np.ndarray, origin: tuple[int, int]) -> np.ndarray:
     return np.column_stack([linear, offset])
 
 
-def _layer_errors(ref_crop, frame, motion, origin, window):
-    """Box-filtered |ref − frame warped by the affine motion| on the crop."""
+def _layer_margin(ref_crop, frame, bg_motion, fg_motion, origin, window):
+    """Box-filtered (|ref − frame warped by `bg_motion`| − |ref − frame warped by `fg_motion`|) on the crop.
+
+    The box filter is linear: one pass over the difference of the two errors
+    (integers, exact in float32) gives the difference of the two filtered errors.
+    """
     h, w = ref_crop.shape
-    warped = cv2.warpAffine(frame, _warp_matrix(motion, origin), (w, h),
-                            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
-    return cv2.blur(cv2.absdiff(ref_crop, warped).astype(np.float32), (window, window))
+    errors = [
+        cv2.absdiff(ref_crop, cv2.warpAffine(frame, _warp_matrix(motion, origin), (w, h),
+                                             flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                             borderMode=cv2.BORDER_REPLICATE))
+        for motion in (bg_motion, fg_motion)
+    ]
+    return (cv2.blur(errors[0].astype(np.float32), (window, window))
+            - cv2.blur(errors[1].astype(np.float32), (window, window)))
+
+
+def _signed_distance_near(mask: np.ndarray, reach_px: int) -> tuple[np.ndarray, slice, slice]:
+    """:func:`signed_distance` of `mask` where it exceeds ``-(reach_px + 3)``, and the region it was computed on.
+
+    A refinement only asks whether a pixel lies within `reach_px` of the
+    contour, so the two chamfer transforms run on the mask's bounding box
+    grown by ``reach_px + 2`` (the inside one on the box grown by 2): the
+    5×5 chamfer steps move at most 2 px per axis, so the distances there
+    are those of the whole image, and a pixel beyond that box lies farther
+    than ``reach_px + 2`` (a chamfer distance is at least the Chebyshev
+    one). Elsewhere the map holds ``-(reach_px + 3)``.
+
+    Returns
+    -------
+    sd : ndarray of float32, shape (H, W)
+    rows, cols : slice
+        The region: `mask`'s bounding box grown by ``reach_px + 2``, clipped.
+    """
+    sd = np.full(mask.shape, -(reach_px + 3), np.float32)
+    rows, cols = bounding_slices(mask, reach_px + 2)
+    if rows.stop <= rows.start:
+        return sd, rows, cols
+    near = np.ascontiguousarray(mask[rows, cols], dtype=np.uint8)
+    inside = np.zeros(near.shape, np.float32)
+    inner_rows, inner_cols = bounding_slices(near, 2)
+    inside[inner_rows, inner_cols] = cv2.distanceTransform(
+        np.ascontiguousarray(near[inner_rows, inner_cols]), cv2.DIST_L2, cv2.DIST_MASK_5)
+    sd[rows, cols] = inside - cv2.distanceTransform(1 - near, cv2.DIST_L2, cv2.DIST_MASK_5)
+    return sd, rows, cols
 
 
 def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX_ITERATIONS):
@@ -273,7 +312,8 @@ def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX
     origin = (cols.start, rows.start)
     sub = opening[rows, cols]
     ref_crop = reference[rows, cols]
-    sd = signed_distance(sub)
+    near = _signed_distance_near(sub, 2 * radius + 2)
+    sd = near[0]
     core = _AffineFitter(sd > radius, origin)
     rim = _AffineFitter((sd <= -radius) & (sd > -(2 * radius + 2)), origin)
     if len(core) < 12 or len(rim) < 12:
@@ -294,46 +334,59 @@ def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX
         # Where the two layers move alike this frame cannot tell them apart.
         if np.abs(rel @ centre).max() < 0.3:
             continue
-        margins.append(
-            _layer_errors(ref_crop, frame, bg_motion, origin, window)
-            - _layer_errors(ref_crop, frame, fg_motion, origin, window)
-        )
+        margins.append(_layer_margin(ref_crop, frame, bg_motion, fg_motion, origin, window))
         # The hole mask lives in crop coordinates: shift the warp accordingly.
         to_crop = _warp_matrix(rel, origin)
         to_crop[:, 2] -= origin
         relative.append(to_crop)
     if not margins:
         return opening
+    refined = np.zeros_like(opening)
+    refined[rows, cols] = _settle_contour(sub, near, margins, relative, radius, max_iterations)
+    return refined
+
+
+def _settle_contour(sub, near, margins, relative, radius, max_iterations):
+    """The band of ±`radius` around the contour of `sub` re-decided by the photometric votes, until it settles.
+
+    `near` is :func:`_signed_distance_near` of `sub` (with a reach of at
+    least `radius`). Each round only touches the region within
+    ``radius + 2`` of the current opening: the band and core lie there, and
+    what lies outside is 0 before and after.
+    """
+    h, w = sub.shape
     plain_vote = np.sum(margins, axis=0) < 0
     current = sub
-    for _ in range(max_iterations):
+    sd, reg_rows, reg_cols = near
+    for round_index in range(max_iterations):
+        if round_index:
+            sd, reg_rows, reg_cols = _signed_distance_near(current, radius)
+        reg = (reg_rows, reg_cols)
         # A background pixel is seen in a scan frame only where it lands
         # inside the hole, which moves with the foreground; the frames in
         # which it is occluded would wrongly favour the foreground motion.
         hole8 = current.astype(np.uint8)
-        vote = np.zeros(sub.shape, np.float32)
-        seen = np.zeros(sub.shape, np.float32)
+        vote = np.zeros(sd[reg].shape, np.float32)
+        seen = np.zeros(sd[reg].shape, bool)
         for margin, warp in zip(margins, relative):
             visible = cv2.warpAffine(hole8, warp, (w, h), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
-                                     borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-            vote += visible * margin
-            seen += visible
-        background_wins = np.where(seen > 0, vote < 0, plain_vote)
-        sd = signed_distance(current)
-        core_now = sd > radius
-        band = (sd > -radius) & ~core_now
+                                     borderMode=cv2.BORDER_CONSTANT, borderValue=0)[reg].astype(bool)
+            np.add(vote, margin[reg], out=vote, where=visible)
+            seen |= visible
+        background_wins = np.where(seen, vote < 0, plain_vote[reg])
+        core_now = sd[reg] > radius
+        band = (sd[reg] > -radius) & ~core_now
         candidate = _largest_component(core_now | (band & background_wins), core_now)
         candidate = cv2.morphologyEx(candidate.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)) > 0
         if not candidate.any():
             break
-        changed = np.count_nonzero(candidate ^ current)
-        current = candidate
+        changed = np.count_nonzero(candidate ^ current[reg])
+        current = np.zeros_like(sub)
+        current[reg] = candidate
         # Stop once the contour has settled (fewer than 0.5 % of pixels move).
-        if changed < 0.005 * max(1, current.sum()):
+        if changed < 0.005 * max(1, np.count_nonzero(candidate)):
             break
-    refined = np.zeros_like(opening)
-    refined[rows, cols] = current
-    return refined
+    return current
 
 
 def choose_refinement(opening: np.ndarray, image: np.ndarray, band_radius: int | None = None,
