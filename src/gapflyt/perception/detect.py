@@ -379,21 +379,25 @@ def _flow_quality(analysis: AnalysisScan, used: list[int], weights) -> float:
 
 
 def _refinement_inputs(scan: ScanImages, flows: list, analysis: AnalysisScan, params: DetectionParams):
-    """(size, image, frames, flows) at the size the refinement runs at; size is (w, h)."""
+    """(size, image, frames, flows, gray) at the size the refinement runs at; size is (w, h), gray is the
+    channel mean of image when at hand (else None)."""
     if params.refine_at_analysis_size:
         ah, aw = analysis.shape
         image = resize_image(scan.reference_image, (aw, ah), cv2.INTER_AREA)
-        return (aw, ah), image, analysis.frames, analysis.flows
+        return (aw, ah), image, analysis.frames, analysis.flows, None
     # Back to the flow's resolution, where refinement has the full images.
     fh, fw = scan.shape
-    return (fw, fh), scan.reference_image, scan.frames, flows
+    # At the input size the gray reference is the colour one's channel mean (resized, the two differ).
+    gray = scan.reference if scan.scale == 1.0 else None
+    return (fw, fh), scan.reference_image, scan.frames, flows, gray
 
 
 def _refine(opening, image, frames, flows, stack: _Stack, params: DetectionParams, record: dict,
-            upsampled: bool = False) -> np.ndarray:
+            upsampled: bool = False, gray: np.ndarray | None = None) -> np.ndarray:
     """O refined by ``params.refine_method`` on the stack's frames (the most moving ones when limited).
 
-    `upsampled`: the frames were upsampled for the flow (``"auto"`` then trusts colour more).
+    `upsampled`: the frames were upsampled for the flow (``"auto"`` then trusts colour more); `gray`:
+    the channel mean of `image`, when at hand.
     """
     method = params.refine_method
     if method == "auto":
@@ -405,6 +409,7 @@ def _refine(opening, image, frames, flows, stack: _Stack, params: DetectionParam
         used = sorted(sorted(used, key=lambda k: -stack.medians[k])[: params.refine_max_frames])
     return refine_opening(
         opening, image, method=method, frames=[frames[k] for k in used], flows=[flows[k] for k in used],
+        gray=gray,
     )
 
 
@@ -442,7 +447,7 @@ def _final_openings(choice: CandidateChoice, scan: ScanImages, flows: list, anal
     """
     untrusted = untrusted_flow(analysis.reference, analysis.diagonal_px)
     ah, aw = analysis.shape
-    size, image, frames, refine_flows = _refinement_inputs(scan, flows, analysis, params)
+    size, image, frames, refine_flows, gray = _refinement_inputs(scan, flows, analysis, params)
     blank = resize_mask(untrusted, size)
     result = _Openings([], [], [])
     for mask, contrast in zip(choice.openings[:MAX_OPENINGS], choice.contrasts):
@@ -450,7 +455,8 @@ def _final_openings(choice: CandidateChoice, scan: ScanImages, flows: list, anal
         unrefined = resize_mask(extended, size)
         refined = unrefined
         if params.refine:
-            refined = _refine(unrefined, image, frames, refine_flows, stack, params, record, scan.scale > 1.0)
+            refined = _refine(unrefined, image, frames, refine_flows, stack, params, record, scan.scale > 1.0,
+                              gray)
             refined = refined | (unrefined & blank)
         if not refined.any():
             result.emptied += 1

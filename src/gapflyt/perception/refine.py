@@ -211,17 +211,26 @@ def appearance_separation(image, opening, radius: int) -> float:
 class _AffineFitter:
     """Robust least-squares affine flow model over a fixed set of sampled pixels.
 
-    The sample and its design matrix are built once per mask and reused for
-    every scan frame's flow.
+    The sample, its design matrix and the design's normal matrix are built
+    once per mask and reused for every scan frame's flow.
+
+    Parameters
+    ----------
+    mask : ndarray of bool
+        The pixels to fit, a part of the crop whose top-left corner is at
+        `offset` (row, column) in the crop.
+    origin : (int, int)
+        (x, y) of the crop's top-left corner in the image.
     """
 
-    def __init__(self, mask: np.ndarray, origin: tuple[int, int]):
+    def __init__(self, mask: np.ndarray, origin: tuple[int, int], offset: tuple[int, int] = (0, 0)):
         ys, xs = np.nonzero(mask)
         stride = max(1, len(xs) // LAYERS_FIT_SAMPLES)
-        self.ys, self.xs = ys[::stride], xs[::stride]
+        self.ys, self.xs = ys[::stride] + offset[0], xs[::stride] + offset[1]
         self.design = np.column_stack([
             self.xs + float(origin[0]), self.ys + float(origin[1]), np.ones(len(self.xs))
         ])
+        self.normal = self.design.T @ self.design
 
     def __len__(self) -> int:
         return len(self.xs)
@@ -232,20 +241,31 @@ class _AffineFitter:
         design = self.design
         # Least squares by the normal equations (a 3x3 solve): three unknowns
         # over ~1000 samples, and lstsq's SVD was most of the refinement's time.
-        coef = _least_squares(design, target)
+        coef = _least_squares(design, target, self.normal)
         resid = np.linalg.norm(design @ coef - target, axis=1)
         # Flow smeared across the contour is the outlier here: drop the worst, refit once.
-        keep = resid <= max(2.5 * np.median(resid), 0.05)
+        keep = resid <= max(2.5 * _median(resid), 0.05)
         if keep.sum() >= 6:
             coef = _least_squares(design[keep], target[keep])
         return coef.T
 
 
-def _least_squares(design: np.ndarray, target: np.ndarray) -> np.ndarray:
+def _median(values: np.ndarray) -> float:
+    """``np.median`` of a 1-D array, by one partition (the same number, with less of NumPy's overhead)."""
+    k = len(values) // 2
+    if len(values) % 2:
+        return float(np.partition(values, k)[k])
+    pair = np.partition(values, [k - 1, k])[k - 1:k + 1]
+    return float(np.mean(pair))
+
+
+def _least_squares(design: np.ndarray, target: np.ndarray, normal: np.ndarray | None = None) -> np.ndarray:
     """Coefficients (3, 2) minimising |design @ coef - target|: the normal equations, or where the
-    samples lie on one line (a sliver of a mask in a tiny image) the minimum-norm solution."""
+    samples lie on one line (a sliver of a mask in a tiny image) the minimum-norm solution.
+
+    `normal` is ``design.T @ design`` when already computed."""
     try:
-        return np.linalg.solve(design.T @ design, design.T @ target)
+        return np.linalg.solve(design.T @ design if normal is None else normal, design.T @ target)
     except np.linalg.LinAlgError:
         return np.linalg.lstsq(design, target, rcond=None)[0]
 
@@ -313,9 +333,10 @@ def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX
     sub = opening[rows, cols]
     ref_crop = reference[rows, cols]
     near = _signed_distance_near(sub, 2 * radius + 2)
-    sd = near[0]
-    core = _AffineFitter(sd > radius, origin)
-    rim = _AffineFitter((sd <= -radius) & (sd > -(2 * radius + 2)), origin)
+    # Core and rim lie in the region of `near` (its distances beyond are a bound).
+    sd, reg = near[0][near[1:]], (near[1].start, near[2].start)
+    core = _AffineFitter(sd > radius, origin, reg)
+    rim = _AffineFitter((sd <= -radius) & (sd > -(2 * radius + 2)), origin, reg)
     if len(core) < 12 or len(rim) < 12:
         return opening
     # Near-per-pixel decisions: a wide window would let the more strongly
@@ -355,7 +376,11 @@ def _settle_contour(sub, near, margins, relative, radius, max_iterations):
     what lies outside is 0 before and after.
     """
     h, w = sub.shape
-    plain_vote = np.sum(margins, axis=0) < 0
+    # Summed frame by frame, in the order np.sum takes (no stacked copy).
+    total = margins[0].copy()
+    for margin in margins[1:]:
+        total += margin
+    plain_vote = total < 0
     current = sub
     sd, reg_rows, reg_cols = near
     for round_index in range(max_iterations):
@@ -418,6 +443,7 @@ def refine_opening(
     band_radius: int | None = None,
     frames=None,
     flows=None,
+    gray: np.ndarray | None = None,
 ) -> np.ndarray:
     """Re-decide the pixels near the contour of `opening`.
 
@@ -435,6 +461,9 @@ def refine_opening(
         Gray scan frames (needed by all but ``"grabcut"``).
     flows : sequence of ndarray of float32, shape (H, W, 2), optional
         Flow from the reference frame to each of `frames` (all but ``"grabcut"``).
+    gray : ndarray of uint8, shape (H, W), optional
+        :func:`~gapflyt.perception.frames.channel_mean_gray` of `image`, when
+        the caller already has it (computed here when omitted).
 
     Returns
     -------
@@ -461,7 +490,8 @@ def refine_opening(
     # band wide enough to reach the flow's full erosion.
     radius = band_radius or layers_band_radius_px(opening)
     # The same channel-symmetric gray as the scan frames (detection's frames stage).
-    gray = image if image.ndim == 2 else channel_mean_gray([image[..., c] for c in range(3)])
+    if gray is None:
+        gray = image if image.ndim == 2 else channel_mean_gray([image[..., c] for c in range(3)])
     layered = _layers(opening, gray, frames, flows, radius)
     if method == "layers" or not layered.any():
         return layered
