@@ -38,6 +38,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -87,6 +88,17 @@ def _centred_grid(h: int, w: int, scale: float):
     """Row (1, W) and column (H, 1) vectors of centred, normalised coordinates (broadcast)."""
     xs = (np.arange(w, dtype=np.float32)[None, :] - (w - 1) / 2.0) / scale
     ys = (np.arange(h, dtype=np.float32)[:, None] - (h - 1) / 2.0) / scale
+    return xs, ys
+
+
+@lru_cache(maxsize=8)
+def _sampled_grid(h: int, w: int, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """Raveled (x, y) of :func:`_centred_grid` (scaled by the diagonal) at every `step`-th pixel (read-only, cached)."""
+    xs, ys = _centred_grid(h, w, float(np.hypot(h, w)))
+    xs, ys = np.broadcast_arrays(xs[:, ::step], ys[::step, :])
+    xs, ys = xs.ravel(), ys.ravel()
+    xs.flags.writeable = False
+    ys.flags.writeable = False
     return xs, ys
 
 
@@ -169,9 +181,7 @@ def estimate_translation(flow: np.ndarray, samples: int = 1500, iterations: int 
     h, w = flow.shape[:2]
     scale = float(np.hypot(h, w))
     step = max(1, int(np.sqrt(h * w / samples)))
-    xs, ys = _centred_grid(h, w, scale)
-    xs, ys = np.broadcast_arrays(xs[:, ::step], ys[::step, :])
-    xs, ys = xs.ravel(), ys.ravel()
+    xs, ys = _sampled_grid(h, w, step)
     u = flow[::step, ::step, 0].ravel() / scale
     v = flow[::step, ::step, 1].ravel() / scale
     mag = np.hypot(u, v)
@@ -380,8 +390,9 @@ def _baseline(flow: np.ndarray, ax: np.ndarray, ay: np.ndarray) -> np.float32:
     """
     sub = (slice(None, None, BASELINE_STRIDE), slice(None, None, BASELINE_STRIDE))
     fx, fy = flow[sub][..., 0], flow[sub][..., 1]
-    axs, ays = np.broadcast_arrays(ax, ay)
-    axs, ays = axs[sub], ays[sub]
+    # The field separates (ax a row, ay a column): sample each, the products broadcast to the grid.
+    axs = ax[:: 1 if ax.shape[0] == 1 else BASELINE_STRIDE, ::BASELINE_STRIDE]
+    ays = ay[::BASELINE_STRIDE, :: 1 if ay.shape[1] == 1 else BASELINE_STRIDE]
     strength = axs * axs + ays * ays
     usable = strength >= RELIABLE_FIELD_SHARE * float(np.median(strength))
     if not usable.any():

@@ -142,12 +142,15 @@ def _grabcut(opening, image, radius, iterations=3, max_pixels=GRABCUT_MAX_PIXELS
     if not core.any() or band.all():
         return opening
     rgb = image if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2RGB)
-    bgr = np.ascontiguousarray(rgb[rows, cols, :3][..., ::-1])
+    rgb = np.ascontiguousarray(rgb[rows, cols, :3])
     h, w = sub_open.shape
     shrink = min(1.0, float(np.sqrt(max_pixels / (h * w))))
     size = (max(8, int(round(w * shrink))), max(8, int(round(h * shrink))))
     if shrink < 1.0:
-        bgr = cv2.resize(bgr, size, interpolation=cv2.INTER_AREA)
+        # Resampling treats each channel alike: reduce first, then reorder the fewer pixels.
+        rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+    bgr = np.ascontiguousarray(rgb[..., ::-1])
+    if shrink < 1.0:
         # Distances shrink with the image.
         sd_small = cv2.resize(sd, size, interpolation=cv2.INTER_LINEAR) * shrink
         radius_small = 2 * radius * shrink

@@ -94,6 +94,10 @@ def extend_into_textureless(opening: np.ndarray, untrusted: np.ndarray, max_area
         return opening
     # Small specks of texture inside the blank far side do not split it.
     blank = cv2.morphologyEx(untrusted.astype(np.uint8), cv2.MORPH_CLOSE, disk(1))
+    # The blank regions together hold this many of the opening's pixels: when
+    # that is below the share, none of them can qualify (no need to label them).
+    if np.count_nonzero(blank[opening]) < MIN_SHARE_OF_OPENING * area:
+        return opening
     n, labels, stats, _ = cv2.connectedComponentsWithStats(blank, connectivity=4)
     h, w = opening.shape
     shares = np.bincount(labels[opening], minlength=n)
