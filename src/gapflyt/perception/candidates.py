@@ -261,7 +261,7 @@ def _distinct_gaps(accepted: list) -> list:
         mask = cand[2]
         for group in groups:
             lead = group[0][2]
-            if np.count_nonzero(mask & lead) > SAME_GAP_OVERLAP * min(mask.sum(), lead.sum()):
+            if np.count_nonzero(mask & lead) > SAME_GAP_OVERLAP * min(np.count_nonzero(mask), np.count_nonzero(lead)):
                 group.append(cand)
                 break
         else:
@@ -270,7 +270,7 @@ def _distinct_gaps(accepted: list) -> list:
     for group in groups:
         best_contrast = max(c[1] for c in group)
         strong = [c for c in group if c[1] >= MIN_SHARE_OF_BEST_CONTRAST * best_contrast]
-        largest = max(strong, key=lambda c: int(c[2].sum()))
+        largest = max(strong, key=lambda c: np.count_nonzero(c[2]))
         kept.append((group[0][0], largest[1], largest[2]))
     return kept
 
@@ -358,8 +358,20 @@ def _step_cut(mask: np.ndarray, depth_proxy: np.ndarray, params: DetectionParams
 
 
 def _grown(blobs: CandidateBlobs, label: int) -> np.ndarray:
-    """Blob `label` grown back to the depth step's middle, holes filled."""
-    return fill_holes(cv2.dilate((blobs.labels == label).astype(np.uint8), disk(blobs.grow_px)) > 0)
+    """Blob `label` grown back to the depth step's middle, holes filled.
+
+    Done on the blob's bounding box grown by the dilation and one ring of
+    background, which holds every pixel the dilation reaches.
+    """
+    h, w = blobs.labels.shape
+    x, y, bw, bh = (int(v) for v in blobs.stats[label][:4])
+    margin = blobs.grow_px + 1
+    rows = slice(max(0, y - margin), min(h, y + bh + margin))
+    cols = slice(max(0, x - margin), min(w, x + bw + margin))
+    grown = np.zeros((h, w), bool)
+    grown[rows, cols] = fill_holes(
+        cv2.dilate((blobs.labels[rows, cols] == label).astype(np.uint8), disk(blobs.grow_px)) > 0)
+    return grown
 
 
 def contour_of(mask: np.ndarray) -> np.ndarray:

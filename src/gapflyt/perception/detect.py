@@ -505,12 +505,12 @@ def _outcome(choice: CandidateChoice, found: _Openings, input_shape, scan_eviden
     unrefined = [resize_mask(unrefined_masks[k], (w, h)) for k in order]
     cut = None
     if choice.border_cut is not None:
-        cut_area = int(choice.border_cut.sum())
+        cut_area = np.count_nonzero(choice.border_cut)
         # A gap that runs out of the image is never traded for a smaller,
         # doubtful opening elsewhere; a clear opening fully in view is flown
         # through (the far side seen past the wall's edge also runs out of the image).
-        clear = [int(o.sum()) for o, c in zip(choice.openings, choice.contrasts) if c >= CLEAR_DEPTH_CONTRAST]
-        if not clear and (not choice.openings or cut_area > max(int(o.sum()) for o in choice.openings)):
+        clear = [np.count_nonzero(o) for o, c in zip(choice.openings, choice.contrasts) if c >= CLEAR_DEPTH_CONTRAST]
+        if not clear and (not choice.openings or cut_area > max(np.count_nonzero(o) for o in choice.openings)):
             cut = border_cut_of(resize_mask(choice.border_cut, (w, h)), choice.border_contrast)
     if cut is not None:
         return [], [], cut, cut.reason

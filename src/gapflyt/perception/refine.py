@@ -104,7 +104,7 @@ def band_radius_px(opening: np.ndarray, fraction_of_size: float = 0.12, max_frac
     by a share of the image diagonal, so small gaps are not swallowed.
     """
     h, w = opening.shape
-    eq_radius = np.sqrt(max(int(opening.sum()), 1) / np.pi)
+    eq_radius = np.sqrt(max(np.count_nonzero(opening), 1) / np.pi)
     cap = max_fraction_of_diag * np.hypot(h, w)
     return int(max(1, round(min(fraction_of_size * eq_radius, cap))))
 
@@ -112,7 +112,7 @@ def band_radius_px(opening: np.ndarray, fraction_of_size: float = 0.12, max_frac
 def layers_band_radius_px(opening: np.ndarray) -> int:
     """Band half-width for ``"layers"``: ~2 % of the diagonal, at most 40 % of the opening's radius."""
     h, w = opening.shape
-    eq_radius = np.sqrt(max(int(opening.sum()), 1) / np.pi)
+    eq_radius = np.sqrt(max(np.count_nonzero(opening), 1) / np.pi)
     return int(max(1, round(min(0.025 * np.hypot(h, w), 0.4 * eq_radius))))
 
 
@@ -198,7 +198,7 @@ def appearance_separation(image, opening, radius: int) -> float:
     sd = signed_distance(opening[rows, cols])
     core = (sd > radius).astype(np.uint8)
     rim = ((sd < -radius) & (sd > -3 * radius)).astype(np.uint8)
-    if core.sum() < 10 or rim.sum() < 10:
+    if np.count_nonzero(core) < 10 or np.count_nonzero(rim) < 10:
         return 0.0
     crop = np.ascontiguousarray(image[rows, cols])
     if crop.ndim == 2:

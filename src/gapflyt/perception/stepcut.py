@@ -49,7 +49,7 @@ def levels_on_crop(sd: np.ndarray, proxy: np.ndarray, area: int, ring_r: int) ->
         :func:`ring_radius_px` of the candidate.
     """
     core = sd > 0.3 * np.sqrt(area / np.pi)
-    inside = core if core.sum() >= 0.1 * area else sd > 0
+    inside = core if np.count_nonzero(core) >= 0.1 * area else sd > 0
     ring = (sd <= -2) & (sd > -(ring_r + 2))
     inside_level = float(np.median(proxy[inside]))
     return inside_level, (float(np.median(proxy[ring])) if ring.any() else inside_level)
@@ -66,7 +66,7 @@ def step_levels(mask: np.ndarray, depth_proxy: np.ndarray, diag: float) -> tuple
     diag : float
         Image diagonal, pixels.
     """
-    area = int(mask.sum())
+    area = np.count_nonzero(mask)
     ring_r = ring_radius_px(area, diag)
     rows, cols = bounding_slices(mask, ring_r + 3)
     return levels_on_crop(signed_distance(mask[rows, cols]), depth_proxy[rows, cols], area, ring_r)
@@ -101,7 +101,7 @@ def grow_to_step_middle(mask: np.ndarray, depth_proxy: np.ndarray, diag: float, 
         The grown candidate, holes filled; `mask` itself where the cut leaks
         or the candidate does not stand out from its rim.
     """
-    area = int(mask.sum())
+    area = np.count_nonzero(mask)
     if area == 0:
         return mask
     ring_r = ring_radius_px(area, diag)
@@ -120,7 +120,7 @@ def grow_to_step_middle(mask: np.ndarray, depth_proxy: np.ndarray, diag: float, 
     grown_sub = np.isin(labels, keep[keep > 0])
     if _touches_border(grown_sub, rows, cols, mask.shape) and not _touches_border(sub, rows, cols, mask.shape):
         return mask
-    if grown_sub.sum() > MAX_STEP_GROWTH * area:
+    if np.count_nonzero(grown_sub) > MAX_STEP_GROWTH * area:
         return mask
     grown = mask.copy()
     grown[rows, cols] |= grown_sub

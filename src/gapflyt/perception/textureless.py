@@ -89,7 +89,7 @@ def extend_into_textureless(opening: np.ndarray, untrusted: np.ndarray, max_area
     ndarray of bool, shape (h, w)
         `opening` itself when no blank region qualifies.
     """
-    area = int(opening.sum())
+    area = np.count_nonzero(opening)
     if area == 0 or not untrusted.any():
         return opening
     # Small specks of texture inside the blank far side do not split it.
