@@ -288,13 +288,15 @@ def detect_gap(
         params = DetectionParams()
     elif not isinstance(params, DetectionParams):
         raise InvalidInputError(f"params must be a DetectionParams, got {type(params).__name__}")
-    first = _detect_once(reference, frames, params.flow, params, max_workers)
+    # The checked frames serve both attempts (they do not depend on the flow).
+    scan, validate_ms = _checked_scan(reference, frames, params)
+    first = _detect_once(scan, params.flow, params, max_workers, validate_ms)
     fallback = params.fallback_flow
     # A gap cut by the border is an answer: it is not traded for an opening elsewhere.
     doubtful = first.border_cut is None and (not first.found or first.depth_contrast < RETRY_BELOW_CONTRAST)
     if not doubtful or not fallback or fallback == params.flow:
         return first
-    second = _detect_once(reference, frames, fallback, params, max_workers)
+    second = _detect_once(scan, fallback, params, max_workers, 0.0)
     # A doubtful opening is kept when the accurate flow finds nothing at all.
     chosen = second if second.found or second.border_cut is not None or not first.found else first
     chosen.timings_ms = {
@@ -308,6 +310,16 @@ def detect_gap(
         "depth_contrast": round(float(other.depth_contrast), 4),
     }
     return chosen
+
+
+def _checked_scan(reference, frames, params: DetectionParams) -> tuple[ScanImages, float]:
+    """:func:`~gapflyt.perception.frames.prepare_scan` of the scan for `params`, and the milliseconds it took."""
+    t0 = time.perf_counter()
+    scan = prepare_scan(
+        reference, frames, min_texture=params.min_texture,
+        analysis_short_side_px=params.analysis_short_side_px, flow_at_analysis_size=params.flow_at_analysis_size,
+    )
+    return scan, _ms_since(t0)
 
 
 @dataclass(frozen=True)
@@ -445,11 +457,13 @@ def _final_openings(choice: CandidateChoice, scan: ScanImages, flows: list, anal
     Refinement is not allowed to take away blank pixels: there the two walls
     cannot be told apart by the images, and the enclosure decided them.
     """
+    result = _Openings([], [], [])
+    if not choice.openings:
+        return result
     untrusted = untrusted_flow(analysis.reference, analysis.diagonal_px)
     ah, aw = analysis.shape
     size, image, frames, refine_flows, gray = _refinement_inputs(scan, flows, analysis, params)
     blank = resize_mask(untrusted, size)
-    result = _Openings([], [], [])
     for mask, contrast in zip(choice.openings[:MAX_OPENINGS], choice.contrasts):
         extended = extend_into_textureless(mask, untrusted, params.max_area_fraction * ah * aw)
         unrefined = resize_mask(extended, size)
@@ -521,17 +535,11 @@ def _outcome(choice: CandidateChoice, found: _Openings, input_shape, scan_eviden
     return [], [], None, choice.reason
 
 
-def _detect_once(reference, frames, flow, params: DetectionParams, max_workers: int) -> Detection:
-    """One TS²P analysis of the scan with the backend `flow` (see :func:`detect_gap`)."""
-    timings: dict[str, float] = {}
-    t0 = time.perf_counter()
-    scan = prepare_scan(
-        reference, frames, min_texture=params.min_texture,
-        analysis_short_side_px=params.analysis_short_side_px, flow_at_analysis_size=params.flow_at_analysis_size,
-    )
-    timings["validate"] = _ms_since(t0)
-
-    t = time.perf_counter()
+def _detect_once(scan: ScanImages, flow, params: DetectionParams, max_workers: int, validate_ms: float) -> Detection:
+    """One TS²P analysis of the checked scan with the backend `flow` (see :func:`detect_gap`); `validate_ms`:
+    the time its checks took (counted in the total)."""
+    timings: dict[str, float] = {"validate": validate_ms}
+    t0 = t = time.perf_counter()
     flows = scan_flows(scan.reference, scan.frames, flow=flow, max_workers=max_workers, chain=params.chain_flows,
                        shifts_px=scan.shifts_px)
     timings["flow"] = _ms_since(t)
@@ -563,7 +571,7 @@ def _detect_once(reference, frames, flow, params: DetectionParams, max_workers: 
     timings["refine"] = _ms_since(t)
     openings, unrefined, cut, reason = _outcome(choice, found, scan.input_shape,
                                                 _scan_evidence(analysis, stack, params))
-    timings["total"] = _ms_since(t0)
+    timings["total"] = validate_ms + _ms_since(t0)
     h, w = scan.input_shape
     empty = np.zeros((h, w), bool)
     main = openings[0] if openings else None
