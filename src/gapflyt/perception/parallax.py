@@ -119,6 +119,26 @@ def _middle(values: np.ndarray) -> np.ndarray:
     return np.partition(values, k, axis=0)[k]
 
 
+def _percentile(values: np.ndarray, q: float):
+    """``np.percentile(values, q)`` of a 1-D array of finite floats, bit for bit, by one partition.
+
+    NumPy's default (linear) method: the order statistics around the virtual
+    index ``(n − 1)·q/100``, interpolated in the array's precision, without
+    the general machinery (a quarter of the translation fit's time).
+    """
+    n = values.size
+    virtual = (n - 1) * (q / 100)
+    below = np.floor(virtual)
+    lo = n - 1 if virtual >= n - 1 else int(below)
+    hi = min(lo + 1, n - 1)
+    part = np.partition(values, [lo, hi] if hi != lo else lo)
+    low, high = part[lo], part[hi]
+    t = float(virtual - below)
+    step = high - low
+    # NumPy's lerp: from the upper end when t >= 0.5.
+    return high - step * (1 - t) if t >= 0.5 else low + step * t
+
+
 def _null_direction(rows: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """The unit V minimising Σ (w_i rows_i · V)²: the smallest eigenvector of the 3×3 normal matrix."""
     weighted = rows * weights[:, None]
@@ -185,7 +205,7 @@ def estimate_translation(flow: np.ndarray, samples: int = 1500, iterations: int 
     u = flow[::step, ::step, 0].ravel() / scale
     v = flow[::step, ::step, 1].ravel() / scale
     mag = np.hypot(u, v)
-    ok = mag > np.percentile(mag, 10) * 0.5 + 1e-9
+    ok = mag > _percentile(mag, 10) * 0.5 + 1e-9
     if ok.sum() < 3:
         # No motion to read a direction from (a duplicated frame): report none.
         return TranslationEstimate(np.array([1.0, 0.0, 0.0]), None, 0.0, scale)

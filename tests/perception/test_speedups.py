@@ -1,0 +1,75 @@
+"""The shortcuts taken for speed give NumPy's and OpenCV's own numbers, bit for bit.
+
+Detection's refinement iterates to a fixed point, so a last-bit difference
+in a vote can move a contour: each shortcut must reproduce the general
+routine exactly, on the inputs detection gives it.
+"""
+
+import cv2
+import numpy as np
+import pytest
+
+from gapflyt.geometry.morphology import signed_distance
+from gapflyt.perception.frames import _uint8_percentiles
+from gapflyt.perception.parallax import _percentile
+from gapflyt.perception.refine import _median, _signed_distance_near
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_percentile_is_numpys(seed):
+    rng = np.random.default_rng(seed)
+    for n in (1, 2, 3, 10, 999, 1536):
+        for values in (rng.random(n).astype(np.float32), rng.normal(size=n),
+                       rng.integers(0, 4, n).astype(np.float32), (rng.random(n) * 1e-3).astype(np.float32)):
+            for q in (0, 10, 37.5, 50, 99.5, 100):
+                expected = np.percentile(values, q)
+                got = _percentile(values, q)
+                assert got == expected and np.asarray(got).dtype == np.asarray(expected).dtype, (n, q)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_uint8_percentiles_are_numpys(seed):
+    rng = np.random.default_rng(seed)
+    percents = tuple(range(5, 96, 5))
+    for shape in ((1, 2), (3, 7), (96, 140), (40, 33)):
+        low = int(rng.integers(0, 200))
+        image = rng.integers(low, 256, shape).astype(np.uint8)
+        for values in (image, image[:, 1:], np.clip(rng.normal(100, 3, shape), 0, 255).astype(np.uint8)):
+            np.testing.assert_array_equal(_uint8_percentiles(values, percents),
+                                          np.percentile(values, percents).astype(np.float64))
+
+
+def test_median_is_numpys():
+    rng = np.random.default_rng(0)
+    for n in (1, 2, 5, 600, 601):
+        values = rng.normal(size=n)
+        assert _median(values) == np.median(values)
+
+
+def _blobs(rng, h, w):
+    mask = np.zeros((h, w), np.uint8)
+    for _ in range(int(rng.integers(1, 4))):
+        centre = (int(rng.integers(-10, w + 10)), int(rng.integers(-10, h + 10)))
+        axes = (int(rng.integers(2, 50)), int(rng.integers(2, 50)))
+        cv2.ellipse(mask, centre, axes, float(rng.uniform(0, 180)), 0, 360, 1, -1)
+    return mask.astype(bool) & (rng.random((h, w)) > 0.03)
+
+
+def test_banded_signed_distance_is_the_whole_one_near_the_contour():
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        mask = _blobs(rng, int(rng.integers(20, 160)), int(rng.integers(20, 160)))
+        if not mask.any():
+            continue
+        reach = int(rng.integers(1, 25))
+        whole = signed_distance(mask)
+        near, rows, cols = _signed_distance_near(mask, reach)
+        for threshold in (-reach, -reach + 0.5, 0.0, reach / 2, reach):
+            np.testing.assert_array_equal(near > threshold, whole > threshold)
+        close = whole > -(reach + 3)
+        # Exact to float rounding (the chamfer sums run over fewer pixels), and a bound beyond.
+        np.testing.assert_allclose(near[close], whole[close], rtol=1e-6)
+        assert np.all(near[~close] <= -(reach + 3))
+        outside = np.ones(mask.shape, bool)
+        outside[rows, cols] = False
+        assert not (mask & outside).any()
