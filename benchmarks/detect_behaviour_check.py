@@ -3,7 +3,7 @@
 A speed-up must not change what detection answers. ``dump`` runs the default
 detection (one thread) on fixed scans and writes, per trial, the exit class
 (0 found, 2 refused, 3 no gap), the main opening, every opening, the
-confidence, and the CPU time of each stage; ``compare`` reads two dumps and
+confidence, and the CPU time of each stage (``detect_cpu_time_ratio.StageClock``); ``compare`` reads two dumps and
 checks, trial by trial, the same exit class and IoU >= 0.99 of the main
 openings (both empty counts as 1).
 
@@ -29,6 +29,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from detect_cpu_time_ratio import StageClock  # this folder is on the path when the script runs
 
 DEFAULT_CACHE = Path("/tmp/gapflyt_behaviour_cache")
 INDEPENDENT = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "independent-scenes"
@@ -78,41 +79,12 @@ def _render(name: str, arg):
     return scene.reference, list(scene.scan)
 
 
-class _StageClock:
-    """CPU time of each stage of ``_detect_once``, by wrapping the stage functions of ``detect``."""
-
-    STAGES = {"prepare_scan": "frames", "scan_flows": "flow", "at_analysis_size": "analysis",
-              "_parallax_stage": "parallax", "choose_opening": "morphology", "_final_openings": "refine",
-              "_outcome": "outcome", "_maps": "maps"}
-
-    def __init__(self):
-        from gapflyt.perception import detect
-
-        self.totals: dict[str, float] = {}
-        for fn_name, stage in self.STAGES.items():
-            if hasattr(detect, fn_name):
-                setattr(detect, fn_name, self._wrap(getattr(detect, fn_name), stage))
-
-    def _wrap(self, fn, stage):
-        def timed(*args, **kwargs):
-            t0 = time.process_time()
-            try:
-                return fn(*args, **kwargs)
-            finally:
-                self.totals[stage] = self.totals.get(stage, 0.0) + (time.process_time() - t0) * 1e3
-        return timed
-
-    def take(self) -> dict[str, float]:
-        totals, self.totals = self.totals, {}
-        return totals
-
-
 def dump(out: Path, sets: list[str], default_seeds: range, shift_seeds: range, cache: Path) -> None:
     cv2.setNumThreads(1)
     from gapflyt.errors import InvalidInputError
     from gapflyt.perception.detect import DetectionParams, detect_gap
 
-    clock = _StageClock()
+    clock = StageClock()
     params = DetectionParams()
     rows, masks = [], {}
     for key, ref, others in _scans(sets, default_seeds, shift_seeds, cache):
