@@ -11,7 +11,7 @@ import pytest
 
 from gapflyt.geometry.morphology import signed_distance
 from gapflyt.perception.frames import _uint8_percentiles
-from gapflyt.perception.parallax import _percentile
+from gapflyt.perception.parallax import percentile_1d
 from gapflyt.perception.refine import _median, _signed_distance_near
 
 
@@ -23,7 +23,7 @@ def test_percentile_is_numpys(seed):
                        rng.integers(0, 4, n).astype(np.float32), (rng.random(n) * 1e-3).astype(np.float32)):
             for q in (0, 10, 37.5, 50, 99.5, 100):
                 expected = np.percentile(values, q)
-                got = _percentile(values, q)
+                got = percentile_1d(values, q)
                 assert got == expected and np.asarray(got).dtype == np.asarray(expected).dtype, (n, q)
 
 

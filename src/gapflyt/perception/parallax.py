@@ -54,7 +54,7 @@ RELIABLE_FIELD_SHARE = 0.25
 PARALLAX_MODELS = ("translation", "lateral")
 
 __all__ = [
-    "PARALLAX_MODELS", "TranslationEstimate", "estimate_translation", "photometric_weights",
+    "PARALLAX_MODELS", "TranslationEstimate", "estimate_translation", "percentile_1d", "photometric_weights",
     "inverse_depth_from_flows", "stacked_flow_magnitude", "mean_of_magnitudes", "relative_inverse_depth", "depth_proxy_from_flow",
     "xi_from_depth_proxy",
 ]
@@ -119,12 +119,13 @@ def _middle(values: np.ndarray) -> np.ndarray:
     return np.partition(values, k, axis=0)[k]
 
 
-def _percentile(values: np.ndarray, q: float):
+def percentile_1d(values: np.ndarray, q: float):
     """``np.percentile(values, q)`` of a 1-D array of finite floats, bit for bit, by one partition.
 
     NumPy's default (linear) method: the order statistics around the virtual
     index ``(n − 1)·q/100``, interpolated in the array's precision, without
-    the general machinery (a quarter of the translation fit's time).
+    the general machinery (a quarter of the translation fit's time, a
+    third of the candidate search's thresholds).
     """
     n = values.size
     virtual = (n - 1) * (q / 100)
@@ -205,7 +206,7 @@ def estimate_translation(flow: np.ndarray, samples: int = 1500, iterations: int 
     u = flow[::step, ::step, 0].ravel() / scale
     v = flow[::step, ::step, 1].ravel() / scale
     mag = np.hypot(u, v)
-    ok = mag > _percentile(mag, 10) * 0.5 + 1e-9
+    ok = mag > percentile_1d(mag, 10) * 0.5 + 1e-9
     if ok.sum() < 3:
         # No motion to read a direction from (a duplicated frame): report none.
         return TranslationEstimate(np.array([1.0, 0.0, 0.0]), None, 0.0, scale)

@@ -115,9 +115,12 @@ def grow_to_step_middle(mask: np.ndarray, depth_proxy: np.ndarray, diag: float, 
     if inside <= rim:
         return mask
     beyond = (proxy > rim + fraction * (inside - rim)) & (sd > -reach)
-    _, labels = cv2.connectedComponents((beyond | sub).astype(np.uint8), connectivity=8)
-    keep = np.unique(labels[sub])
-    grown_sub = np.isin(labels, keep[keep > 0])
+    n_labels, labels = cv2.connectedComponents((beyond | sub).astype(np.uint8), connectivity=8)
+    # The components that hold a pixel of the candidate, by a lookup table over the labels.
+    keep = np.zeros(n_labels, bool)
+    keep[labels[sub]] = True
+    keep[0] = False
+    grown_sub = keep[labels]
     if _touches_border(grown_sub, rows, cols, mask.shape) and not _touches_border(sub, rows, cols, mask.shape):
         return mask
     if np.count_nonzero(grown_sub) > MAX_STEP_GROWTH * area:
