@@ -73,3 +73,24 @@ def test_banded_signed_distance_is_the_whole_one_near_the_contour():
         outside = np.ones(mask.shape, bool)
         outside[rows, cols] = False
         assert not (mask & outside).any()
+
+
+def test_blank_map_near_an_opening_is_the_whole_images():
+    from gapflyt.perception.textureless import untrusted_flow, untrusted_flow_near
+
+    rng = np.random.default_rng(2)
+    for _ in range(30):
+        h, w = int(rng.integers(40, 200)), int(rng.integers(40, 300))
+        gray = cv2.GaussianBlur(rng.integers(0, 256, (h, w)).astype(np.uint8), (0, 0), float(rng.uniform(0.5, 3)))
+        # Blank patches (a dark or flat far side) of any size, anywhere, the border included.
+        for _ in range(3):
+            y, x = int(rng.integers(0, h)), int(rng.integers(0, w))
+            gray[y:y + int(rng.integers(5, 60)), x:x + int(rng.integers(5, 60))] = int(rng.integers(0, 256))
+        mask = _blobs(rng, h, w)
+        if not mask.any():
+            continue
+        diag = float(np.hypot(h, w))
+        whole, near = untrusted_flow(gray, diag), untrusted_flow_near(gray, diag, mask)
+        ys, xs = np.nonzero(mask)
+        zone = (slice(max(0, ys.min() - 3), ys.max() + 4), slice(max(0, xs.min() - 3), xs.max() + 4))
+        np.testing.assert_array_equal(near[zone], whole[zone])

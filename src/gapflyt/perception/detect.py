@@ -65,7 +65,7 @@ from gapflyt.perception.params import (
     detection_preset,
 )
 from gapflyt.perception.refine import choose_refinement, refine_opening
-from gapflyt.perception.textureless import extend_into_textureless, untrusted_flow
+from gapflyt.perception.textureless import extend_into_textureless, may_extend, untrusted_flow, untrusted_flow_near
 
 __all__ = [
     "DEFAULT_FALLBACK_FLOW",
@@ -460,18 +460,23 @@ def _final_openings(choice: CandidateChoice, scan: ScanImages, flows: list, anal
     result = _Openings([], [], [])
     if not choice.openings:
         return result
-    untrusted = untrusted_flow(analysis.reference, analysis.diagonal_px)
     ah, aw = analysis.shape
     size, image, frames, refine_flows, gray = _refinement_inputs(scan, flows, analysis, params)
-    blank = resize_mask(untrusted, size)
+    whole = None
     for mask, contrast in zip(choice.openings[:MAX_OPENINGS], choice.contrasts):
-        extended = extend_into_textureless(mask, untrusted, params.max_area_fraction * ah * aw)
+        # Near the opening the blank map is the whole image's: enough to keep the
+        # opening's blank pixels and to see whether a blank far side can join it.
+        untrusted, extended = untrusted_flow_near(analysis.reference, analysis.diagonal_px, mask), mask
+        if may_extend(mask, untrusted):
+            whole = untrusted_flow(analysis.reference, analysis.diagonal_px) if whole is None else whole
+            untrusted = whole
+            extended = extend_into_textureless(mask, untrusted, params.max_area_fraction * ah * aw)
         unrefined = resize_mask(extended, size)
         refined = unrefined
         if params.refine:
             refined = _refine(unrefined, image, frames, refine_flows, stack, params, record, scan.scale > 1.0,
                               gray)
-            refined = refined | (unrefined & blank)
+            refined = refined | (unrefined & resize_mask(untrusted, size))
         if not refined.any():
             result.emptied += 1
             continue

@@ -27,7 +27,7 @@ from gapflyt.geometry.morphology import disk, fill_holes, radius_from_fraction
 
 __all__ = [
     "MIN_FLOW_TEXTURE", "TEXTURE_WINDOW_FRACTION", "MIN_SHARE_OF_OPENING", "MAX_GROWTH",
-    "texture_strength", "untrusted_flow", "extend_into_textureless",
+    "texture_strength", "untrusted_flow", "untrusted_flow_near", "may_extend", "extend_into_textureless",
 ]
 
 #: Structure-tensor texture (smaller eigenvalue's root, gray levels per pixel)
@@ -72,6 +72,41 @@ def untrusted_flow(gray: np.ndarray, diag: float) -> np.ndarray:
     return texture_strength(gray, diag) < MIN_FLOW_TEXTURE
 
 
+def untrusted_flow_near(gray: np.ndarray, diag: float, mask: np.ndarray, reach_px: int = 3) -> np.ndarray:
+    """:func:`untrusted_flow` within `reach_px` of `mask`'s bounding box, False farther away.
+
+    The texture is computed on that box grown by the filters' reach (the
+    Sobel kernel's pixel and the window's radius) and a margin, so that
+    within `reach_px` of the box it is the whole image's, bit for bit; the
+    opening's extension test (:func:`may_extend`) and what refinement keeps
+    of it read no farther.
+    """
+    h, w = gray.shape
+    margin = reach_px + 2 + radius_from_fraction(TEXTURE_WINDOW_FRACTION, diag)
+    rows = np.flatnonzero(mask.any(axis=1))
+    cols = np.flatnonzero(mask.any(axis=0))
+    near = np.zeros((h, w), bool)
+    if rows.size == 0:
+        return near
+    box = (slice(max(0, rows[0] - margin), min(h, rows[-1] + margin + 1)),
+           slice(max(0, cols[0] - margin), min(w, cols[-1] + margin + 1)))
+    near[box] = untrusted_flow(gray[box], diag)
+    return near
+
+
+def may_extend(opening: np.ndarray, untrusted: np.ndarray) -> bool:
+    """Whether the blank regions could hold :data:`MIN_SHARE_OF_OPENING` of `opening` (else
+    :func:`extend_into_textureless` leaves it as it is). Reads `untrusted` within 2 px of `opening` only."""
+    area = np.count_nonzero(opening)
+    if area == 0 or not untrusted.any():
+        return False
+    # Small specks of texture inside the blank far side do not split it.
+    blank = cv2.morphologyEx(untrusted.astype(np.uint8), cv2.MORPH_CLOSE, disk(1))
+    # The blank regions together hold this many of the opening's pixels: when
+    # that is below the share, none of them can qualify.
+    return np.count_nonzero(blank[opening]) >= MIN_SHARE_OF_OPENING * area
+
+
 def extend_into_textureless(opening: np.ndarray, untrusted: np.ndarray, max_area: float) -> np.ndarray:
     """`opening` joined with the enclosed blank regions its far blob lies in.
 
@@ -89,15 +124,10 @@ def extend_into_textureless(opening: np.ndarray, untrusted: np.ndarray, max_area
     ndarray of bool, shape (h, w)
         `opening` itself when no blank region qualifies.
     """
+    if not may_extend(opening, untrusted):
+        return opening
     area = np.count_nonzero(opening)
-    if area == 0 or not untrusted.any():
-        return opening
-    # Small specks of texture inside the blank far side do not split it.
     blank = cv2.morphologyEx(untrusted.astype(np.uint8), cv2.MORPH_CLOSE, disk(1))
-    # The blank regions together hold this many of the opening's pixels: when
-    # that is below the share, none of them can qualify (no need to label them).
-    if np.count_nonzero(blank[opening]) < MIN_SHARE_OF_OPENING * area:
-        return opening
     n, labels, stats, _ = cv2.connectedComponentsWithStats(blank, connectivity=4)
     h, w = opening.shape
     shares = np.bincount(labels[opening], minlength=n)
