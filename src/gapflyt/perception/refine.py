@@ -43,7 +43,7 @@ import numpy as np
 
 from gapflyt._shared.validation import as_mask
 from gapflyt.errors import InvalidInputError
-from gapflyt.geometry.morphology import bounding_slices, fill_holes, signed_distance
+from gapflyt.geometry.morphology import bounding_slices, fill_holes
 from gapflyt.perception.frames import channel_mean_gray
 
 __all__ = [
@@ -136,7 +136,8 @@ def _grabcut(opening, image, radius, iterations=3, max_pixels=GRABCUT_MAX_PIXELS
     """
     rows, cols = bounding_slices(opening, 2 * radius + 4)
     sub_open = opening[rows, cols]
-    sd = signed_distance(sub_open)
+    # Read (and resampled) only where it exceeds -(2·radius + 1): a bound beyond decides alike.
+    sd = _signed_distance_near(sub_open, 2 * radius + 2)[0]
     core = sd > 2 * radius
     band = sd > -2 * radius
     if not core.any() or band.all():
@@ -195,7 +196,7 @@ def appearance_separation(image, opening, radius: int) -> float:
         0 for identical colour distributions, 1 for disjoint ones.
     """
     rows, cols = bounding_slices(opening, 3 * radius + 2)
-    sd = signed_distance(opening[rows, cols])
+    sd = _signed_distance_near(opening[rows, cols], 3 * radius)[0]
     core = (sd > radius).astype(np.uint8)
     rim = ((sd < -radius) & (sd > -3 * radius)).astype(np.uint8)
     if np.count_nonzero(core) < 10 or np.count_nonzero(rim) < 10:
@@ -299,7 +300,8 @@ def _layer_margin(ref_crop, frame, bg_motion, fg_motion, origin, window):
 
 
 def _signed_distance_near(mask: np.ndarray, reach_px: int) -> tuple[np.ndarray, slice, slice]:
-    """:func:`signed_distance` of `mask` where it exceeds ``-(reach_px + 3)``, and the region it was computed on.
+    """:func:`~gapflyt.geometry.morphology.signed_distance` of `mask` where it exceeds ``-(reach_px + 3)``, and
+    the region it was computed on.
 
     A refinement only asks whether a pixel lies within `reach_px` of the
     contour, so the two chamfer transforms run on the mask's bounding box
