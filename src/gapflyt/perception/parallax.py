@@ -276,7 +276,11 @@ def photometric_weights(
     xs, ys = pixel_grid(*reference.shape)
     warped = cv2.remap(frame, xs + flow[..., 0], ys + flow[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     resid = cv2.blur(cv2.absdiff(reference, warped).astype(np.float32), (window, window))
-    return 1.0 / (1.0 + (resid / sigma) ** 2)
+    # 1 / (1 + (r/σ)²), in place on the filtered residual (the same float32 operations).
+    np.divide(resid, sigma, out=resid)
+    np.square(resid, out=resid)
+    resid += 1.0
+    return np.divide(1.0, resid, out=resid)
 
 
 def inverse_depth_from_flows(
@@ -341,8 +345,9 @@ def inverse_depth_from_flows(
         weights = [None] * len(flows)
     for flow, est, wk in zip(flows, estimates, weights):
         along, strength, euclidean = _frame_terms(flow, est.direction, xs, ys, tensor if aperture_metric else None)
-        num += along if wk is None else wk * along
-        den += strength if wk is None else wk * strength
+        # The frame's terms are its own arrays: weighted in place.
+        num += along if wk is None else np.multiply(along, wk, out=along)
+        den += strength if wk is None else np.multiply(strength, wk, out=strength)
         if field is not den:
             field += euclidean if wk is None else wk * euclidean
     # The typical strength is the field's alone: on a wall striped along the
