@@ -11,8 +11,8 @@ import pytest
 
 from gapflyt.geometry.morphology import signed_distance
 from gapflyt.perception.frames import _uint8_percentiles
-from gapflyt.perception.parallax import percentile_1d
-from gapflyt.perception.refine import _median, _signed_distance_near
+from gapflyt.perception.orderstats import median_1d, percentile_1d, sampled_median, sampled_percentile
+from gapflyt.perception.refine import _signed_distance_near
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -41,9 +41,21 @@ def test_uint8_percentiles_are_numpys(seed):
 
 def test_median_is_numpys():
     rng = np.random.default_rng(0)
-    for n in (1, 2, 5, 600, 601):
-        values = rng.normal(size=n)
-        assert _median(values) == np.median(values)
+    for n in (1, 2, 5, 600, 601, 13824):
+        for values in (rng.normal(size=n), rng.random(n).astype(np.float32), rng.integers(0, 3, n).astype(np.float32)):
+            expected, got = np.median(values), median_1d(values)
+            assert got == expected and np.asarray(got).dtype == np.asarray(expected).dtype, n
+
+
+def test_image_statistics_are_the_shared_helpers():
+    from gapflyt._shared.imaging import image_median, image_percentile
+
+    rng = np.random.default_rng(3)
+    for shape in ((1, 1), (2, 3), (192, 288), (97, 145)):
+        image = rng.random(shape).astype(np.float32)
+        assert sampled_median(image) == image_median(image)
+        for q in (0.5, 50, 99.5, 99.7):
+            assert sampled_percentile(image, q) == image_percentile(image, q)
 
 
 def _blobs(rng, h, w):

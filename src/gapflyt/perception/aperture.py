@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from gapflyt._shared.imaging import image_median
+from gapflyt.perception.orderstats import sampled_median
 
 #: Gaussian window of the structure tensor, as a share of the image diagonal
 #: (about a DIS patch at the analysis size).
@@ -93,6 +93,6 @@ def aperture_tensor(gray: np.ndarray, sigma_px: float, floor_share: float = TENS
     width = max(3, 2 * int(round(np.sqrt(12.0) * max(float(sigma_px), 0.5) / 2.0)) + 1)
     products = cv2.merge([gx * gx, gx * gy, gy * gy])
     txx, txy, tyy = cv2.split(cv2.boxFilter(products, -1, (width, width)))
-    eps = np.float32(max(floor_share * image_median(txx + tyy), 1e-6))
+    eps = np.float32(max(floor_share * sampled_median(txx + tyy), 1e-6))
     norm = 2.0 / (txx + tyy + 2.0 * eps)
     return ApertureTensor((txx + eps) * norm, txy * norm, (tyy + eps) * norm)

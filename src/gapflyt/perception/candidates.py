@@ -24,9 +24,9 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from gapflyt._shared.imaging import STATS_STRIDE
 from gapflyt.geometry.morphology import disk, fill_holes, radius_from_fraction, signed_distance
-from gapflyt.perception.parallax import percentile_1d, xi_from_depth_proxy
+from gapflyt.perception.orderstats import percentile_1d, sampled_percentile
+from gapflyt.perception.parallax import xi_from_depth_proxy
 from gapflyt.perception.params import DetectionParams
 from gapflyt.perception.stepcut import grow_to_step_middle, levels_on_crop, ring_radius_px
 
@@ -120,14 +120,9 @@ class CandidateChoice:
         return f"no candidate opening passed the checks: {detail}"
 
 
-def _image_percentile(image: np.ndarray, q: float) -> float:
-    """:func:`gapflyt._shared.imaging.image_percentile` (the same number), by one partition."""
-    return float(percentile_1d(image[::STATS_STRIDE, ::STATS_STRIDE].ravel(), q))
-
-
 def far_side_span(depth_proxy: np.ndarray) -> float:
     """How far the farthest depth level (99.5th percentile) lies above the wall's 1."""
-    return max(_image_percentile(depth_proxy, 99.5) - 1.0, 1e-3)
+    return max(sampled_percentile(depth_proxy, 99.5) - 1.0, 1e-3)
 
 
 def edge_candidates(
@@ -155,7 +150,7 @@ def edge_candidates(
     # thresholds are shares of the steepest gradients actually present.
     # Ξ is the depth proxy's Sobel gradient scaled by 1/8; Canny's Sobel on the
     # 8-bit image sees it multiplied by 8 and by the mapping's gain.
-    strongest = _image_percentile(xi, 99.7) * 8.0 * 255.0 / (1.25 * span)
+    strongest = sampled_percentile(xi, 99.7) * 8.0 * 255.0 / (1.25 * span)
     edges = cv2.Canny(
         img8,
         max(params.canny_low * strongest, 4.0),
@@ -313,7 +308,7 @@ def choose_opening(
     elsewhere = ~cv2.dilate(first.border_cut.astype(np.uint8), disk(max(2, round(0.02 * diag)))).astype(bool)
     if elsewhere.mean() < 0.5:
         return first
-    ceiling = float(np.percentile(depth_proxy[elsewhere], 99.5))
+    ceiling = float(percentile_1d(depth_proxy[elsewhere], 99.5))
     capped = np.minimum(depth_proxy, np.float32(ceiling))
     second = _search(capped, xi_from_depth_proxy(capped), params, diag, upsampled)
     if not any(c >= CLEAR_DEPTH_CONTRAST for c in second.contrasts):

@@ -43,7 +43,6 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
-from gapflyt._shared.imaging import image_median
 from gapflyt.errors import InvalidInputError, NoMotionError
 from gapflyt.perception.aperture import TENSOR_SIGMA_FRACTION, aperture_tensor
 from gapflyt.perception.candidates import CLEAR_DEPTH_CONTRAST, CandidateChoice, choose_opening, contour_of
@@ -51,6 +50,7 @@ from gapflyt.perception.confidence import OpeningEvidence, confidence_from_evide
 from gapflyt.perception.flows import AnalysisScan, at_analysis_size, check_motion, scan_flows
 from gapflyt.perception.frames import ScanImages, prepare_scan, resize_image, resize_mask, select_frames, texture_level
 from gapflyt.perception.openings import BorderCut, border_cut_of, rank_openings
+from gapflyt.perception.orderstats import sampled_median
 from gapflyt.perception.parallax import (
     depth_proxy_from_flow,
     mean_of_magnitudes,
@@ -349,7 +349,7 @@ def _moving_frames(analysis: AnalysisScan, to_input_px: float, min_motion_px: fl
         When no frame moved, or none by `min_scan_motion_px` analysis pixels.
     """
     magnitudes = [cv2.magnitude(f[..., 0], f[..., 1]) for f in analysis.flows]
-    medians = [image_median(m) for m in magnitudes]
+    medians = [sampled_median(m) for m in magnitudes]
     check_motion(medians, to_input_px, min_motion_px)
     if max(medians) < min_scan_motion_px:
         raise NoMotionError(

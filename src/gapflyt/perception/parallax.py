@@ -43,8 +43,9 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from gapflyt._shared.imaging import STATS_STRIDE, image_median, pixel_grid
+from gapflyt._shared.imaging import STATS_STRIDE, pixel_grid
 from gapflyt.perception.aperture import ApertureTensor
+from gapflyt.perception.orderstats import median_1d, percentile_1d, sampled_median
 
 #: Share of its typical strength below which the translation field is too weak
 #: (near a FOE) for the flow to measure depth.
@@ -54,7 +55,7 @@ RELIABLE_FIELD_SHARE = 0.25
 PARALLAX_MODELS = ("translation", "lateral")
 
 __all__ = [
-    "PARALLAX_MODELS", "TranslationEstimate", "estimate_translation", "percentile_1d", "photometric_weights",
+    "PARALLAX_MODELS", "TranslationEstimate", "estimate_translation", "photometric_weights",
     "inverse_depth_from_flows", "stacked_flow_magnitude", "mean_of_magnitudes", "relative_inverse_depth", "depth_proxy_from_flow",
     "xi_from_depth_proxy",
 ]
@@ -117,27 +118,6 @@ def _middle(values: np.ndarray) -> np.ndarray:
     """The middle order statistic of `values` along axis 0 (the median, the upper one for even counts)."""
     k = len(values) // 2
     return np.partition(values, k, axis=0)[k]
-
-
-def percentile_1d(values: np.ndarray, q: float):
-    """``np.percentile(values, q)`` of a 1-D array of finite floats, bit for bit, by one partition.
-
-    NumPy's default (linear) method: the order statistics around the virtual
-    index ``(n − 1)·q/100``, interpolated in the array's precision, without
-    the general machinery (a quarter of the translation fit's time, a
-    third of the candidate search's thresholds).
-    """
-    n = values.size
-    virtual = (n - 1) * (q / 100)
-    below = np.floor(virtual)
-    lo = n - 1 if virtual >= n - 1 else int(below)
-    hi = min(lo + 1, n - 1)
-    part = np.partition(values, [lo, hi] if hi != lo else lo)
-    low, high = part[lo], part[hi]
-    t = float(virtual - below)
-    step = high - low
-    # NumPy's lerp: from the upper end when t >= 0.5.
-    return high - step * (1 - t) if t >= 0.5 else low + step * t
 
 
 def _null_direction(rows: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -352,7 +332,7 @@ def inverse_depth_from_flows(
             field += euclidean if wk is None else wk * euclidean
     # The typical strength is the field's alone: on a wall striped along the
     # motion, where the metric leaves little, ρ is then drawn to the prior.
-    typical = image_median(field) or 1.0
+    typical = sampled_median(field) or 1.0
     inverse_depth = _drawn_to_prior(num, den, typical)
     # ρ·|a| has units of pixels: bring ρ back to "flow pixels at a typical field".
     inverse_depth *= np.sqrt(typical / len(flows))
@@ -399,7 +379,7 @@ def _drawn_to_prior(num: np.ndarray, den: np.ndarray, typical: float) -> np.ndar
     reliable = den >= RELIABLE_FIELD_SHARE * typical
     sub = (slice(None, None, STATS_STRIDE), slice(None, None, STATS_STRIDE))
     ratio = num[sub][reliable[sub]] / den[sub][reliable[sub]]
-    prior = float(np.median(ratio)) if ratio.size else 0.0
+    prior = float(median_1d(ratio)) if ratio.size else 0.0
     prior_weight = np.maximum(RELIABLE_FIELD_SHARE * typical - den, 0.0)
     return (num + prior_weight * prior) / (den + prior_weight)
 
@@ -420,10 +400,10 @@ def _baseline(flow: np.ndarray, ax: np.ndarray, ay: np.ndarray) -> np.float32:
     axs = ax[:: 1 if ax.shape[0] == 1 else BASELINE_STRIDE, ::BASELINE_STRIDE]
     ays = ay[::BASELINE_STRIDE, :: 1 if ay.shape[1] == 1 else BASELINE_STRIDE]
     strength = axs * axs + ays * ays
-    usable = strength >= RELIABLE_FIELD_SHARE * float(np.median(strength))
+    usable = strength >= RELIABLE_FIELD_SHARE * float(median_1d(strength.ravel()))
     if not usable.any():
         return np.float32(1.0)
-    value = float(np.median((fx * axs + fy * ays)[usable] / strength[usable]))
+    value = float(median_1d((fx * axs + fy * ays)[usable] / strength[usable]))
     return np.float32(value) if value > 1e-6 else np.float32(1.0)
 
 
@@ -447,7 +427,7 @@ def stacked_flow_magnitude(
         Median flow magnitude of each frame, pixels (a motion check).
     """
     mags = [cv2.magnitude(f[..., 0], f[..., 1]) for f in flows]
-    return mean_of_magnitudes(mags, weights), [image_median(m) for m in mags]
+    return mean_of_magnitudes(mags, weights), [sampled_median(m) for m in mags]
 
 
 def mean_of_magnitudes(magnitudes: Sequence[np.ndarray], weights: Sequence[np.ndarray] | None = None) -> np.ndarray:
@@ -498,7 +478,7 @@ def depth_proxy_from_flow(mean_magnitude: np.ndarray, smoothing_px: float = 0.0)
     mag = mean_magnitude.astype(np.float32)
     if smoothing_px > 0:
         mag = cv2.GaussianBlur(mag, (0, 0), smoothing_px)
-    median = image_median(mag)
+    median = sampled_median(mag)
     # Floor at a small share of the median so that flow dropouts do not
     # become infinitely far points.
     floor = max(0.05 * median, 1e-3)

@@ -45,6 +45,7 @@ from gapflyt._shared.validation import as_mask
 from gapflyt.errors import InvalidInputError
 from gapflyt.geometry.morphology import bounding_slices, fill_holes
 from gapflyt.perception.frames import channel_mean_gray
+from gapflyt.perception.orderstats import median_1d
 
 __all__ = [
     "REFINE_METHODS", "DEFAULT_REFINE_METHOD", "check_refinement", "refine_opening", "choose_refinement",
@@ -248,19 +249,10 @@ class _AffineFitter:
         coef = _least_squares(design, target, self.normal)
         resid = np.linalg.norm(design @ coef - target, axis=1)
         # Flow smeared across the contour is the outlier here: drop the worst, refit once.
-        keep = resid <= max(2.5 * _median(resid), 0.05)
+        keep = resid <= max(2.5 * float(median_1d(resid)), 0.05)
         if keep.sum() >= 6:
             coef = _least_squares(design[keep], target[keep])
         return coef.T
-
-
-def _median(values: np.ndarray) -> float:
-    """``np.median`` of a 1-D array, by one partition (the same number, with less of NumPy's overhead)."""
-    k = len(values) // 2
-    if len(values) % 2:
-        return float(np.partition(values, k)[k])
-    pair = np.partition(values, [k - 1, k])[k - 1:k + 1]
-    return float(np.mean(pair))
 
 
 def _least_squares(design: np.ndarray, target: np.ndarray, normal: np.ndarray | None = None) -> np.ndarray:

@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from gapflyt.geometry.morphology import bounding_slices, fill_holes, signed_distance
+from gapflyt.perception.orderstats import median_1d
 
 __all__ = ["MAX_STEP_GROWTH", "ring_radius_px", "levels_on_crop", "step_levels", "grow_to_step_middle"]
 
@@ -51,8 +52,8 @@ def levels_on_crop(sd: np.ndarray, proxy: np.ndarray, area: int, ring_r: int) ->
     core = sd > 0.3 * np.sqrt(area / np.pi)
     inside = core if np.count_nonzero(core) >= 0.1 * area else sd > 0
     ring = (sd <= -2) & (sd > -(ring_r + 2))
-    inside_level = float(np.median(proxy[inside]))
-    return inside_level, (float(np.median(proxy[ring])) if ring.any() else inside_level)
+    inside_level = float(median_1d(proxy[inside]))
+    return inside_level, (float(median_1d(proxy[ring])) if ring.any() else inside_level)
 
 
 def step_levels(mask: np.ndarray, depth_proxy: np.ndarray, diag: float) -> tuple[float, float]:
