@@ -24,8 +24,8 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from gapflyt._shared.imaging import image_percentile
 from gapflyt.geometry.morphology import disk, fill_holes, radius_from_fraction, signed_distance
+from gapflyt.perception.orderstats import percentile_1d, sampled_percentile
 from gapflyt.perception.parallax import xi_from_depth_proxy
 from gapflyt.perception.params import DetectionParams
 from gapflyt.perception.stepcut import grow_to_step_middle, levels_on_crop, ring_radius_px
@@ -122,7 +122,7 @@ class CandidateChoice:
 
 def far_side_span(depth_proxy: np.ndarray) -> float:
     """How far the farthest depth level (99.5th percentile) lies above the wall's 1."""
-    return max(image_percentile(depth_proxy, 99.5) - 1.0, 1e-3)
+    return max(sampled_percentile(depth_proxy, 99.5) - 1.0, 1e-3)
 
 
 def edge_candidates(
@@ -150,7 +150,7 @@ def edge_candidates(
     # thresholds are shares of the steepest gradients actually present.
     # Ξ is the depth proxy's Sobel gradient scaled by 1/8; Canny's Sobel on the
     # 8-bit image sees it multiplied by 8 and by the mapping's gain.
-    strongest = image_percentile(xi, 99.7) * 8.0 * 255.0 / (1.25 * span)
+    strongest = sampled_percentile(xi, 99.7) * 8.0 * 255.0 / (1.25 * span)
     edges = cv2.Canny(
         img8,
         max(params.canny_low * strongest, 4.0),
@@ -261,7 +261,7 @@ def _distinct_gaps(accepted: list) -> list:
         mask = cand[2]
         for group in groups:
             lead = group[0][2]
-            if np.count_nonzero(mask & lead) > SAME_GAP_OVERLAP * min(mask.sum(), lead.sum()):
+            if np.count_nonzero(mask & lead) > SAME_GAP_OVERLAP * min(np.count_nonzero(mask), np.count_nonzero(lead)):
                 group.append(cand)
                 break
         else:
@@ -270,7 +270,7 @@ def _distinct_gaps(accepted: list) -> list:
     for group in groups:
         best_contrast = max(c[1] for c in group)
         strong = [c for c in group if c[1] >= MIN_SHARE_OF_BEST_CONTRAST * best_contrast]
-        largest = max(strong, key=lambda c: int(c[2].sum()))
+        largest = max(strong, key=lambda c: np.count_nonzero(c[2]))
         kept.append((group[0][0], largest[1], largest[2]))
     return kept
 
@@ -308,7 +308,7 @@ def choose_opening(
     elsewhere = ~cv2.dilate(first.border_cut.astype(np.uint8), disk(max(2, round(0.02 * diag)))).astype(bool)
     if elsewhere.mean() < 0.5:
         return first
-    ceiling = float(np.percentile(depth_proxy[elsewhere], 99.5))
+    ceiling = float(percentile_1d(depth_proxy[elsewhere], 99.5))
     capped = np.minimum(depth_proxy, np.float32(ceiling))
     second = _search(capped, xi_from_depth_proxy(capped), params, diag, upsampled)
     if not any(c >= CLEAR_DEPTH_CONTRAST for c in second.contrasts):
@@ -358,8 +358,20 @@ def _step_cut(mask: np.ndarray, depth_proxy: np.ndarray, params: DetectionParams
 
 
 def _grown(blobs: CandidateBlobs, label: int) -> np.ndarray:
-    """Blob `label` grown back to the depth step's middle, holes filled."""
-    return fill_holes(cv2.dilate((blobs.labels == label).astype(np.uint8), disk(blobs.grow_px)) > 0)
+    """Blob `label` grown back to the depth step's middle, holes filled.
+
+    Done on the blob's bounding box grown by the dilation and one ring of
+    background, which holds every pixel the dilation reaches.
+    """
+    h, w = blobs.labels.shape
+    x, y, bw, bh = (int(v) for v in blobs.stats[label][:4])
+    margin = blobs.grow_px + 1
+    rows = slice(max(0, y - margin), min(h, y + bh + margin))
+    cols = slice(max(0, x - margin), min(w, x + bw + margin))
+    grown = np.zeros((h, w), bool)
+    grown[rows, cols] = fill_holes(
+        cv2.dilate((blobs.labels[rows, cols] == label).astype(np.uint8), disk(blobs.grow_px)) > 0)
+    return grown
 
 
 def contour_of(mask: np.ndarray) -> np.ndarray:

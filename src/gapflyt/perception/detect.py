@@ -43,7 +43,6 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
-from gapflyt._shared.imaging import image_median
 from gapflyt.errors import InvalidInputError, NoMotionError
 from gapflyt.perception.aperture import TENSOR_SIGMA_FRACTION, aperture_tensor
 from gapflyt.perception.candidates import CLEAR_DEPTH_CONTRAST, CandidateChoice, choose_opening, contour_of
@@ -51,11 +50,12 @@ from gapflyt.perception.confidence import OpeningEvidence, confidence_from_evide
 from gapflyt.perception.flows import AnalysisScan, at_analysis_size, check_motion, scan_flows
 from gapflyt.perception.frames import ScanImages, prepare_scan, resize_image, resize_mask, select_frames, texture_level
 from gapflyt.perception.openings import BorderCut, border_cut_of, rank_openings
+from gapflyt.perception.orderstats import sampled_median
 from gapflyt.perception.parallax import (
     depth_proxy_from_flow,
+    mean_of_magnitudes,
     photometric_weights,
     relative_inverse_depth,
-    stacked_flow_magnitude,
     xi_from_depth_proxy,
 )
 from gapflyt.perception.params import (
@@ -65,7 +65,7 @@ from gapflyt.perception.params import (
     detection_preset,
 )
 from gapflyt.perception.refine import choose_refinement, refine_opening
-from gapflyt.perception.textureless import extend_into_textureless, untrusted_flow
+from gapflyt.perception.textureless import extend_into_textureless, may_extend, untrusted_flow, untrusted_flow_near
 
 __all__ = [
     "DEFAULT_FALLBACK_FLOW",
@@ -288,13 +288,15 @@ def detect_gap(
         params = DetectionParams()
     elif not isinstance(params, DetectionParams):
         raise InvalidInputError(f"params must be a DetectionParams, got {type(params).__name__}")
-    first = _detect_once(reference, frames, params.flow, params, max_workers)
+    # The checked frames serve both attempts (they do not depend on the flow).
+    scan, validate_ms = _checked_scan(reference, frames, params)
+    first = _detect_once(scan, params.flow, params, max_workers, validate_ms)
     fallback = params.fallback_flow
     # A gap cut by the border is an answer: it is not traded for an opening elsewhere.
     doubtful = first.border_cut is None and (not first.found or first.depth_contrast < RETRY_BELOW_CONTRAST)
     if not doubtful or not fallback or fallback == params.flow:
         return first
-    second = _detect_once(reference, frames, fallback, params, max_workers)
+    second = _detect_once(scan, fallback, params, max_workers, 0.0)
     # A doubtful opening is kept when the accurate flow finds nothing at all.
     chosen = second if second.found or second.border_cut is not None or not first.found else first
     chosen.timings_ms = {
@@ -308,6 +310,16 @@ def detect_gap(
         "depth_contrast": round(float(other.depth_contrast), 4),
     }
     return chosen
+
+
+def _checked_scan(reference, frames, params: DetectionParams) -> tuple[ScanImages, float]:
+    """:func:`~gapflyt.perception.frames.prepare_scan` of the scan for `params`, and the milliseconds it took."""
+    t0 = time.perf_counter()
+    scan = prepare_scan(
+        reference, frames, min_texture=params.min_texture,
+        analysis_short_side_px=params.analysis_short_side_px, flow_at_analysis_size=params.flow_at_analysis_size,
+    )
+    return scan, _ms_since(t0)
 
 
 @dataclass(frozen=True)
@@ -327,15 +339,17 @@ def _ms_since(t: float) -> float:
 
 
 def _moving_frames(analysis: AnalysisScan, to_input_px: float, min_motion_px: float,
-                   min_scan_motion_px: float) -> list[int]:
-    """Indices of the frames whose median flow reaches `min_motion_px` input pixels.
+                   min_scan_motion_px: float) -> tuple[list[int], list[np.ndarray], list[float]]:
+    """Indices of the frames whose median flow reaches `min_motion_px` input pixels, and the flow
+    magnitude of every frame and its median, analysis pixels (the stack reuses them).
 
     Raises
     ------
     NoMotionError
         When no frame moved, or none by `min_scan_motion_px` analysis pixels.
     """
-    medians = [image_median(cv2.magnitude(f[..., 0], f[..., 1])) for f in analysis.flows]
+    magnitudes = [cv2.magnitude(f[..., 0], f[..., 1]) for f in analysis.flows]
+    medians = [sampled_median(m) for m in magnitudes]
     check_motion(medians, to_input_px, min_motion_px)
     if max(medians) < min_scan_motion_px:
         raise NoMotionError(
@@ -343,12 +357,14 @@ def _moving_frames(analysis: AnalysisScan, to_input_px: float, min_motion_px: fl
             f"{max(medians) * to_input_px:.2f} px ({max(medians):.2f} px of {min(analysis.shape)} on the short side "
             f"< {min_scan_motion_px}); the camera must translate further during the scan"
         )
-    return [k for k, m in enumerate(medians) if m * to_input_px >= min_motion_px]
+    return [k for k, m in enumerate(medians) if m * to_input_px >= min_motion_px], magnitudes, medians
 
 
-def _parallax_stage(analysis: AnalysisScan, params: DetectionParams) -> _Stack:
-    """Frame selection, stacked relative inverse depth, depth proxy and Ξ."""
-    mean_mag, medians = stacked_flow_magnitude(analysis.flows)
+def _parallax_stage(analysis: AnalysisScan, params: DetectionParams, magnitudes: list[np.ndarray],
+                    medians: list[float]) -> _Stack:
+    """Frame selection, stacked relative inverse depth, depth proxy and Ξ (`magnitudes`, `medians`: of
+    each of ``analysis.flows``, as :func:`~gapflyt.perception.parallax.stacked_flow_magnitude` gives them)."""
+    mean_mag = mean_of_magnitudes(magnitudes)
     used, weights = select_frames(
         analysis.reference, analysis.frames, analysis.flows,
         min_relative_quality=params.min_relative_frame_quality, weighting=params.photometric_weighting,
@@ -375,21 +391,25 @@ def _flow_quality(analysis: AnalysisScan, used: list[int], weights) -> float:
 
 
 def _refinement_inputs(scan: ScanImages, flows: list, analysis: AnalysisScan, params: DetectionParams):
-    """(size, image, frames, flows) at the size the refinement runs at; size is (w, h)."""
+    """(size, image, frames, flows, gray) at the size the refinement runs at; size is (w, h), gray is the
+    channel mean of image when at hand (else None)."""
     if params.refine_at_analysis_size:
         ah, aw = analysis.shape
         image = resize_image(scan.reference_image, (aw, ah), cv2.INTER_AREA)
-        return (aw, ah), image, analysis.frames, analysis.flows
+        return (aw, ah), image, analysis.frames, analysis.flows, None
     # Back to the flow's resolution, where refinement has the full images.
     fh, fw = scan.shape
-    return (fw, fh), scan.reference_image, scan.frames, flows
+    # At the input size the gray reference is the colour one's channel mean (resized, the two differ).
+    gray = scan.reference if scan.scale == 1.0 else None
+    return (fw, fh), scan.reference_image, scan.frames, flows, gray
 
 
 def _refine(opening, image, frames, flows, stack: _Stack, params: DetectionParams, record: dict,
-            upsampled: bool = False) -> np.ndarray:
+            upsampled: bool = False, gray: np.ndarray | None = None) -> np.ndarray:
     """O refined by ``params.refine_method`` on the stack's frames (the most moving ones when limited).
 
-    `upsampled`: the frames were upsampled for the flow (``"auto"`` then trusts colour more).
+    `upsampled`: the frames were upsampled for the flow (``"auto"`` then trusts colour more); `gray`:
+    the channel mean of `image`, when at hand.
     """
     method = params.refine_method
     if method == "auto":
@@ -401,6 +421,7 @@ def _refine(opening, image, frames, flows, stack: _Stack, params: DetectionParam
         used = sorted(sorted(used, key=lambda k: -stack.medians[k])[: params.refine_max_frames])
     return refine_opening(
         opening, image, method=method, frames=[frames[k] for k in used], flows=[flows[k] for k in used],
+        gray=gray,
     )
 
 
@@ -436,18 +457,26 @@ def _final_openings(choice: CandidateChoice, scan: ScanImages, flows: list, anal
     Refinement is not allowed to take away blank pixels: there the two walls
     cannot be told apart by the images, and the enclosure decided them.
     """
-    untrusted = untrusted_flow(analysis.reference, analysis.diagonal_px)
-    ah, aw = analysis.shape
-    size, image, frames, refine_flows = _refinement_inputs(scan, flows, analysis, params)
-    blank = resize_mask(untrusted, size)
     result = _Openings([], [], [])
+    if not choice.openings:
+        return result
+    ah, aw = analysis.shape
+    size, image, frames, refine_flows, gray = _refinement_inputs(scan, flows, analysis, params)
+    whole = None
     for mask, contrast in zip(choice.openings[:MAX_OPENINGS], choice.contrasts):
-        extended = extend_into_textureless(mask, untrusted, params.max_area_fraction * ah * aw)
+        # Near the opening the blank map is the whole image's: enough to keep the
+        # opening's blank pixels and to see whether a blank far side can join it.
+        untrusted, extended = untrusted_flow_near(analysis.reference, analysis.diagonal_px, mask), mask
+        if may_extend(mask, untrusted):
+            whole = untrusted_flow(analysis.reference, analysis.diagonal_px) if whole is None else whole
+            untrusted = whole
+            extended = extend_into_textureless(mask, untrusted, params.max_area_fraction * ah * aw)
         unrefined = resize_mask(extended, size)
         refined = unrefined
         if params.refine:
-            refined = _refine(unrefined, image, frames, refine_flows, stack, params, record, scan.scale > 1.0)
-            refined = refined | (unrefined & blank)
+            refined = _refine(unrefined, image, frames, refine_flows, stack, params, record, scan.scale > 1.0,
+                              gray)
+            refined = refined | (unrefined & resize_mask(untrusted, size))
         if not refined.any():
             result.emptied += 1
             continue
@@ -495,12 +524,12 @@ def _outcome(choice: CandidateChoice, found: _Openings, input_shape, scan_eviden
     unrefined = [resize_mask(unrefined_masks[k], (w, h)) for k in order]
     cut = None
     if choice.border_cut is not None:
-        cut_area = int(choice.border_cut.sum())
+        cut_area = np.count_nonzero(choice.border_cut)
         # A gap that runs out of the image is never traded for a smaller,
         # doubtful opening elsewhere; a clear opening fully in view is flown
         # through (the far side seen past the wall's edge also runs out of the image).
-        clear = [int(o.sum()) for o, c in zip(choice.openings, choice.contrasts) if c >= CLEAR_DEPTH_CONTRAST]
-        if not clear and (not choice.openings or cut_area > max(int(o.sum()) for o in choice.openings)):
+        clear = [np.count_nonzero(o) for o, c in zip(choice.openings, choice.contrasts) if c >= CLEAR_DEPTH_CONTRAST]
+        if not clear and (not choice.openings or cut_area > max(np.count_nonzero(o) for o in choice.openings)):
             cut = border_cut_of(resize_mask(choice.border_cut, (w, h)), choice.border_contrast)
     if cut is not None:
         return [], [], cut, cut.reason
@@ -511,17 +540,11 @@ def _outcome(choice: CandidateChoice, found: _Openings, input_shape, scan_eviden
     return [], [], None, choice.reason
 
 
-def _detect_once(reference, frames, flow, params: DetectionParams, max_workers: int) -> Detection:
-    """One TS²P analysis of the scan with the backend `flow` (see :func:`detect_gap`)."""
-    timings: dict[str, float] = {}
-    t0 = time.perf_counter()
-    scan = prepare_scan(
-        reference, frames, min_texture=params.min_texture,
-        analysis_short_side_px=params.analysis_short_side_px, flow_at_analysis_size=params.flow_at_analysis_size,
-    )
-    timings["validate"] = _ms_since(t0)
-
-    t = time.perf_counter()
+def _detect_once(scan: ScanImages, flow, params: DetectionParams, max_workers: int, validate_ms: float) -> Detection:
+    """One TS²P analysis of the checked scan with the backend `flow` (see :func:`detect_gap`); `validate_ms`:
+    the time its checks took (counted in the total)."""
+    timings: dict[str, float] = {"validate": validate_ms}
+    t0 = t = time.perf_counter()
     flows = scan_flows(scan.reference, scan.frames, flow=flow, max_workers=max_workers, chain=params.chain_flows,
                        shifts_px=scan.shifts_px)
     timings["flow"] = _ms_since(t)
@@ -530,7 +553,8 @@ def _detect_once(reference, frames, flow, params: DetectionParams, max_workers: 
     analysis = at_analysis_size(scan.reference, scan.frames, flows, params.analysis_short_side_px)
     # Flow magnitudes in input pixels (the flow ran rescaled, the analysis shrunk).
     to_input_px = 1.0 / (scan.scale * analysis.shrink)
-    moving = _moving_frames(analysis, to_input_px, params.min_motion_px, params.min_scan_motion_px)
+    moving, magnitudes, medians = _moving_frames(analysis, to_input_px, params.min_motion_px,
+                                                 params.min_scan_motion_px)
     notes = list(scan.notes) + [f"scan frame {scan.frame_numbers[k]} left out: no motion against the reference"
                                 for k in range(len(flows)) if k not in moving]
     numbers = [scan.frame_numbers[k] for k in moving]
@@ -539,7 +563,7 @@ def _detect_once(reference, frames, flow, params: DetectionParams, max_workers: 
     flows = [flows[k] for k in moving]
     analysis = replace(analysis, frames=[analysis.frames[k] for k in moving],
                        flows=[analysis.flows[k] for k in moving])
-    stack = _parallax_stage(analysis, params)
+    stack = _parallax_stage(analysis, params, [magnitudes[k] for k in moving], [medians[k] for k in moving])
     timings["xi"] = _ms_since(t)
 
     t = time.perf_counter()
@@ -552,7 +576,7 @@ def _detect_once(reference, frames, flow, params: DetectionParams, max_workers: 
     timings["refine"] = _ms_since(t)
     openings, unrefined, cut, reason = _outcome(choice, found, scan.input_shape,
                                                 _scan_evidence(analysis, stack, params))
-    timings["total"] = _ms_since(t0)
+    timings["total"] = validate_ms + _ms_since(t0)
     h, w = scan.input_shape
     empty = np.zeros((h, w), bool)
     main = openings[0] if openings else None

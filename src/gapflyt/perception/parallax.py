@@ -40,12 +40,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
 
-from gapflyt._shared.imaging import STATS_STRIDE, image_median, pixel_grid
+from gapflyt._shared.imaging import STATS_STRIDE, pixel_grid
 from gapflyt.perception.aperture import ApertureTensor
+from gapflyt.perception.orderstats import median_1d, percentile_1d, sampled_median
 
 #: Share of its typical strength below which the translation field is too weak
 #: (near a FOE) for the flow to measure depth.
@@ -56,7 +58,7 @@ PARALLAX_MODELS = ("translation", "lateral")
 
 __all__ = [
     "PARALLAX_MODELS", "TranslationEstimate", "estimate_translation", "photometric_weights",
-    "inverse_depth_from_flows", "stacked_flow_magnitude", "relative_inverse_depth", "depth_proxy_from_flow",
+    "inverse_depth_from_flows", "stacked_flow_magnitude", "mean_of_magnitudes", "relative_inverse_depth", "depth_proxy_from_flow",
     "xi_from_depth_proxy",
 ]
 
@@ -89,6 +91,17 @@ def _centred_grid(h: int, w: int, scale: float):
     """Row (1, W) and column (H, 1) vectors of centred, normalised coordinates (broadcast)."""
     xs = (np.arange(w, dtype=np.float32)[None, :] - (w - 1) / 2.0) / scale
     ys = (np.arange(h, dtype=np.float32)[:, None] - (h - 1) / 2.0) / scale
+    return xs, ys
+
+
+@lru_cache(maxsize=8)
+def _sampled_grid(h: int, w: int, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """Raveled (x, y) of :func:`_centred_grid` (scaled by the diagonal) at every `step`-th pixel (read-only, cached)."""
+    xs, ys = _centred_grid(h, w, float(np.hypot(h, w)))
+    xs, ys = np.broadcast_arrays(xs[:, ::step], ys[::step, :])
+    xs, ys = xs.ravel(), ys.ravel()
+    xs.flags.writeable = False
+    ys.flags.writeable = False
     return xs, ys
 
 
@@ -176,13 +189,11 @@ def estimate_translation(flow: np.ndarray, samples: int = 1500, iterations: int 
     h, w = flow.shape[:2]
     scale = float(np.hypot(h, w))
     step = max(1, int(np.sqrt(h * w / samples)))
-    xs, ys = _centred_grid(h, w, scale)
-    xs, ys = np.broadcast_arrays(xs[:, ::step], ys[::step, :])
-    xs, ys = xs.ravel(), ys.ravel()
+    xs, ys = _sampled_grid(h, w, step)
     u = flow[::step, ::step, 0].ravel() / scale
     v = flow[::step, ::step, 1].ravel() / scale
     mag = np.hypot(u, v)
-    ok = mag > np.percentile(mag, 10) * 0.5 + 1e-9
+    ok = mag > percentile_1d(mag, 10) * 0.5 + 1e-9
     if ok.sum() < 3:
         # No motion to read a direction from (a duplicated frame): report none.
         return TranslationEstimate(np.array([1.0, 0.0, 0.0]), None, 0.0, scale)
@@ -252,7 +263,11 @@ def photometric_weights(
     xs, ys = pixel_grid(*reference.shape)
     warped = cv2.remap(frame, xs + flow[..., 0], ys + flow[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     resid = cv2.blur(cv2.absdiff(reference, warped).astype(np.float32), (window, window))
-    return 1.0 / (1.0 + (resid / sigma) ** 2)
+    # 1 / (1 + (r/σ)²), in place on the filtered residual (the same float32 operations).
+    np.divide(resid, sigma, out=resid)
+    np.square(resid, out=resid)
+    resid += 1.0
+    return np.divide(1.0, resid, out=resid)
 
 
 def inverse_depth_from_flows(
@@ -324,13 +339,15 @@ def inverse_depth_from_flows(
             flow, est.direction, xs, ys, along, euclidean, baseline)
         photometric = np.float32(1.0) if wk is None else wk
         trusted = photometric * consistent
-        num += trusted * along
-        den += trusted * strength
+        # The guessed share and the field first: `strength` may be `euclidean` itself.
         guessed += (photometric - trusted) * strength
         field += photometric * euclidean
+        # The frame's terms are its own arrays: weighted in place.
+        num += np.multiply(along, trusted, out=along)
+        den += np.multiply(strength, trusted, out=strength)
     # The typical strength is the field's alone: on a wall striped along the
     # motion, where the metric leaves little, ρ is then drawn to the prior.
-    typical = image_median(field) or 1.0
+    typical = sampled_median(field) or 1.0
     inverse_depth = _drawn_to_prior(num, den, typical, guessed)
     # ρ·|a| has units of pixels: bring ρ back to "flow pixels at a typical field".
     inverse_depth *= np.sqrt(typical / len(flows))
@@ -411,7 +428,7 @@ def _epipolar_consistency(flow: np.ndarray, direction: np.ndarray, xs: np.ndarra
     # A rotation of the camera (or a lens the model ignores) moves every pixel
     # off its line by a similar amount: a guess stands out from the frame's
     # own typical residual, as in the translation fit's reweighting.
-    tolerance2 = np.float32(max(EPIPOLAR_TOLERANCE, INLIER_SPREAD * np.sqrt(image_median(error2))) ** 2)
+    tolerance2 = np.float32(max(EPIPOLAR_TOLERANCE, INLIER_SPREAD * np.sqrt(sampled_median(error2))) ** 2)
     ratio2 = error2 / tolerance2
     return 1.0 / (1.0 + ratio2 * ratio2)
 
@@ -439,7 +456,7 @@ def _drawn_to_prior(num: np.ndarray, den: np.ndarray, typical: float,
     reliable = den >= RELIABLE_FIELD_SHARE * typical
     sub = (slice(None, None, STATS_STRIDE), slice(None, None, STATS_STRIDE))
     ratio = num[sub][reliable[sub]] / den[sub][reliable[sub]]
-    prior = float(np.median(ratio)) if ratio.size else 0.0
+    prior = float(median_1d(ratio)) if ratio.size else 0.0
     prior_weight = np.maximum(RELIABLE_FIELD_SHARE * typical - den, 0.0)
     if guessed is not None:
         prior_weight = np.maximum(prior_weight, guessed)
@@ -458,13 +475,14 @@ def _baseline(flow: np.ndarray, ax: np.ndarray, ay: np.ndarray) -> np.float32:
     """
     sub = (slice(None, None, BASELINE_STRIDE), slice(None, None, BASELINE_STRIDE))
     fx, fy = flow[sub][..., 0], flow[sub][..., 1]
-    axs, ays = np.broadcast_arrays(ax, ay)
-    axs, ays = axs[sub], ays[sub]
+    # The field separates (ax a row, ay a column): sample each, the products broadcast to the grid.
+    axs = ax[:: 1 if ax.shape[0] == 1 else BASELINE_STRIDE, ::BASELINE_STRIDE]
+    ays = ay[::BASELINE_STRIDE, :: 1 if ay.shape[1] == 1 else BASELINE_STRIDE]
     strength = axs * axs + ays * ays
-    usable = strength >= RELIABLE_FIELD_SHARE * float(np.median(strength))
+    usable = strength >= RELIABLE_FIELD_SHARE * float(median_1d(strength.ravel()))
     if not usable.any():
         return np.float32(1.0)
-    value = float(np.median((fx * axs + fy * ays)[usable] / strength[usable]))
+    value = float(median_1d((fx * axs + fy * ays)[usable] / strength[usable]))
     return np.float32(value) if value > 1e-6 else np.float32(1.0)
 
 
@@ -488,11 +506,17 @@ def stacked_flow_magnitude(
         Median flow magnitude of each frame, pixels (a motion check).
     """
     mags = [cv2.magnitude(f[..., 0], f[..., 1]) for f in flows]
+    return mean_of_magnitudes(mags, weights), [sampled_median(m) for m in mags]
+
+
+def mean_of_magnitudes(magnitudes: Sequence[np.ndarray], weights: Sequence[np.ndarray] | None = None) -> np.ndarray:
+    """The temporal stack of per-frame flow magnitudes (float32 (H, W) each): their mean, float32 (H, W).
+
+    Weighted per pixel by `weights` when given (see :func:`stacked_flow_magnitude`).
+    """
     if weights is None:
-        stack = np.mean(mags, axis=0, dtype=np.float32)
-    else:
-        stack = (sum(w * m for w, m in zip(weights, mags)) / np.maximum(sum(weights), 1e-6)).astype(np.float32)
-    return stack, [image_median(m) for m in mags]
+        return np.mean(magnitudes, axis=0, dtype=np.float32)
+    return (sum(w * m for w, m in zip(weights, magnitudes)) / np.maximum(sum(weights), 1e-6)).astype(np.float32)
 
 
 def relative_inverse_depth(
@@ -533,7 +557,7 @@ def depth_proxy_from_flow(mean_magnitude: np.ndarray, smoothing_px: float = 0.0)
     mag = mean_magnitude.astype(np.float32)
     if smoothing_px > 0:
         mag = cv2.GaussianBlur(mag, (0, 0), smoothing_px)
-    median = image_median(mag)
+    median = sampled_median(mag)
     # Floor at a small share of the median so that flow dropouts do not
     # become infinitely far points.
     floor = max(0.05 * median, 1e-3)

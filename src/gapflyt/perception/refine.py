@@ -43,8 +43,9 @@ import numpy as np
 
 from gapflyt._shared.validation import as_mask
 from gapflyt.errors import InvalidInputError
-from gapflyt.geometry.morphology import bounding_slices, fill_holes, signed_distance
+from gapflyt.geometry.morphology import bounding_slices, fill_holes
 from gapflyt.perception.frames import channel_mean_gray
+from gapflyt.perception.orderstats import median_1d
 
 __all__ = [
     "REFINE_METHODS", "DEFAULT_REFINE_METHOD", "check_refinement", "refine_opening", "choose_refinement",
@@ -104,7 +105,7 @@ def band_radius_px(opening: np.ndarray, fraction_of_size: float = 0.12, max_frac
     by a share of the image diagonal, so small gaps are not swallowed.
     """
     h, w = opening.shape
-    eq_radius = np.sqrt(max(int(opening.sum()), 1) / np.pi)
+    eq_radius = np.sqrt(max(np.count_nonzero(opening), 1) / np.pi)
     cap = max_fraction_of_diag * np.hypot(h, w)
     return int(max(1, round(min(fraction_of_size * eq_radius, cap))))
 
@@ -112,7 +113,7 @@ def band_radius_px(opening: np.ndarray, fraction_of_size: float = 0.12, max_frac
 def layers_band_radius_px(opening: np.ndarray) -> int:
     """Band half-width for ``"layers"``: ~2 % of the diagonal, at most 40 % of the opening's radius."""
     h, w = opening.shape
-    eq_radius = np.sqrt(max(int(opening.sum()), 1) / np.pi)
+    eq_radius = np.sqrt(max(np.count_nonzero(opening), 1) / np.pi)
     return int(max(1, round(min(0.025 * np.hypot(h, w), 0.4 * eq_radius))))
 
 
@@ -138,19 +139,24 @@ def _grabcut(opening, image, radius, iterations=3, max_pixels=GRABCUT_MAX_PIXELS
     """
     rows, cols = bounding_slices(opening if undecided is None else opening | undecided, 2 * radius + 4)
     sub_open = opening[rows, cols]
-    sd = signed_distance(sub_open)
+    # Read (and resampled) only where it exceeds -(2·radius + 1): a bound beyond decides alike
+    # (the undecided pixels only ask for its sign).
+    sd = _signed_distance_near(sub_open, 2 * radius + 2)[0]
     open_up = np.zeros(sd.shape, bool) if undecided is None else undecided[rows, cols]
     core = (sd > 2 * radius) & ~open_up
     band = (sd > -2 * radius) | open_up
     if not core.any() or band.all():
         return opening
     rgb = image if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2RGB)
-    bgr = np.ascontiguousarray(rgb[rows, cols, :3][..., ::-1])
+    rgb = np.ascontiguousarray(rgb[rows, cols, :3])
     h, w = sub_open.shape
     shrink = min(1.0, float(np.sqrt(max_pixels / (h * w))))
     size = (max(8, int(round(w * shrink))), max(8, int(round(h * shrink))))
     if shrink < 1.0:
-        bgr = cv2.resize(bgr, size, interpolation=cv2.INTER_AREA)
+        # Resampling treats each channel alike: reduce first, then reorder the fewer pixels.
+        rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+    bgr = np.ascontiguousarray(rgb[..., ::-1])
+    if shrink < 1.0:
         # Distances shrink with the image.
         sd_small = cv2.resize(sd, size, interpolation=cv2.INTER_LINEAR) * shrink
         radius_small = 2 * radius * shrink
@@ -199,10 +205,10 @@ def appearance_separation(image, opening, radius: int) -> float:
         0 for identical colour distributions, 1 for disjoint ones.
     """
     rows, cols = bounding_slices(opening, 3 * radius + 2)
-    sd = signed_distance(opening[rows, cols])
+    sd = _signed_distance_near(opening[rows, cols], 3 * radius)[0]
     core = (sd > radius).astype(np.uint8)
     rim = ((sd < -radius) & (sd > -3 * radius)).astype(np.uint8)
-    if core.sum() < 10 or rim.sum() < 10:
+    if np.count_nonzero(core) < 10 or np.count_nonzero(rim) < 10:
         return 0.0
     crop = np.ascontiguousarray(image[rows, cols])
     if crop.ndim == 2:
@@ -218,17 +224,26 @@ def appearance_separation(image, opening, radius: int) -> float:
 class _AffineFitter:
     """Robust least-squares affine flow model over a fixed set of sampled pixels.
 
-    The sample and its design matrix are built once per mask and reused for
-    every scan frame's flow.
+    The sample, its design matrix and the design's normal matrix are built
+    once per mask and reused for every scan frame's flow.
+
+    Parameters
+    ----------
+    mask : ndarray of bool
+        The pixels to fit, a part of the crop whose top-left corner is at
+        `offset` (row, column) in the crop.
+    origin : (int, int)
+        (x, y) of the crop's top-left corner in the image.
     """
 
-    def __init__(self, mask: np.ndarray, origin: tuple[int, int]):
+    def __init__(self, mask: np.ndarray, origin: tuple[int, int], offset: tuple[int, int] = (0, 0)):
         ys, xs = np.nonzero(mask)
         stride = max(1, len(xs) // LAYERS_FIT_SAMPLES)
-        self.ys, self.xs = ys[::stride], xs[::stride]
+        self.ys, self.xs = ys[::stride] + offset[0], xs[::stride] + offset[1]
         self.design = np.column_stack([
             self.xs + float(origin[0]), self.ys + float(origin[1]), np.ones(len(self.xs))
         ])
+        self.normal = self.design.T @ self.design
 
     def __len__(self) -> int:
         return len(self.xs)
@@ -239,20 +254,22 @@ class _AffineFitter:
         design = self.design
         # Least squares by the normal equations (a 3x3 solve): three unknowns
         # over ~1000 samples, and lstsq's SVD was most of the refinement's time.
-        coef = _least_squares(design, target)
+        coef = _least_squares(design, target, self.normal)
         resid = np.linalg.norm(design @ coef - target, axis=1)
         # Flow smeared across the contour is the outlier here: drop the worst, refit once.
-        keep = resid <= max(2.5 * np.median(resid), 0.05)
+        keep = resid <= max(2.5 * float(median_1d(resid)), 0.05)
         if keep.sum() >= 6:
             coef = _least_squares(design[keep], target[keep])
         return coef.T
 
 
-def _least_squares(design: np.ndarray, target: np.ndarray) -> np.ndarray:
+def _least_squares(design: np.ndarray, target: np.ndarray, normal: np.ndarray | None = None) -> np.ndarray:
     """Coefficients (3, 2) minimising |design @ coef - target|: the normal equations, or where the
-    samples lie on one line (a sliver of a mask in a tiny image) the minimum-norm solution."""
+    samples lie on one line (a sliver of a mask in a tiny image) the minimum-norm solution.
+
+    `normal` is ``design.T @ design`` when already computed."""
     try:
-        return np.linalg.solve(design.T @ design, design.T @ target)
+        return np.linalg.solve(design.T @ design if normal is None else normal, design.T @ target)
     except np.linalg.LinAlgError:
         return np.linalg.lstsq(design, target, rcond=None)[0]
 
@@ -273,6 +290,37 @@ def _layer_errors(ref_crop, frame, motion, origin, window):
     return cv2.blur(cv2.absdiff(ref_crop, warped).astype(np.float32), (window, window))
 
 
+def _signed_distance_near(mask: np.ndarray, reach_px: int) -> tuple[np.ndarray, slice, slice]:
+    """:func:`~gapflyt.geometry.morphology.signed_distance` of `mask` where it exceeds ``-(reach_px + 3)``, and
+    the region it was computed on.
+
+    A refinement only asks whether a pixel lies within `reach_px` of the
+    contour, so the two chamfer transforms run on the mask's bounding box
+    grown by ``reach_px + 2`` (the inside one on the box grown by 2): the
+    5×5 chamfer steps move at most 2 px per axis, so the distances there
+    are those of the whole image, and a pixel beyond that box lies farther
+    than ``reach_px + 2`` (a chamfer distance is at least the Chebyshev
+    one). Elsewhere the map holds ``-(reach_px + 3)``.
+
+    Returns
+    -------
+    sd : ndarray of float32, shape (H, W)
+    rows, cols : slice
+        The region: `mask`'s bounding box grown by ``reach_px + 2``, clipped.
+    """
+    sd = np.full(mask.shape, -(reach_px + 3), np.float32)
+    rows, cols = bounding_slices(mask, reach_px + 2)
+    if rows.stop <= rows.start:
+        return sd, rows, cols
+    near = np.ascontiguousarray(mask[rows, cols], dtype=np.uint8)
+    inside = np.zeros(near.shape, np.float32)
+    inner_rows, inner_cols = bounding_slices(near, 2)
+    inside[inner_rows, inner_cols] = cv2.distanceTransform(
+        np.ascontiguousarray(near[inner_rows, inner_cols]), cv2.DIST_L2, cv2.DIST_MASK_5)
+    sd[rows, cols] = inside - cv2.distanceTransform(1 - near, cv2.DIST_L2, cv2.DIST_MASK_5)
+    return sd, rows, cols
+
+
 def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX_ITERATIONS):
     # Everything happens on a crop around the opening: the band can move by
     # `radius` per iteration and the rim lies up to 2·radius + 2 outside it.
@@ -280,9 +328,11 @@ def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX
     origin = (cols.start, rows.start)
     sub = opening[rows, cols]
     ref_crop = reference[rows, cols]
-    sd = signed_distance(sub)
-    core = _AffineFitter(sd > radius, origin)
-    rim = _AffineFitter((sd <= -radius) & (sd > -(2 * radius + 2)), origin)
+    near = _signed_distance_near(sub, 2 * radius + 2)
+    # Core and rim lie in the region of `near` (its distances beyond are a bound).
+    sd, reg = near[0][near[1:]], (near[1].start, near[2].start)
+    core = _AffineFitter(sd > radius, origin, reg)
+    rim = _AffineFitter((sd <= -radius) & (sd > -(2 * radius + 2)), origin, reg)
     if len(core) < 12 or len(rim) < 12:
         return opening, None
     # Near-per-pixel decisions: a wide window would let the more strongly
@@ -312,45 +362,85 @@ def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX
         relative.append(to_crop)
     if not margins:
         return opening, None
-    plain_vote = np.sum(margins, axis=0) < 0
     # Where the far side is blank or dark, its own pixels favour its motion by
     # less than the error either motion leaves (the floor): then the motion
     # test cannot place the contour where no frame saw the pixel through the hole.
     blank_far_side = -float(np.median(np.mean([m[core.ys, core.xs] for m in margins], axis=0))) < float(
         np.median(floors))
-    current = sub
-    for _ in range(max_iterations):
-        # A background pixel is seen in a scan frame only where it lands
-        # inside the hole, which moves with the foreground; the frames in
-        # which it is occluded would wrongly favour the foreground motion.
-        hole8 = current.astype(np.uint8)
-        vote = np.zeros(sub.shape, np.float32)
-        seen = np.zeros(sub.shape, np.float32)
-        for margin, warp in zip(margins, relative):
-            visible = cv2.warpAffine(hole8, warp, (w, h), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
-                                     borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-            vote += visible * margin
-            seen += visible
-        background_wins = np.where(seen > 0, vote < 0, plain_vote)
-        unseen = seen == 0
-        sd = signed_distance(current)
-        core_now = sd > radius
-        band = (sd > -radius) & ~core_now
-        candidate = _largest_component(core_now | (band & background_wins), core_now)
-        candidate = cv2.morphologyEx(candidate.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)) > 0
-        if not candidate.any():
-            break
-        changed = np.count_nonzero(candidate ^ current)
-        current = candidate
-        # Stop once the contour has settled (fewer than 0.5 % of pixels move).
-        if changed < 0.005 * max(1, current.sum()):
-            break
+    current, last_hole = _settle_contour(sub, near, margins, relative, radius, max_iterations)
     refined = np.zeros_like(opening)
     refined[rows, cols] = current
     undecided = np.zeros_like(opening)
     if blank_far_side:
-        undecided[rows, cols] = _unseen_rim(current, unseen, radius)
+        undecided[rows, cols] = _unseen_rim(current, _unseen_through(last_hole, relative), radius)
     return refined, undecided
+
+
+def _settle_contour(sub, near, margins, relative, radius, max_iterations):
+    """The band of ±`radius` around the contour of `sub` re-decided by the photometric votes, until it settles.
+
+    `near` is :func:`_signed_distance_near` of `sub` (with a reach of at
+    least `radius`). Each round only touches the region within
+    ``radius + 2`` of the current opening: the band and core lie there, and
+    what lies outside is 0 before and after.
+
+    Returns
+    -------
+    current : ndarray of bool
+        The settled opening, shape of `sub`.
+    last_hole : ndarray of bool
+        The opening the last round's visibility was read from (for :func:`_unseen_through`).
+    """
+    h, w = sub.shape
+    # Summed frame by frame, in the order np.sum takes (no stacked copy).
+    total = margins[0].copy()
+    for margin in margins[1:]:
+        total += margin
+    plain_vote = total < 0
+    current = sub
+    sd, reg_rows, reg_cols = near
+    last_hole = current
+    for round_index in range(max_iterations):
+        last_hole = current
+        if round_index:
+            sd, reg_rows, reg_cols = _signed_distance_near(current, radius)
+        reg = (reg_rows, reg_cols)
+        # A background pixel is seen in a scan frame only where it lands
+        # inside the hole, which moves with the foreground; the frames in
+        # which it is occluded would wrongly favour the foreground motion.
+        hole8 = current.astype(np.uint8)
+        vote = np.zeros(sd[reg].shape, np.float32)
+        seen = np.zeros(sd[reg].shape, bool)
+        for margin, warp in zip(margins, relative):
+            visible = cv2.warpAffine(hole8, warp, (w, h), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+                                     borderMode=cv2.BORDER_CONSTANT, borderValue=0)[reg].astype(bool)
+            np.add(vote, margin[reg], out=vote, where=visible)
+            seen |= visible
+        background_wins = np.where(seen, vote < 0, plain_vote[reg])
+        core_now = sd[reg] > radius
+        band = (sd[reg] > -radius) & ~core_now
+        candidate = _largest_component(core_now | (band & background_wins), core_now)
+        candidate = cv2.morphologyEx(candidate.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)) > 0
+        if not candidate.any():
+            break
+        changed = np.count_nonzero(candidate ^ current[reg])
+        current = np.zeros_like(sub)
+        current[reg] = candidate
+        # Stop once the contour has settled (fewer than 0.5 % of pixels move).
+        if changed < 0.005 * max(1, np.count_nonzero(candidate)):
+            break
+    return current, last_hole
+
+
+def _unseen_through(hole: np.ndarray, relative) -> np.ndarray:
+    """Bool, shape of `hole` (the crop): pixels that no scan frame's relative motion (`relative`) lands in `hole`."""
+    h, w = hole.shape
+    hole8 = hole.astype(np.uint8)
+    seen = np.zeros(hole.shape, bool)
+    for warp in relative:
+        seen |= cv2.warpAffine(hole8, warp, (w, h), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+                               borderMode=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
+    return ~seen
 
 
 def _unseen_rim(current: np.ndarray, unseen: np.ndarray, radius: int) -> np.ndarray:
@@ -361,7 +451,7 @@ def _unseen_rim(current: np.ndarray, unseen: np.ndarray, radius: int) -> np.ndar
     same blank far side: it always says "wall", so the layers test leaves
     them undecided.
     """
-    sd = signed_distance(current)
+    sd = _signed_distance_near(current, radius)[0]
     return unseen & (sd <= 0) & (sd >= -radius)
 
 
@@ -394,6 +484,7 @@ def refine_opening(
     band_radius: int | None = None,
     frames=None,
     flows=None,
+    gray: np.ndarray | None = None,
 ) -> np.ndarray:
     """Re-decide the pixels near the contour of `opening`.
 
@@ -411,6 +502,9 @@ def refine_opening(
         Gray scan frames (needed by all but ``"grabcut"``).
     flows : sequence of ndarray of float32, shape (H, W, 2), optional
         Flow from the reference frame to each of `frames` (all but ``"grabcut"``).
+    gray : ndarray of uint8, shape (H, W), optional
+        :func:`~gapflyt.perception.frames.channel_mean_gray` of `image`, when
+        the caller already has it (computed here when omitted).
 
     Returns
     -------
@@ -437,7 +531,8 @@ def refine_opening(
     # band wide enough to reach the flow's full erosion.
     radius = band_radius or layers_band_radius_px(opening)
     # The same channel-symmetric gray as the scan frames (detection's frames stage).
-    gray = image if image.ndim == 2 else channel_mean_gray([image[..., c] for c in range(3)])
+    if gray is None:
+        gray = image if image.ndim == 2 else channel_mean_gray([image[..., c] for c in range(3)])
     layered, undecided = _layers(opening, gray, frames, flows, radius)
     if method == "layers" or not layered.any():
         return layered
@@ -456,7 +551,7 @@ def _nearer_the_far_side(opening: np.ndarray, image: np.ndarray, radius: int) ->
     (more than `radius` inside) than that of the wall's rim (`radius` to ``2·radius`` outside); False
     farther than ``2·radius + 4`` px from the opening, or where either is empty."""
     rows, cols = bounding_slices(opening, 2 * radius + 4)
-    sd = signed_distance(opening[rows, cols])
+    sd = _signed_distance_near(opening[rows, cols], 2 * radius)[0]
     crop = image[rows, cols].astype(np.float32)
     crop = crop[..., None] if crop.ndim == 2 else crop[..., :3]
     local = cv2.blur(crop, (3, 3)).reshape(crop.shape)
