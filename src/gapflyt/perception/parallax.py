@@ -332,17 +332,15 @@ def inverse_depth_from_flows(
     if weights is None:
         weights = [None] * len(flows)
     for flow, est, wk in zip(flows, estimates, weights):
-        along, strength, euclidean, baseline = _frame_terms(flow, est.direction, xs, ys,
-                                                            tensor if aperture_metric else None)
+        along, strength, euclidean, baseline = _frame_terms(flow, est.direction, xs, ys, tensor if aperture_metric else None)
         # In the tensor's metric the guess along stripes does not count already.
         consistent = np.float32(1.0) if aperture_metric else _epipolar_consistency(
             flow, est.direction, xs, ys, along, euclidean, baseline)
         photometric = np.float32(1.0) if wk is None else wk
         trusted = photometric * consistent
-        # The guessed share and the field first: `strength` may be `euclidean` itself.
         guessed += (photometric - trusted) * strength
         field += photometric * euclidean
-        # The frame's terms are its own arrays: weighted in place.
+        # The frame's own terms, weighted in place last (`strength` may be `euclidean`).
         num += np.multiply(along, trusted, out=along)
         den += np.multiply(strength, trusted, out=strength)
     # The typical strength is the field's alone: on a wall striped along the
