@@ -2,24 +2,39 @@
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from gapflyt.control.controller_template import ServoTarget
+from gapflyt.errors import InvalidInputError
 from gapflyt.geometry.camera import Pose
 from gapflyt.geometry.derotation import derotate
-from gapflyt.track.tracker import GapTracker, TrackState
+from gapflyt.track.tracker import GapTracker, TrackState, TrackStep
 from gapflyt.vehicle.camera_mount import CameraFrame, CameraMount
 from gapflyt.vehicle.state import VehicleState
 
-__all__ = ["PREDICTION_HORIZON_S", "TrackOverlay", "GapTrack"]
+__all__ = ["PREDICTION_HORIZON_S", "RESEED_AFTER_PERIODS", "TrackOverlay", "GapTrack"]
 
 #: Longest a servo target is predicted by odometry alone while no frame comes, seconds. A raw H.264 stream that
 #: cannot ask for a key frame (a Tello's) loses every frame from a lost datagram to the next key frame (0.5 s on the
 #: loopback Tello); beyond that the odometry's drift is left unchecked and the mission stops instead.
 PREDICTION_HORIZON_S = 0.5
+#: Frame periods between two frames beyond which the tracker starts again from the odometry's prediction instead of
+#: tracking across (:meth:`GapTrack._reseed`): KLT starts each corner where the last frame's motion extrapolates it,
+#: which holds for a skipped frame but not across the stop-and-go of a run of missing ones.
+RESEED_AFTER_PERIODS = 2.5
+#: Measured aim points whose median (on the wall) the servo aims at: an odd number, so a lone outlier drops out.
+AIM_MEDIAN_FRAMES = 5
+#: Standard deviations of the tracker's pixel noise that a tracked aim point may stray on the wall whatever the room.
+NOISE_SIGMAS = 3.0
+
+
+def _map_points(homography: np.ndarray, points) -> np.ndarray:
+    """Pixels (K, 2) mapped by `homography` (3, 3)."""
+    return cv2.perspectiveTransform(np.asarray(points, np.float64).reshape(-1, 1, 2), homography).reshape(-1, 2)
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,13 +59,9 @@ class TrackOverlay:
     def in_raw_frame(self) -> tuple[tuple[float, float], tuple[float, float], np.ndarray | None]:
         """(safe point, body point, outline (K, 2) or None) mapped back to the raw frame's pixels."""
         inv = np.linalg.inv(self.homography)
-
-        def to_raw(points):
-            return cv2.perspectiveTransform(np.asarray(points, np.float64).reshape(-1, 1, 2), inv).reshape(-1, 2)
-
-        safe, body = (tuple(p) for p in to_raw([self.safe_point_px, self.body_point_px]))
+        safe, body = (tuple(p) for p in _map_points(inv, [self.safe_point_px, self.body_point_px]))
         cs, _ = cv2.findContours(self.opening.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        contour = to_raw(max(cs, key=cv2.contourArea).reshape(-1, 2)) if cs else None
+        contour = _map_points(inv, max(cs, key=cv2.contourArea).reshape(-1, 2)) if cs else None
         return safe, body, contour
 
 
@@ -78,15 +89,25 @@ class GapTrack:
         The safest point in the reference frame, pixels.
     lost_frames : int
         Frames without a fresh safe point that make the track lost.
+    room_m : (float, float) or None
+        Half the detected opening's width and height, metres
+        (:class:`~gapflyt.perception.gapsize.GapSize`). A tracked aim point
+        further than that, on the wall, from where the track first put it is
+        refused: the wall does not move, so the tracker or the odometry has
+        gone wrong by as much as the opening is wide, and following it would
+        fly at the wall. None: no such test.
 
     Attributes
     ----------
     stale_frames : int
         Consecutive frames without a fresh safe point.
+    refused : int
+        Frames whose aim point was refused for leaving the detected opening.
     """
 
     def __init__(self, tracker: GapTracker, mount: CameraMount, wall_point: np.ndarray, wall_normal: np.ndarray,
-                 reference_rotation: np.ndarray, best_point_px, lost_frames: int):
+                 reference_rotation: np.ndarray, best_point_px, lost_frames: int,
+                 room_m: tuple[float, float] | None = None):
         self.tracker = tracker
         self.mount = mount
         self.wall_point = wall_point
@@ -96,7 +117,19 @@ class GapTrack:
         self.lost_frames = int(lost_frames)
         self.correction_px = np.zeros(2)
         self.stale_frames = 0
+        self.room_m = None if room_m is None else (float(room_m[0]), float(room_m[1]))
+        self.refused = 0
+        # Wall points (world, metres) of the last measured aim points.
+        self._measured: deque = deque(maxlen=AIM_MEDIAN_FRAMES)
+        # The aim point's wall point when it was first tracked (world, metres): where the detection put the gap.
+        self._anchor: np.ndarray | None = None
         self._last_safe: tuple[np.ndarray, float] | None = None
+        #: True when the last frame started the tracker again (:meth:`_reseed`) instead of tracking into it.
+        self.reseeded = False
+        #: How often the tracker was started again after a run of missing frames.
+        self.reseeds = 0
+        # (capture time, s; camera position (3,), m) of the last frame the tracker was stepped to.
+        self._last_frame: tuple[float, np.ndarray] | None = None
 
     @property
     def lost(self) -> bool:
@@ -111,8 +144,68 @@ class GapTrack:
     def catch_up(self, frames: list[tuple[CameraFrame, VehicleState]], reference_index: int) -> None:
         """Track the frames (with their odometry) taken after the reference frame."""
         for frame, estimate in frames:
-            if frame.index > reference_index:
-                self.tracker.step(self.stabilised(frame.image, self.mount.pose_of(estimate))[0])
+            position = self.mount.pose_of(estimate).position
+            if frame.index == reference_index:
+                self._last_frame = (frame.time_s, position)
+            elif frame.index > reference_index:
+                self._step(frame, self.stabilised(frame.image, self.mount.pose_of(estimate))[0], position)
+
+    def _step(self, frame: CameraFrame, stable: np.ndarray, camera_position: np.ndarray) -> TrackStep:
+        """Step the tracker to `frame` (stabilised gray `stable`, camera at `camera_position`).
+
+        The tracker's Kalman filter is given the true time since the last
+        frame: frames that did not arrive (a raw H.264 stream loses every
+        frame up to the next key frame) make it longer than a frame period,
+        and a filter that is not told gates the longer motion out as a jump
+        and holds the old pixel, which the servo then chases with the vehicle.
+        After more than :data:`RESEED_AFTER_PERIODS` frame periods without a
+        frame the tracker is not asked to bridge the motion at all: it starts
+        again on this frame from the opening predicted by the odometry
+        (:meth:`_reseed`).
+        """
+        previous = self._last_frame
+        self._last_frame = (frame.time_s, camera_position)
+        self.reseeded = False
+        dt = None if previous is None else frame.time_s - previous[0]
+        if dt is not None and dt * self.tracker.fps > RESEED_AFTER_PERIODS and self._reseed(stable, previous[1],
+                                                                                            camera_position):
+            return self.tracker.last_step
+        return self.tracker.step(stable, dt if dt is not None and dt > 0 else None)
+
+    def _reseed(self, stable: np.ndarray, last_position: np.ndarray, camera_position: np.ndarray) -> bool:
+        """Start the tracker again on `stable` from the last opening moved by the odometry; False if it cannot.
+
+        The wall is a plane and the stabilised camera only translates, so the
+        odometry's translation since the last tracked frame maps that frame's
+        opening and aim point into this one by the wall's homography. The
+        corners are detected anew here, where the image is; the next frame
+        is tracked from this one as usual.
+        """
+        last = self.tracker.last_step
+        h, w = self.tracker.shape
+        homography = self._wall_homography(last_position, camera_position, (w, h))
+        opening = cv2.warpPerspective(last.opening.astype(np.uint8), homography, (w, h),
+                                      flags=cv2.INTER_NEAREST) > 0
+        matrix = last.background_matrix if last.safe_point_source == "background" else last.foreground_matrix
+        aim = matrix @ np.array([*self.best_point_px, 1.0])
+        try:
+            tracker = GapTracker(stable, opening, self.tracker.params, fps=self.tracker.fps)
+        except InvalidInputError:  # the opening has left the image, or too little texture around it
+            return False
+        self.tracker = tracker
+        self.best_point_px = _map_points(homography, aim)[0]
+        self.correction_px = np.zeros(2)
+        self.reseeded = True
+        self.reseeds += 1
+        return True
+
+    def _wall_homography(self, from_position: np.ndarray, to_position: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+        """The wall plane's homography (3, 3) from the stabilised camera at `from_position` to that at `to_position`."""
+        w, h = size
+        corners = np.array([[0.0, 0.0], [w - 1.0, 0.0], [w - 1.0, h - 1.0], [0.0, h - 1.0]])
+        on_wall = np.stack([self._on_wall(c, from_position) for c in corners])
+        seen, _ = self.mount.camera.project(on_wall, Pose(to_position, self.reference_rotation))
+        return cv2.getPerspectiveTransform(corners.astype(np.float32), np.asarray(seen, np.float32))
 
     def camera_distance(self, estimate: VehicleState) -> float:
         """Distance from the camera to the wall along its normal, metres."""
@@ -123,16 +216,38 @@ class GapTrack:
         camera = self.mount.camera
         cam_pose = self.mount.pose_of(estimate)
         stable, homography = self.stabilised(frame.image, cam_pose)
-        step = self.tracker.step(stable)
-        if step.state is TrackState.LOST or step.safe_point_filtered is None:
-            self.stale_frames += 1
+        step = self._step(frame, stable, cam_pose.position)
+        safe, stale = self._aim_px(step)
+        refused = safe is not None and not self.explains(safe, cam_pose.position)
+        self.refused += int(refused)
+        self.stale_frames = self.stale_frames + 1 if safe is None or stale or refused else 0
+        if safe is None or refused or self.lost:
             return None, None
+        if not (stale or self.reseeded):
+            self._measured.append(self._on_wall(safe, cam_pose.position))
+        # The wall does not move: aim at the median of the last few measured wall points, not at the last one
+        # alone (a frame paired with the wrong attitude, or a re-seeded set, throws a single safe point off).
+        aim_px, _ = camera.project(np.median(np.stack(self._measured), axis=0) if self._measured else
+                                   self._on_wall(safe, cam_pose.position), Pose(cam_pose.position, self.reference_rotation))
+        # The wall point straight ahead of the centre of mass, seen by the stabilised camera.
+        along = float((self.wall_point - estimate.position) @ self.wall_normal)
+        ahead = estimate.position + along * self.wall_normal
+        body_px, _ = camera.project(ahead, Pose(cam_pose.position, self.reference_rotation))
+        cam_depth = float((self.wall_point - cam_pose.position) @ self.wall_normal)
+        if not (np.all(np.isfinite(body_px)) and np.all(np.isfinite(aim_px))) or cam_depth <= 0:
+            return None, None
+        overlay = TrackOverlay(tuple(aim_px[0]), tuple(body_px[0]), step.opening, homography)
+        target = ServoTarget(tuple(map(float, aim_px[0])), tuple(map(float, body_px[0])), cam_depth, camera.fx)
+        self.note_safe_point(aim_px[0], estimate)
+        return target, overlay
+
+    def _aim_px(self, step: TrackStep) -> tuple[np.ndarray | None, bool]:
+        """The aim point this step tracked (stabilised px; None: none) and whether it is stale (held, not measured)."""
+        if step.state is TrackState.LOST or step.safe_point_filtered is None:
+            return None, True
         # NO_MOTION holds the safe point for a good reason (nothing moved);
         # only frames whose motion could not be fitted count towards "lost".
         stale = step.safe_point_stale and step.state is not TrackState.NO_MOTION
-        self.stale_frames = self.stale_frames + 1 if stale else 0
-        if self.lost:
-            return None, None
         # The tracker's safe point is the median of the opening's visible part;
         # aim instead at the safest point, mapped by the same label set's
         # similarity, and keep the tracker's filtering of that set's motion.
@@ -140,22 +255,32 @@ class GapTrack:
         best = matrix @ np.array([*self.best_point_px, 1.0])
         if step.safe_point_raw is not None:
             self.correction_px = best - np.asarray(step.safe_point_raw)
-        safe = np.asarray(step.safe_point_filtered) + self.correction_px
-        # The wall point straight ahead of the centre of mass, seen by the stabilised camera.
-        along = float((self.wall_point - estimate.position) @ self.wall_normal)
-        ahead = estimate.position + along * self.wall_normal
-        body_px, _ = camera.project(ahead, Pose(cam_pose.position, self.reference_rotation))
-        cam_depth = float((self.wall_point - cam_pose.position) @ self.wall_normal)
-        if not np.all(np.isfinite(body_px)) or cam_depth <= 0:
-            return None, None
-        overlay = TrackOverlay(tuple(safe), tuple(body_px[0]), step.opening, homography)
-        target = ServoTarget(tuple(map(float, safe)), tuple(map(float, body_px[0])), cam_depth, camera.fx)
-        self.note_safe_point(safe, estimate)
-        return target, overlay
+        return np.asarray(step.safe_point_filtered) + self.correction_px, stale
+
+    def explains(self, safe_px, camera_position: np.ndarray) -> bool:
+        """True when the aim point tracked at `safe_px` (stabilised pixels) lies within the detected opening on the wall.
+
+        That is the ellipse of semi-axes :attr:`room_m` around the first
+        tracked aim point, in the wall plane (the stabilised camera's right
+        and down axes), no smaller than what the tracker's pixel noise
+        (:data:`NOISE_SIGMAS` of its filter's measurement std) spans on the
+        wall from here.
+        """
+        if self.room_m is None or self._anchor is None:
+            return True
+        offset = self._on_wall(safe_px, camera_position) - self._anchor
+        right, down = self.reference_rotation[:, 0], self.reference_rotation[:, 1]
+        depth_m = float((self.wall_point - camera_position) @ self.wall_normal)
+        noise_m = NOISE_SIGMAS * self.tracker.filter.measurement_std_px * depth_m / self.mount.camera.fx
+        sx, sy = (max(s, noise_m, 1e-6) for s in self.room_m)
+        return float((offset @ right / sx) ** 2 + (offset @ down / sy) ** 2) <= 1.0
 
     def note_safe_point(self, safe_px, estimate: VehicleState) -> None:
         """Remember the safe point tracked at `safe_px` (stabilised pixels) with `estimate`, for :meth:`predicted_target`."""
-        self._last_safe = (self._on_wall(safe_px, self.mount.pose_of(estimate).position), estimate.time_s)
+        on_wall = self._on_wall(safe_px, self.mount.pose_of(estimate).position)
+        self._last_safe = (on_wall, estimate.time_s)
+        if self._anchor is None:
+            self._anchor = on_wall
 
     def _on_wall(self, pixel, camera_position: np.ndarray) -> np.ndarray:
         """The wall point (3,) seen at `pixel` of the stabilised camera at `camera_position`, world metres."""
@@ -163,6 +288,10 @@ class GapTrack:
         ray = self.mount.camera.backproject(np.asarray(pixel, dtype=float), 1.0, pose)[0] - camera_position
         reach = float((self.wall_point - camera_position) @ self.wall_normal) / float(ray @ self.wall_normal)
         return camera_position + reach * ray
+
+    def prediction_age_s(self, estimate: VehicleState) -> float:
+        """Seconds since the last safe point was tracked (infinite before the first)."""
+        return float("inf") if self._last_safe is None else estimate.time_s - self._last_safe[1]
 
     def predicted_target(self, estimate: VehicleState) -> ServoTarget | None:
         """The servo target by odometry alone, for a frame that did not come: the last safe point's wall point seen now.
@@ -172,7 +301,7 @@ class GapTrack:
         safe point was tracked yet, the last is older than
         :data:`PREDICTION_HORIZON_S`, or the track is lost.
         """
-        if self._last_safe is None or self.lost or estimate.time_s - self._last_safe[1] > PREDICTION_HORIZON_S:
+        if self.lost or self.prediction_age_s(estimate) > PREDICTION_HORIZON_S:
             return None
         camera = self.mount.camera
         cam_pose = self.mount.pose_of(estimate)

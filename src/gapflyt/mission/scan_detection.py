@@ -120,4 +120,5 @@ def _start_track(ref_frame: CameraFrame, ref_state: VehicleState, det: Detection
     heading = level_axes(ref_state)[0]
     return GapTrack(tracker, mount, wall_point=ref_pose.position + depth_m * ref_pose.rotation[:, 2],
                     wall_normal=heading, reference_rotation=ref_pose.rotation, best_point_px=size.fit_center_px,
-                    lost_frames=config.lost_frames)
+                    lost_frames=config.lost_frames,
+                    room_m=(size.width_m / 2.0, size.height_m / 2.0))

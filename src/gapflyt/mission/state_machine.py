@@ -38,7 +38,7 @@ from gapflyt.control.controller_template import GapServoControllerTemplate, Obse
 from gapflyt.control.visual_servo import velocity_hold_thrust_attitude
 from gapflyt.errors import InvalidInputError
 from gapflyt.mission.config import MissionConfig
-from gapflyt.mission.gap_track import GapTrack, TrackOverlay
+from gapflyt.mission.gap_track import PREDICTION_HORIZON_S, GapTrack, TrackOverlay
 from gapflyt.mission.outcome import AcceptedDetection, FrameRecord
 from gapflyt.mission.scan_detection import analyse_scan, scan_window_frames
 from gapflyt.mission.status import SERVO_PHASES, ExitStatus, MissionPhase
@@ -237,7 +237,8 @@ class GapFlytMission:
         elif self.track is not None:
             # A missing frame is missing, not a lost gap: predict the target from the odometry for a while.
             target = self.track.predicted_target(self.estimate)
-        self._predicted = frame is None and target is not None
+        # A target predicted by the odometry, for a missing frame or one the tracker restarted on, proves nothing.
+        self._predicted = target is not None and (frame is None or self.track.reseeded)
         lost = self.track is None or self.track.lost
         if self.phase is not MissionPhase.TRAVERSE and self.track.camera_distance(self.estimate) < cfg.commit_distance_m:
             self._enter(MissionPhase.TRAVERSE)
@@ -281,15 +282,33 @@ class GapFlytMission:
                 else:
                     self._enter(MissionPhase.APPROACH)
             return 0.0
-        # A predicted target corrects sideways but holds the distance: flying on towards the wall without frames
-        # would leave the tracker a scale change it cannot bridge when the next frame comes.
         measured = target is not None and not self._predicted
         if self.phase is MissionPhase.BACK_OFF:
-            speed = -cfg.back_off_speed_mps if measured else 0.0
+            # Backing away from the wall is safe on a predicted target too.
+            speed = -cfg.back_off_speed_mps if target is not None else 0.0
             if not self._needs_run_up():
                 self._enter(MissionPhase.APPROACH)
             return speed
-        return cfg.forward_speed_mps if measured else 0.0
+        if measured:
+            return cfg.forward_speed_mps
+        return self._coast_speed() if target is not None else 0.0
+
+    def _coast_speed(self) -> float:
+        """Forward speed on a target predicted by the odometry, m/s: on while the vehicle could still stop, else 0.
+
+        The vehicle flies on only while, should no frame come before the
+        prediction expires, it could still stop short of the distance at
+        which it commits (the time that can be bridged shrinks with the
+        distance to the wall and grows with less speed). The tracker starts
+        again from the odometry's prediction when frames come back, so the
+        distance flown meanwhile costs it nothing.
+        """
+        cfg = self.config
+        speed = cfg.forward_speed_mps
+        left_s = max(0.0, PREDICTION_HORIZON_S - self.track.prediction_age_s(self.estimate))
+        stop_m = self.vehicle.speed_up_distance_m(0.0, speed)
+        room_m = self.track.camera_distance(self.estimate) - cfg.commit_distance_m
+        return speed if room_m > speed * left_s + stop_m else 0.0
 
     def _needs_run_up(self) -> bool:
         """True while the wall is too close to reach the forward speed and the back-off may go on."""

@@ -1,0 +1,166 @@
+"""Runs of missing frames: the tracker restarts from the odometry, the vehicle brakes when it could not stop in time,
+and a tracked aim point that leaves the detected opening on the wall is refused."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from gapflyt.control.visual_servo import VisualServoVelocityPID
+from gapflyt.links.linked_vehicle import first_order_speed_up_distance_m
+from gapflyt.mission import GapFlytMission, MissionConfig, MissionPhase
+from gapflyt.mission.gap_track import PREDICTION_HORIZON_S, RESEED_AFTER_PERIODS, GapTrack
+from gapflyt.track.tracker import GapTracker, TrackState
+from gapflyt.vehicle.airframe import BEBOP2_TX2_BODY
+from gapflyt.vehicle.camera_mount import CameraFrame, CameraMount
+from gapflyt.vehicle.interface import VehicleInterface
+from gapflyt.vehicle.state import VehicleState
+
+# Level, facing +y: body x -> world +y, body y -> world -x (camera right = world +x).
+_FACING_WALL = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+# A camera looking straight ahead (no up-tilt): camera x = -body y, y = -body z, z = body x. The wall is then
+# fronto-parallel to the camera and a sideways move shifts its image by fx * move / depth.
+_LEVEL_CAMERA = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+_MARGIN_PX = 64
+
+
+def _state(t: float, position) -> VehicleState:
+    return VehicleState(t, np.asarray(position, dtype=float), np.zeros(3), _FACING_WALL, np.zeros(3))
+
+
+def _wall_texture(mount: CameraMount, seed: int = 4) -> np.ndarray:
+    """A textured wall image larger than the frame by `_MARGIN_PX` on every side (gray, uint8)."""
+    h, w = mount.camera.height + 2 * _MARGIN_PX, mount.camera.width + 2 * _MARGIN_PX
+    noise = np.random.default_rng(seed).random((h, w)).astype(np.float32)
+    blurred = cv2.GaussianBlur(noise, (0, 0), 2.0)
+    return cv2.normalize(blurred, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+
+
+def _view(texture: np.ndarray, mount: CameraMount, shift_px: int) -> np.ndarray:
+    """The frame (RGB) of the wall seen after the camera moved right so that the wall shifts `shift_px` left."""
+    h, w = mount.camera.height, mount.camera.width
+    gray = texture[_MARGIN_PX:_MARGIN_PX + h, _MARGIN_PX + shift_px:_MARGIN_PX + shift_px + w]
+    return cv2.cvtColor(np.ascontiguousarray(gray), cv2.COLOR_GRAY2RGB)
+
+
+def _opening(mount: CameraMount) -> np.ndarray:
+    h, w = mount.camera.height, mount.camera.width
+    mask = np.zeros((h, w), bool)
+    mask[h // 2 - 60:h // 2 + 60, w // 2 - 80:w // 2 + 80] = True
+    return mask
+
+
+def _track(mount: CameraMount, start: VehicleState, depth_m: float, tracker=None, room_m=None) -> GapTrack:
+    pose = mount.pose_of(start)
+    return GapTrack(tracker, mount, wall_point=pose.position + depth_m * pose.rotation[:, 2],
+                    wall_normal=np.array([0.0, 1.0, 0.0]), reference_rotation=pose.rotation,
+                    best_point_px=(mount.camera.cx, mount.camera.cy), lost_frames=6, room_m=room_m)
+
+
+def _tracked_wall(depth_m: float = 2.0):
+    mount = CameraMount(rotation_body_camera=_LEVEL_CAMERA)
+    texture = _wall_texture(mount)
+    start = _state(0.0, [0.0, 0.0, 1.0])
+    first = CameraFrame(0, 0.0, _view(texture, mount, 0))
+    tracker = GapTracker(first.image, _opening(mount), fps=mount.frame_rate_hz)
+    track = _track(mount, start, depth_m, tracker=tracker)
+    track.catch_up([(first, start)], reference_index=0)
+    return mount, texture, track
+
+
+def _opening_centre(track: GapTrack) -> np.ndarray:
+    ys, xs = np.nonzero(track.tracker.last_step.opening)
+    return np.array([xs.mean(), ys.mean()])
+
+
+def test_after_a_run_of_missing_frames_the_tracker_restarts_where_the_odometry_puts_the_gap():
+    depth_m, shift_px = 2.0, 24
+    mount, texture, track = _tracked_wall(depth_m)
+    before = _opening_centre(track)
+    move_m = shift_px * depth_m / mount.camera.fx  # the camera moved right: the wall shifts left in the image
+    gap_s = 15 / mount.frame_rate_hz  # half a second of frames lost, as up to a raw H.264 stream's next key frame
+    assert gap_s * mount.frame_rate_hz > RESEED_AFTER_PERIODS
+    moved = _state(gap_s, [move_m, 0.0, 1.0])
+    target, _ = track.target(CameraFrame(15, gap_s, _view(texture, mount, shift_px)), moved)
+    assert track.reseeded and track.reseeds == 1
+    np.testing.assert_allclose(_opening_centre(track), before - [shift_px, 0.0], atol=1.0)
+    assert target is not None
+    assert target.safe_point_px[0] == pytest.approx(mount.camera.cx - shift_px, abs=1.0)
+    # The next frame, one period later and a little further right, is tracked from the restarted tracker.
+    t1 = gap_s + 1.0 / mount.frame_rate_hz
+    target, _ = track.target(CameraFrame(16, t1, _view(texture, mount, shift_px + 2)),
+                             _state(t1, [move_m + 2 * depth_m / mount.camera.fx, 0.0, 1.0]))
+    assert not track.reseeded and track.tracker.last_step.state is not TrackState.LOST
+    assert target is not None and target.safe_point_px[0] == pytest.approx(mount.camera.cx - shift_px - 2, abs=2.0)
+
+
+def test_a_skipped_frame_is_tracked_across_not_restarted():
+    mount, texture, track = _tracked_wall()
+    t = 2.0 / mount.frame_rate_hz  # one frame skipped
+    track.target(CameraFrame(2, t, _view(texture, mount, 2)), _state(t, [2 * 2.0 / mount.camera.fx, 0.0, 1.0]))
+    assert not track.reseeded and track.reseeds == 0
+
+
+def test_an_aim_point_that_leaves_the_detected_opening_on_the_wall_is_refused():
+    depth_m = 2.0
+    mount, _, track = _tracked_wall(depth_m)
+    track.room_m = (0.10, 0.05)
+    start = _state(0.0, [0.0, 0.0, 1.0])
+    centre = np.array([mount.camera.cx, mount.camera.cy])
+    track.note_safe_point(centre, start)  # the first tracked aim point anchors the room
+    position = mount.pose_of(start).position
+    px_per_m = mount.camera.fx / depth_m
+    assert track.explains(centre + [0.08 * px_per_m, 0.0], position)
+    assert not track.explains(centre + [0.12 * px_per_m, 0.0], position)
+    assert track.explains(centre + [0.0, 0.04 * px_per_m], position)
+    assert not track.explains(centre + [0.0, 0.07 * px_per_m], position)
+    # A sliver of an opening still allows the tracker's pixel noise.
+    track.room_m = (0.0, 0.0)
+    assert track.explains(centre + [2.0, 0.0], position)
+    assert not track.explains(centre + [0.12 * px_per_m, 0.0], position)
+
+
+class _Vehicle(VehicleInterface):
+    control_abstraction = property(lambda self: "cmd_vel")
+    mass_kg = property(lambda self: 0.68)
+    body = property(lambda self: BEBOP2_TX2_BODY)
+
+    def speed_up_distance_m(self, speed_mps, from_speed_mps=0.0):
+        return first_order_speed_up_distance_m(0.3, speed_mps, from_speed_mps)  # a velocity loop of 0.3 s
+
+
+def _approaching(distance_m: float, frame_age_s: float):
+    """A mission in APPROACH, `distance_m` from the wall, whose last frame gave a safe point `frame_age_s` ago."""
+    mount = CameraMount()
+    config = MissionConfig(forward_speed_mps=2.5)
+    mission = GapFlytMission(config, _Vehicle(), mount, VisualServoVelocityPID())
+    seen = _state(0.0, [0.0, 0.0, 1.0])
+    track = _track(mount, seen, distance_m)
+    track.note_safe_point((mount.camera.cx, mount.camera.cy), seen)
+    mission.track, mission.estimate = track, seen
+    mission.phase = MissionPhase.APPROACH
+    now = _state(frame_age_s, [0.0, 0.0, 1.0])
+    mission.update(now)
+    mission.on_frame(None, now)
+    return mission, float(mission.command["cmd_v"][1])
+
+
+def test_missing_frames_far_from_the_wall_fly_on_at_the_forward_speed():
+    # 4 m out: even if no frame came for the rest of the prediction the vehicle could stop 0.6 m short.
+    mission, forward = _approaching(4.0, 0.1)
+    assert mission.phase is MissionPhase.APPROACH
+    assert forward == pytest.approx(2.5)
+
+
+def test_missing_frames_close_to_the_wall_brake_instead_of_flying_on():
+    # 1.8 m out: 0.4 s more at 2.5 m/s and the 0.74 m to stop would end within the commit distance.
+    mission, forward = _approaching(1.8, 0.1)
+    assert mission.phase is MissionPhase.APPROACH and mission.status is None
+    assert forward == pytest.approx(0.0)
+
+
+def test_no_frame_for_longer_than_the_prediction_holds_brakes_even_far_out():
+    mission, forward = _approaching(6.0, PREDICTION_HORIZON_S + 0.05)
+    assert mission.phase is MissionPhase.APPROACH
+    assert forward == pytest.approx(0.0)
