@@ -48,6 +48,15 @@ def test_sticks_arrive_at_the_rate_and_values_sent(tello_link):
                               c.stick_limit_pct) == (10, 10, 5, -11)
 
 
+def test_a_takeoff_whose_answer_was_lost_is_known_by_the_height_it_flies_at(tello_link):
+    # The peer takes off but its "ok" is lost; the repeat is refused by the flying Tello ("error").
+    peer, vehicle = tello_link(peer_kwargs={"mute": ("takeoff",)}, client_kwargs={"takeoff_timeout_s": 1.0})
+    vehicle.connect()
+    vehicle.takeoff()
+    assert [r[2][0] for r in peer.records(kinds=("command",))].count("takeoff") == 2
+    assert vehicle.state().position[2] == pytest.approx(0.5, abs=0.05)
+
+
 def test_refused_and_unanswered_commands_are_reported(tello_link):
     _, vehicle = tello_link(peer_kwargs={"refuse": ("takeoff",)})
     vehicle.connect()

@@ -8,7 +8,8 @@ with SPS and PPS every 15 frames, no B-frames, no way to ask for a key frame). I
 answers ``takeoff`` when it hovers and ``land`` when it is down (as the
 Tello does), flies the latest ``rc`` sticks (a Tello holds them until the
 next), and records every datagram. Commands named in ``refuse`` are
-answered ``error``, those in ``silent`` not at all.
+answered ``error``, those in ``silent`` not at all, those in ``mute`` are
+carried out but their answer is lost (as a lost datagram loses it).
 """
 
 from __future__ import annotations
@@ -57,6 +58,8 @@ class TelloPeerConfig:
         What ``rc`` 100 flies, m/s and rad/s (> 0).
     refuse, silent : tuple of str
         Command words answered ``error`` / not answered (``"takeoff"``, ``"command"``, ...).
+    mute : tuple of str
+        Command words carried out whose first answer is lost (a repeat is answered as usual).
     """
 
     peer: PeerConfig = field(default_factory=lambda: PeerConfig(takeoff_height_m=0.8))
@@ -65,6 +68,7 @@ class TelloPeerConfig:
     full_stick_yaw_rate_radps: float = TELLO_FULL_STICK_YAW_RATE_RADPS
     refuse: tuple[str, ...] = ()
     silent: tuple[str, ...] = ()
+    mute: tuple[str, ...] = ()
 
     def __post_init__(self):
         if not isinstance(self.peer, PeerConfig):
@@ -72,7 +76,7 @@ class TelloPeerConfig:
         check_integer(self.command_port, "command_port", 0)
         for name in ("full_stick_speed_mps", "full_stick_yaw_rate_radps"):
             object.__setattr__(self, name, check_real(getattr(self, name), name, 0.0, low_open=True))
-        for name in ("refuse", "silent"):
+        for name in ("refuse", "silent", "mute"):
             object.__setattr__(self, name, tuple(str(word) for word in getattr(self, name)))
 
 
@@ -102,6 +106,7 @@ class TelloPeer(LoopbackPeer):
         self._ports = {"state": STATE_PORT, "video": VIDEO_PORT}
         self._streaming_video = False
         self._pending_answers: dict[str, tuple] = {}
+        self._muted: set[str] = set()
 
     @property
     def ports(self) -> dict[str, int]:
@@ -121,7 +126,10 @@ class TelloPeer(LoopbackPeer):
             if received is not None:
                 self._handle(received[0].decode("ascii", errors="replace").strip(), received[1])
 
-    def _answer(self, text: str, address) -> None:
+    def _answer(self, text: str, address, word: str = "") -> None:
+        if word in self.config.mute and word not in self._muted:
+            self._muted.add(word)
+            return
         self.send(self._commands, text.encode("ascii"), address)
 
     def _handle(self, text: str, sender) -> None:
@@ -142,7 +150,7 @@ class TelloPeer(LoopbackPeer):
         with self.lock:
             answer = self._command(word, text.split()[1:], sender)
         if answer is not None:
-            self._answer(answer, sender)
+            self._answer(answer, sender, word)
 
     def _command(self, word: str, arguments: list[str], sender) -> str | None:
         """The answer to one command (None: it comes later, when the manoeuvre ends)."""
@@ -173,7 +181,7 @@ class TelloPeer(LoopbackPeer):
         self.mode = "velocity" if mode == "takeoff" else self.mode
         sender = self._pending_answers.pop(mode, None)
         if sender is not None:
-            self._answer("ok", sender)
+            self._answer("ok", sender, mode)
 
     def send_state(self, state: VehicleState) -> None:
         if self._client_ip is None:

@@ -41,6 +41,7 @@ from gapflyt.links.linked_vehicle import LinkedVehicle, StreamConfig, VehicleSpe
 from gapflyt.links.messages import VelocityCommand, yaw_rotation
 from gapflyt.links.tello_protocol import (
     COMMAND_PORT,
+    HEIGHT_UNIT_M,
     STATE_PORT,
     TELLO_ADDRESS,
     TELLO_DIMENSIONS_M,
@@ -69,6 +70,9 @@ TELLO_SPEC = VehicleSpec(mass_kg=TELLO_MASS_KG, body=ClearanceEllipsoid.from_dim
 MEASURED_STICK_GAIN_PCT_PER_MPS = 33.5
 #: A failsafe or emergency command is sent this many times without waiting for answers.
 UNANSWERED_REPEATS = 3
+#: Height above which the Tello's state shows it flying, metres: on the ground it reads 0, after ``takeoff`` it
+#: hovers at about 0.8 m.
+AIRBORNE_HEIGHT_M = 0.3
 
 
 @dataclass(frozen=True)
@@ -314,6 +318,7 @@ class TelloVehicle(LinkedVehicle):
         self._odometry = TelloStateFilter(spec.velocity_time_constant_s)
         self._sticks = (0, 0, 0, 0)
         self._first_state = threading.Event()
+        self._height_m = 0.0  # the state's height reading
 
     def _open(self, timeout_s: float) -> None:
         if self._transport is None:
@@ -338,6 +343,7 @@ class TelloVehicle(LinkedVehicle):
         if "yaw" not in fields:
             self._note_received(received_s)
             return
+        self._height_m = HEIGHT_UNIT_M * fields.get("h", 0.0)
         self._deliver_estimate(self._odometry.update(fields, received_s, self._commanded_odometry_velocity(fields)))
         self._first_state.set()
 
@@ -365,7 +371,13 @@ class TelloVehicle(LinkedVehicle):
             return  # a Tello arms at take-off and always follows rc
         if name == "takeoff":
             # A Tello climbs to its own take-off height (about 0.8 m); height_m is not sent.
-            self._expect_ok("takeoff", self.config.takeoff_timeout_s)
+            try:
+                self._expect_ok("takeoff", self.config.takeoff_timeout_s)
+            except (LinkTimeoutError, CommandRefusedError):
+                # The answer to a take-off carried out can be lost (UDP); the flying Tello then refuses the repeat
+                # with "error". Its state says whether it flies.
+                if self._height_m < AIRBORNE_HEIGHT_M:
+                    raise
         elif name == "land" and not failsafe:
             self._expect_ok("land", timeout)
         else:  # a failsafe land or an emergency: never wait on a link that may be gone
