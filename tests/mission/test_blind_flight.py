@@ -164,3 +164,37 @@ def test_no_frame_for_longer_than_the_prediction_holds_brakes_even_far_out():
     mission, forward = _approaching(6.0, PREDICTION_HORIZON_S + 0.05)
     assert mission.phase is MissionPhase.APPROACH
     assert forward == pytest.approx(0.0)
+
+
+def test_a_scan_window_stretched_by_missing_frames_drops_its_oldest_frames():
+    from gapflyt.mission.scan_detection import MAX_SCAN_SPAN_WINDOWS, trim_scan_window
+
+    config = MissionConfig()
+    limit_m = MAX_SCAN_SPAN_WINDOWS * config.scan_frames * config.scan_step_m
+    mount = CameraMount()
+    image = np.zeros((mount.camera.height, mount.camera.width, 3), np.uint8)
+    step_m = config.scan_step_m / 3  # one frame period of the scan
+    # Five frames, then a second lost (25 frames), then five more.
+    travel = [k * step_m for k in range(5)] + [k * step_m for k in range(30, 35)]
+    frames = [(CameraFrame(i, t, image), _state(t, [t, 0.0, 1.0])) for i, t in enumerate(travel)]
+    trim_scan_window(frames, config)
+    spans = [f[1].position[0] for f in frames]
+    assert spans[-1] - spans[0] <= limit_m and len(frames) < 10
+    assert frames[-1][0].index == 9  # the newest frames are kept
+    kept = list(frames)
+    trim_scan_window(frames, config)  # a window within the limit is left alone
+    assert frames == kept
+
+
+def test_a_scan_that_gets_too_few_frames_gives_up_after_its_longest_travel():
+    mission = GapFlytMission(MissionConfig(max_scans=2, hover_s=0.0), _Vehicle(), CameraMount(),
+                             VisualServoVelocityPID())
+    mission.update(_state(0.0, [0.0, 0.0, 1.0]))
+    assert mission.phase is MissionPhase.SCAN and mission.scans == 1
+    far = mission.max_scan_travel_m * 1.01
+    mission.update(_state(3.0, [far, 0.0, 1.0]))
+    assert mission.phase is MissionPhase.SCAN and mission.scans == 2  # the second scan, back along the diagonal
+    mission.update(_state(6.0, [far * 2.0, 0.0, 1.0]))
+    assert mission.phase is MissionPhase.HOLD  # no scan left: hover, then end ABORTED_NO_GAP
+    mission.update(_state(6.0 + mission.config.hold_s, [far * 2.0, 0.0, 1.0]))
+    assert mission.status.name == "ABORTED_NO_GAP"

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from gapflyt.control.controller_template import level_axes
 from gapflyt.errors import InvalidInputError
 from gapflyt.geometry.derotation import derotate
@@ -18,7 +20,17 @@ from gapflyt.vehicle.body import ClearanceEllipsoid
 from gapflyt.vehicle.camera_mount import CameraFrame, CameraMount
 from gapflyt.vehicle.state import VehicleState
 
-__all__ = ["ScanAnalysis", "scan_spacing", "scan_window_frames", "analyse_scan"]
+__all__ = ["MAX_SCAN_SPAN_WINDOWS", "MAX_SCAN_TRAVEL_WINDOWS", "ScanAnalysis", "scan_spacing", "scan_window_frames",
+           "trim_scan_window", "analyse_scan"]
+
+#: Longest travel that the frames of one scan window may span, in windows' travel (``scan_frames * scan_step_m``).
+#: Frames go missing in runs (a raw H.264 stream loses every frame up to its next key frame), so a window of a
+#: set number of frames can stretch over far more travel than the scan means: the flow from the reference to
+#: its outer frames then grows beyond what TS²P measures right, and the wall's depth from that flow with it
+#: (a 0.66 m window gave 6.2 m for a wall at 1.9 m, and the approach flew into it). Older frames are dropped.
+MAX_SCAN_SPAN_WINDOWS = 2.0
+#: Longest travel of one scan before it counts as failed (too few frames came), in windows' travel.
+MAX_SCAN_TRAVEL_WINDOWS = 6.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -48,6 +60,13 @@ def scan_spacing(config: MissionConfig, frame_rate_hz: float) -> int:
 def scan_window_frames(config: MissionConfig, frame_rate_hz: float) -> int:
     """Frames a scan records before it is analysed: N spaced frames besides the reference."""
     return config.scan_frames * scan_spacing(config, frame_rate_hz) + 1
+
+
+def trim_scan_window(frames: list[tuple[CameraFrame, VehicleState]], config: MissionConfig) -> None:
+    """Drop the oldest of the recorded scan `frames` (in place) until they span at most :data:`MAX_SCAN_SPAN_WINDOWS`."""
+    limit_m = MAX_SCAN_SPAN_WINDOWS * config.scan_frames * config.scan_step_m
+    while len(frames) > 1 and float(np.linalg.norm(frames[-1][1].position - frames[0][1].position)) > limit_m:
+        del frames[0]
 
 
 def analyse_scan(frames: list[tuple[CameraFrame, VehicleState]], config: MissionConfig, mount: CameraMount,

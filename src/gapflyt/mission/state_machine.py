@@ -40,7 +40,12 @@ from gapflyt.errors import InvalidInputError
 from gapflyt.mission.config import MissionConfig
 from gapflyt.mission.gap_track import PREDICTION_HORIZON_S, GapTrack, TrackOverlay
 from gapflyt.mission.outcome import AcceptedDetection, FrameRecord
-from gapflyt.mission.scan_detection import analyse_scan, scan_window_frames
+from gapflyt.mission.scan_detection import (
+    MAX_SCAN_TRAVEL_WINDOWS,
+    analyse_scan,
+    scan_window_frames,
+    trim_scan_window,
+)
 from gapflyt.mission.status import SERVO_PHASES, ExitStatus, MissionPhase
 from gapflyt.perception.gapsize import GapSize
 from gapflyt.vehicle.camera_mount import CameraFrame, CameraMount
@@ -113,6 +118,9 @@ class GapFlytMission:
         self.scans = self._scan_attempts = self.redetections = 0
         self._scan_frames: list[tuple[CameraFrame, VehicleState]] = []
         self._scan_sign = 1.0
+        self._scan_start_position = np.zeros(3)
+        #: Travel after which a scan that has not recorded its window counts as failed, metres.
+        self.max_scan_travel_m = MAX_SCAN_TRAVEL_WINDOWS * config.scan_frames * config.scan_step_m
         self.scan_positions: list = []
         self.track: GapTrack | None = None
         self.gap_size: GapSize | None = None
@@ -148,6 +156,9 @@ class GapFlytMission:
         t = estimate.time_s - self.phase_start
         if self.phase is MissionPhase.HOVER and t >= self.config.hover_s:
             self._start_scan()
+        if self.phase is MissionPhase.SCAN and self._scan_travel_m() > self.max_scan_travel_m:
+            self._scan_sign = -self._scan_sign  # too few frames came: back along the diagonal, or give up
+            self._scan_again_or_abort()
         if self.phase is MissionPhase.SCAN:
             self.command = self._velocity_command(self._scan_sign * self.config.scan_speed_mps * _SCAN_DIRECTION)
         elif self.phase is MissionPhase.RECOVER:
@@ -168,6 +179,7 @@ class GapFlytMission:
             if frame is not None:
                 self._scan_frames.append((frame, estimate))
                 self.scan_positions.append(estimate.position.copy())
+                trim_scan_window(self._scan_frames, self.config)
             if len(self._scan_frames) >= self.scan_window_frames:
                 self._finish_scan()
         elif self.phase in SERVO_PHASES:
@@ -192,6 +204,7 @@ class GapFlytMission:
         self.scans += 1
         self._scan_attempts += 1
         self._scan_frames = []
+        self._scan_start_position = self.estimate.position.copy()
         self.track = None
         self._enter(MissionPhase.SCAN)
 
@@ -205,17 +218,25 @@ class GapFlytMission:
     def _hover_command(self) -> dict:
         return self._velocity_command(np.zeros(3))
 
+    def _scan_again_or_abort(self) -> None:
+        """Another scan while scans are left, else abort."""
+        if self._scan_attempts < self.config.max_scans:
+            self._start_scan()
+        else:
+            self._abort(ExitStatus.ABORTED_NO_GAP if self.track is None and self.redetections == 0
+                        else ExitStatus.TRACK_LOST)
+
+    def _scan_travel_m(self) -> float:
+        """Distance flown since the scan began, metres (odometry)."""
+        return float(np.linalg.norm(self.estimate.position - self._scan_start_position))
+
     def _finish_scan(self) -> None:
         """Detect in the recorded scan; align on the gap, scan again or abort."""
         analysis = analyse_scan(self._scan_frames, self.config, self.mount, self.vehicle.body)
         # Scan back along the same diagonal next time.
         self._scan_sign = -self._scan_sign
         if analysis.detection is None:
-            if self._scan_attempts < self.config.max_scans:
-                self._start_scan()
-            else:
-                self._abort(ExitStatus.ABORTED_NO_GAP if self.track is None and self.redetections == 0
-                            else ExitStatus.TRACK_LOST)
+            self._scan_again_or_abort()
             return
         self.detections.append(analysis.detection)
         if analysis.detection.gap_size is not None:
