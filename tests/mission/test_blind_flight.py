@@ -198,3 +198,28 @@ def test_a_scan_that_gets_too_few_frames_gives_up_after_its_longest_travel():
     assert mission.phase is MissionPhase.HOLD  # no scan left: hover, then end ABORTED_NO_GAP
     mission.update(_state(6.0 + mission.config.hold_s, [far * 2.0, 0.0, 1.0]))
     assert mission.status.name == "ABORTED_NO_GAP"
+
+
+def test_scan_frames_are_taken_by_count_when_all_came_and_by_odometry_when_some_went_missing():
+    from gapflyt.mission.scan_detection import choose_scan_frames, scan_spacing, scan_window_frames
+
+    config, mount = MissionConfig(), CameraMount()
+    fps = mount.frame_rate_hz
+    image = np.zeros((mount.camera.height, mount.camera.width, 3), np.uint8)
+    speed = config.scan_speed_mps
+
+    def scan(indices):
+        return [(CameraFrame(i, i / fps, image), _state(i / fps, [speed * i / fps, 0.0, 1.0])) for i in indices]
+
+    every = scan(range(scan_window_frames(config, fps)))
+    assert choose_scan_frames(every[:-1], config, fps) is None  # the window is not full yet
+    chosen = choose_scan_frames(every, config, fps)
+    assert [f.index for f, _ in chosen] == list(range(0, len(every), scan_spacing(config, fps)))
+    # Frames 3-9 lost: the frames taken are the first scan_step_m on from the last taken.
+    gapped = scan([0, 1, 2, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19])
+    chosen = choose_scan_frames(gapped, config, fps)
+    assert chosen is not None and len(chosen) == config.scan_frames + 1
+    positions = [s.position[0] for _, s in chosen]
+    assert all(b - a >= config.scan_step_m - 1e-9 for a, b in zip(positions, positions[1:]))
+    assert [f.index for f, _ in chosen][:2] == [0, 10]
+    assert choose_scan_frames(gapped[:5], config, fps) is None  # not enough spread yet

@@ -20,8 +20,8 @@ from gapflyt.vehicle.body import ClearanceEllipsoid
 from gapflyt.vehicle.camera_mount import CameraFrame, CameraMount
 from gapflyt.vehicle.state import VehicleState
 
-__all__ = ["MAX_SCAN_SPAN_WINDOWS", "MAX_SCAN_TRAVEL_WINDOWS", "ScanAnalysis", "scan_spacing", "scan_window_frames",
-           "trim_scan_window", "analyse_scan"]
+__all__ = ["MAX_SCAN_SPAN_WINDOWS", "MAX_SCAN_TRAVEL_WINDOWS", "ScanAnalysis", "choose_scan_frames", "scan_spacing",
+           "scan_window_frames", "trim_scan_window", "analyse_scan"]
 
 #: Longest travel that the frames of one scan window may span, in windows' travel (``scan_frames * scan_step_m``).
 #: Frames go missing in runs (a raw H.264 stream loses every frame up to its next key frame), so a window of a
@@ -69,6 +69,44 @@ def trim_scan_window(frames: list[tuple[CameraFrame, VehicleState]], config: Mis
         del frames[0]
 
 
+def choose_scan_frames(frames: list[tuple[CameraFrame, VehicleState]], config: MissionConfig,
+                       frame_rate_hz: float) -> list[tuple[CameraFrame, VehicleState]] | None:
+    """The ``scan_frames + 1`` frames of a recorded scan that TS²P is run on, or None while there are not enough.
+
+    Frames that came one per period are taken every :func:`scan_spacing`
+    frames once :func:`scan_window_frames` are there. Where frames went
+    missing (a gap longer than one and a half periods), the spacing is by
+    odometry instead: each frame taken is the first at least `scan_step_m`
+    from the last taken, so that a run of missing frames neither crowds the
+    frames taken nor waits for a window of frames that may not come.
+
+    Parameters
+    ----------
+    frames : list of (CameraFrame, VehicleState)
+        The scan's frames so far, in order, with the odometry at each.
+    config : MissionConfig
+    frame_rate_hz : float
+        The camera's frame rate, Hz.
+
+    Returns
+    -------
+    list of (CameraFrame, VehicleState) or None
+    """
+    n = config.scan_frames + 1
+    times = [f.time_s for f, _ in frames]
+    if all(b - a <= 1.5 / frame_rate_hz for a, b in zip(times, times[1:])):
+        if len(frames) < scan_window_frames(config, frame_rate_hz):
+            return None
+        return frames[::scan_spacing(config, frame_rate_hz)][:n]
+    chosen = [frames[0]]
+    for frame in frames[1:]:
+        if float(np.linalg.norm(frame[1].position - chosen[-1][1].position)) >= config.scan_step_m:
+            chosen.append(frame)
+            if len(chosen) == n:
+                return chosen
+    return None
+
+
 def analyse_scan(frames: list[tuple[CameraFrame, VehicleState]], config: MissionConfig, mount: CameraMount,
                  body: ClearanceEllipsoid) -> ScanAnalysis:
     """Detect the gap in a recorded scan, measure it and start tracking it.
@@ -76,8 +114,8 @@ def analyse_scan(frames: list[tuple[CameraFrame, VehicleState]], config: Mission
     Parameters
     ----------
     frames : list of (CameraFrame, VehicleState)
-        The scan's frames with the odometry at each, at least
-        :func:`scan_window_frames` of them.
+        The scan's frames with the odometry at each, enough for
+        :func:`choose_scan_frames`.
     config : MissionConfig
     mount : CameraMount
     body : ClearanceEllipsoid
@@ -87,7 +125,10 @@ def analyse_scan(frames: list[tuple[CameraFrame, VehicleState]], config: Mission
     -------
     ScanAnalysis
     """
-    chosen = frames[::scan_spacing(config, mount.frame_rate_hz)][: config.scan_frames + 1]
+    chosen = choose_scan_frames(frames, config, mount.frame_rate_hz)
+    if chosen is None:
+        raise InvalidInputError(f"the {len(frames)} scan frames hold no {config.scan_frames + 1} frames "
+                                f"{config.scan_step_m:g} m apart")
     ref_i = len(chosen) // 2
     ref_frame, ref_state = chosen[ref_i]
     others = [c for i, c in enumerate(chosen) if i != ref_i]

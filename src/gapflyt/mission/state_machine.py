@@ -43,6 +43,7 @@ from gapflyt.mission.outcome import AcceptedDetection, FrameRecord
 from gapflyt.mission.scan_detection import (
     MAX_SCAN_TRAVEL_WINDOWS,
     analyse_scan,
+    choose_scan_frames,
     scan_window_frames,
     trim_scan_window,
 )
@@ -180,7 +181,7 @@ class GapFlytMission:
                 self._scan_frames.append((frame, estimate))
                 self.scan_positions.append(estimate.position.copy())
                 trim_scan_window(self._scan_frames, self.config)
-            if len(self._scan_frames) >= self.scan_window_frames:
+            if choose_scan_frames(self._scan_frames, self.config, self.mount.frame_rate_hz) is not None:
                 self._finish_scan()
         elif self.phase in SERVO_PHASES:
             self._servo(frame)
