@@ -20,6 +20,17 @@ stops the forward motion, the vehicle hovers and scans again (at most
 the gap is tracked; within ``commit_distance_m`` of the wall it can no longer
 stop and flies on straight if the tracker gives out.
 
+Missing frames (a raw H.264 stream loses every frame up to its next key
+frame): the target is predicted by the odometry for up to
+:data:`~gapflyt.mission.gap_track.PREDICTION_HORIZON_S`; the approach flies on
+meanwhile only while the vehicle could still stop short of the commit
+distance should no frame come before the prediction expires, and brakes
+otherwise; the tracker restarts from the odometry's prediction when frames
+come back; a tracked aim point that strays from the first by half the
+detected opening counts towards a lost track (hover and re-detect). A scan
+window spans at most twice the scan's travel, and its frames are taken by
+odometry where frames went missing.
+
 References
 ----------
 .. [1] N. J. Sanket, C. D. Singh, K. Ganguly, C. Fermüller, Y. Aloimonos,
