@@ -10,7 +10,7 @@ from gapflyt.control.controller_template import level_axes
 from gapflyt.errors import InvalidInputError
 from gapflyt.geometry.derotation import derotate
 from gapflyt.mission.config import MissionConfig
-from gapflyt.mission.gap_track import GapTrack
+from gapflyt.mission.gap_track import RESEED_AFTER_PERIODS, GapTrack
 from gapflyt.mission.outcome import AcceptedDetection
 from gapflyt.mission.status import ExitStatus
 from gapflyt.perception.detect import Detection, detect_gap
@@ -20,7 +20,7 @@ from gapflyt.vehicle.body import ClearanceEllipsoid
 from gapflyt.vehicle.camera_mount import CameraFrame, CameraMount
 from gapflyt.vehicle.state import VehicleState
 
-__all__ = ["MAX_SCAN_SPAN_WINDOWS", "MAX_SCAN_TRAVEL_WINDOWS", "ScanAnalysis", "choose_scan_frames", "scan_spacing",
+__all__ = ["MAX_SCAN_SPAN_WINDOWS", "MAX_SCAN_TRAVEL_WINDOWS", "ScanAnalysis", "ScanArrival", "choose_scan_frames", "scan_spacing",
            "scan_window_frames", "trim_scan_window", "analyse_scan"]
 
 #: Longest travel that the frames of one scan window may span, in windows' travel (``scan_frames * scan_step_m``).
@@ -50,6 +50,67 @@ class ScanAnalysis:
     detection: AcceptedDetection | None
     track: GapTrack | None = None
     failure: ExitStatus | None = None
+
+
+class ScanArrival:
+    """How many of the camera's frames arrive in the scans, for a scan speed that keeps the travel per frame.
+
+    A raw H.264 stream that loses a datagram loses every frame up to its
+    next key frame, so frames come in bursts and a scan at the dense speed
+    flies past its window before enough of them came. Once a run of more
+    than ``RESEED_AFTER_PERIODS`` frame periods went without a frame (between
+    frames, or since the last one), the scan flies at its speed times the
+    fraction of frames that arrived since it began recording, so that the
+    travel per frame that arrives stays the dense scan's; a stream that loses
+    none (MAVLink, the simulator) keeps the full speed. The fraction is
+    carried over to the next scan (its settling records no frames).
+
+    Parameters
+    ----------
+    config : MissionConfig
+    frame_rate_hz : float
+        The camera's frame rate, Hz.
+    max_scan_travel_m : float
+        Longest travel of one scan, metres.
+
+    Attributes
+    ----------
+    fraction : float
+        Fraction of the frames that arrived, in (0, 1]; 1.0 until a run went missing.
+    """
+
+    def __init__(self, config: MissionConfig, frame_rate_hz: float, max_scan_travel_m: float):
+        self.config, self.frame_rate_hz = config, float(frame_rate_hz)
+        self.fraction = 1.0
+        # Slowest scan: max_scans scans of the longest travel still fit in the mission's time.
+        self.min_fraction = min(1.0, config.max_scans * max_scan_travel_m / (config.time_limit_s * config.scan_speed_mps))
+        self.start_scan(0.0)
+
+    def start_scan(self, phase_start_s: float) -> None:
+        """A scan begins at `phase_start_s` (s); it records once settled."""
+        self._recording_start_s = phase_start_s + self.config.scan_settle_s
+        self._received = 0
+        self._last_s = self._recording_start_s
+        self._sparse = False
+
+    def frame_arrived(self, time_s: float) -> None:
+        """Count a scan frame that arrived at `time_s`, seconds."""
+        self._note_gap(time_s)
+        self._received += 1
+        self._last_s = time_s
+
+    def scan_speed_mps(self, now_s: float) -> float:
+        """Speed of the scan at `now_s` (s), m/s: its set speed times the arrival fraction (no less than the slowest)."""
+        recorded_s = now_s - self._recording_start_s
+        if recorded_s > 0.0:
+            self._note_gap(now_s)
+            if self._sparse:
+                self.fraction = min(1.0, max(1, self._received) / (recorded_s * self.frame_rate_hz))
+        return self.config.scan_speed_mps * max(self.min_fraction, self.fraction)
+
+    def _note_gap(self, time_s: float) -> None:
+        if time_s - self._last_s > RESEED_AFTER_PERIODS / self.frame_rate_hz:
+            self._sparse = True
 
 
 def scan_spacing(config: MissionConfig, frame_rate_hz: float) -> int:

@@ -29,7 +29,9 @@ otherwise; the tracker restarts from the odometry's prediction when frames
 come back; a tracked aim point that strays from the first by half the
 detected opening counts towards a lost track (hover and re-detect). A scan
 window spans at most twice the scan's travel, and its frames are taken by
-odometry where frames went missing.
+odometry where frames went missing; where a run of frames went missing in
+a scan, the scan flies slower by the fraction of frames that arrive
+(:class:`~gapflyt.mission.scan_detection.ScanArrival`).
 
 References
 ----------
@@ -53,6 +55,7 @@ from gapflyt.mission.gap_track import PREDICTION_HORIZON_S, GapTrack, TrackOverl
 from gapflyt.mission.outcome import AcceptedDetection, FrameRecord
 from gapflyt.mission.scan_detection import (
     MAX_SCAN_TRAVEL_WINDOWS,
+    ScanArrival,
     analyse_scan,
     choose_scan_frames,
     scan_window_frames,
@@ -133,6 +136,7 @@ class GapFlytMission:
         self._scan_start_position = np.zeros(3)
         #: Travel after which a scan that has not recorded its window counts as failed, metres.
         self.max_scan_travel_m = MAX_SCAN_TRAVEL_WINDOWS * config.scan_frames * config.scan_step_m
+        self.scan_arrival = ScanArrival(config, mount.frame_rate_hz, self.max_scan_travel_m)
         self.scan_positions: list = []
         self.track: GapTrack | None = None
         self.gap_size: GapSize | None = None
@@ -172,7 +176,8 @@ class GapFlytMission:
             self._scan_sign = -self._scan_sign  # too few frames came: back along the diagonal, or give up
             self._scan_again_or_abort()
         if self.phase is MissionPhase.SCAN:
-            self.command = self._velocity_command(self._scan_sign * self.config.scan_speed_mps * _SCAN_DIRECTION)
+            speed = self.scan_arrival.scan_speed_mps(estimate.time_s)
+            self.command = self._velocity_command(self._scan_sign * speed * _SCAN_DIRECTION)
         elif self.phase is MissionPhase.RECOVER:
             self.command = self._hover_command()
             if np.linalg.norm(estimate.velocity) < _STOPPED_SPEED_MPS or t > _RECOVER_TIMEOUT_S:
@@ -189,6 +194,7 @@ class GapFlytMission:
         self.estimate = estimate
         if self.phase is MissionPhase.SCAN:
             if frame is not None:
+                self.scan_arrival.frame_arrived(frame.time_s)
                 self._scan_frames.append((frame, estimate))
                 self.scan_positions.append(estimate.position.copy())
                 trim_scan_window(self._scan_frames, self.config)
@@ -219,6 +225,7 @@ class GapFlytMission:
         self._scan_start_position = self.estimate.position.copy()
         self.track = None
         self._enter(MissionPhase.SCAN)
+        self.scan_arrival.start_scan(self.phase_start)
 
     def _velocity_command(self, velocity) -> dict:
         """Fly the world velocity `velocity` (3,), m/s, with the vehicle's control abstraction."""
