@@ -4,11 +4,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from gapflyt.control.controller_template import level_axes
 from gapflyt.errors import InvalidInputError
 from gapflyt.geometry.derotation import derotate
 from gapflyt.mission.config import MissionConfig
-from gapflyt.mission.gap_track import GapTrack
+from gapflyt.mission.gap_track import RESEED_AFTER_PERIODS, GapTrack
 from gapflyt.mission.outcome import AcceptedDetection
 from gapflyt.mission.status import ExitStatus
 from gapflyt.perception.detect import Detection, detect_gap
@@ -18,7 +20,17 @@ from gapflyt.vehicle.body import ClearanceEllipsoid
 from gapflyt.vehicle.camera_mount import CameraFrame, CameraMount
 from gapflyt.vehicle.state import VehicleState
 
-__all__ = ["ScanAnalysis", "scan_spacing", "scan_window_frames", "analyse_scan"]
+__all__ = ["MAX_SCAN_SPAN_WINDOWS", "MAX_SCAN_TRAVEL_WINDOWS", "ScanAnalysis", "ScanArrival", "choose_scan_frames", "scan_spacing",
+           "scan_window_frames", "trim_scan_window", "analyse_scan"]
+
+#: Longest travel that the frames of one scan window may span, in windows' travel (``scan_frames * scan_step_m``).
+#: Frames go missing in runs (a raw H.264 stream loses every frame up to its next key frame), so a window of a
+#: set number of frames can stretch over far more travel than the scan means: the flow from the reference to
+#: its outer frames then grows beyond what TS²P measures right, and the wall's depth from that flow with it
+#: (a 0.66 m window gave 6.2 m for a wall at 1.9 m, and the approach flew into it). Older frames are dropped.
+MAX_SCAN_SPAN_WINDOWS = 2.0
+#: Longest travel of one scan before it counts as failed (too few frames came), in windows' travel.
+MAX_SCAN_TRAVEL_WINDOWS = 6.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,6 +52,67 @@ class ScanAnalysis:
     failure: ExitStatus | None = None
 
 
+class ScanArrival:
+    """How many of the camera's frames arrive in the scans, for a scan speed that keeps the travel per frame.
+
+    A raw H.264 stream that loses a datagram loses every frame up to its
+    next key frame, so frames come in bursts and a scan at the dense speed
+    flies past its window before enough of them came. Once a run of more
+    than ``RESEED_AFTER_PERIODS`` frame periods went without a frame (between
+    frames, or since the last one), the scan flies at its speed times the
+    fraction of frames that arrived since it began recording, so that the
+    travel per frame that arrives stays the dense scan's; a stream that loses
+    none (MAVLink, the simulator) keeps the full speed. The fraction is
+    carried over to the next scan (its settling records no frames).
+
+    Parameters
+    ----------
+    config : MissionConfig
+    frame_rate_hz : float
+        The camera's frame rate, Hz.
+    max_scan_travel_m : float
+        Longest travel of one scan, metres.
+
+    Attributes
+    ----------
+    fraction : float
+        Fraction of the frames that arrived, in (0, 1]; 1.0 until a run went missing.
+    """
+
+    def __init__(self, config: MissionConfig, frame_rate_hz: float, max_scan_travel_m: float):
+        self.config, self.frame_rate_hz = config, float(frame_rate_hz)
+        self.fraction = 1.0
+        # Slowest scan: max_scans scans of the longest travel still fit in the mission's time.
+        self.min_fraction = min(1.0, config.max_scans * max_scan_travel_m / (config.time_limit_s * config.scan_speed_mps))
+        self.start_scan(0.0)
+
+    def start_scan(self, phase_start_s: float) -> None:
+        """A scan begins at `phase_start_s` (s); it records once settled."""
+        self._recording_start_s = phase_start_s + self.config.scan_settle_s
+        self._received = 0
+        self._last_s = self._recording_start_s
+        self._sparse = False
+
+    def frame_arrived(self, time_s: float) -> None:
+        """Count a scan frame that arrived at `time_s`, seconds."""
+        self._note_gap(time_s)
+        self._received += 1
+        self._last_s = time_s
+
+    def scan_speed_mps(self, now_s: float) -> float:
+        """Speed of the scan at `now_s` (s), m/s: its set speed times the arrival fraction (no less than the slowest)."""
+        recorded_s = now_s - self._recording_start_s
+        if recorded_s > 0.0:
+            self._note_gap(now_s)
+            if self._sparse:
+                self.fraction = min(1.0, max(1, self._received) / (recorded_s * self.frame_rate_hz))
+        return self.config.scan_speed_mps * max(self.min_fraction, self.fraction)
+
+    def _note_gap(self, time_s: float) -> None:
+        if time_s - self._last_s > RESEED_AFTER_PERIODS / self.frame_rate_hz:
+            self._sparse = True
+
+
 def scan_spacing(config: MissionConfig, frame_rate_hz: float) -> int:
     """Frames between the scan frames used: `scan_step_m` apart at `scan_speed_mps` (at least 1)."""
     return max(1, round(config.scan_step_m * frame_rate_hz / config.scan_speed_mps))
@@ -50,6 +123,51 @@ def scan_window_frames(config: MissionConfig, frame_rate_hz: float) -> int:
     return config.scan_frames * scan_spacing(config, frame_rate_hz) + 1
 
 
+def trim_scan_window(frames: list[tuple[CameraFrame, VehicleState]], config: MissionConfig) -> None:
+    """Drop the oldest of the recorded scan `frames` (in place) until they span at most :data:`MAX_SCAN_SPAN_WINDOWS`."""
+    limit_m = MAX_SCAN_SPAN_WINDOWS * config.scan_frames * config.scan_step_m
+    while len(frames) > 1 and float(np.linalg.norm(frames[-1][1].position - frames[0][1].position)) > limit_m:
+        del frames[0]
+
+
+def choose_scan_frames(frames: list[tuple[CameraFrame, VehicleState]], config: MissionConfig,
+                       frame_rate_hz: float) -> list[tuple[CameraFrame, VehicleState]] | None:
+    """The ``scan_frames + 1`` frames of a recorded scan that TS²P is run on, or None while there are not enough.
+
+    Frames that came one per period are taken every :func:`scan_spacing`
+    frames once :func:`scan_window_frames` are there. Where frames went
+    missing (a gap longer than one and a half periods), the spacing is by
+    odometry instead: each frame taken is the first at least `scan_step_m`
+    from the last taken, so that a run of missing frames neither crowds the
+    frames taken nor waits for a window of frames that may not come.
+
+    Parameters
+    ----------
+    frames : list of (CameraFrame, VehicleState)
+        The scan's frames so far, in order, with the odometry at each.
+    config : MissionConfig
+    frame_rate_hz : float
+        The camera's frame rate, Hz.
+
+    Returns
+    -------
+    list of (CameraFrame, VehicleState) or None
+    """
+    n = config.scan_frames + 1
+    times = [f.time_s for f, _ in frames]
+    if all(b - a <= 1.5 / frame_rate_hz for a, b in zip(times, times[1:])):
+        if len(frames) < scan_window_frames(config, frame_rate_hz):
+            return None
+        return frames[::scan_spacing(config, frame_rate_hz)][:n]
+    chosen = [frames[0]]
+    for frame in frames[1:]:
+        if float(np.linalg.norm(frame[1].position - chosen[-1][1].position)) >= config.scan_step_m:
+            chosen.append(frame)
+            if len(chosen) == n:
+                return chosen
+    return None
+
+
 def analyse_scan(frames: list[tuple[CameraFrame, VehicleState]], config: MissionConfig, mount: CameraMount,
                  body: ClearanceEllipsoid) -> ScanAnalysis:
     """Detect the gap in a recorded scan, measure it and start tracking it.
@@ -57,8 +175,8 @@ def analyse_scan(frames: list[tuple[CameraFrame, VehicleState]], config: Mission
     Parameters
     ----------
     frames : list of (CameraFrame, VehicleState)
-        The scan's frames with the odometry at each, at least
-        :func:`scan_window_frames` of them.
+        The scan's frames with the odometry at each, enough for
+        :func:`choose_scan_frames`.
     config : MissionConfig
     mount : CameraMount
     body : ClearanceEllipsoid
@@ -68,7 +186,10 @@ def analyse_scan(frames: list[tuple[CameraFrame, VehicleState]], config: Mission
     -------
     ScanAnalysis
     """
-    chosen = frames[::scan_spacing(config, mount.frame_rate_hz)][: config.scan_frames + 1]
+    chosen = choose_scan_frames(frames, config, mount.frame_rate_hz)
+    if chosen is None:
+        raise InvalidInputError(f"the {len(frames)} scan frames hold no {config.scan_frames + 1} frames "
+                                f"{config.scan_step_m:g} m apart")
     ref_i = len(chosen) // 2
     ref_frame, ref_state = chosen[ref_i]
     others = [c for i, c in enumerate(chosen) if i != ref_i]
@@ -120,4 +241,5 @@ def _start_track(ref_frame: CameraFrame, ref_state: VehicleState, det: Detection
     heading = level_axes(ref_state)[0]
     return GapTrack(tracker, mount, wall_point=ref_pose.position + depth_m * ref_pose.rotation[:, 2],
                     wall_normal=heading, reference_rotation=ref_pose.rotation, best_point_px=size.fit_center_px,
-                    lost_frames=config.lost_frames)
+                    lost_frames=config.lost_frames,
+                    room_m=(size.width_m / 2.0, size.height_m / 2.0))

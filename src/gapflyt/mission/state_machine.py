@@ -20,6 +20,19 @@ stops the forward motion, the vehicle hovers and scans again (at most
 the gap is tracked; within ``commit_distance_m`` of the wall it can no longer
 stop and flies on straight if the tracker gives out.
 
+Missing frames (a raw H.264 stream loses every frame up to its next key
+frame): the target is predicted by the odometry for up to
+:data:`~gapflyt.mission.gap_track.PREDICTION_HORIZON_S`; the approach flies on
+meanwhile only while the vehicle could still stop short of the commit
+distance should no frame come before the prediction expires, and brakes
+otherwise; the tracker restarts from the odometry's prediction when frames
+come back; a tracked aim point that strays from the first by half the
+detected opening counts towards a lost track (hover and re-detect). A scan
+window spans at most twice the scan's travel, and its frames are taken by
+odometry where frames went missing; where a run of frames went missing in
+a scan, the scan flies slower by the fraction of frames that arrive
+(:class:`~gapflyt.mission.scan_detection.ScanArrival`).
+
 References
 ----------
 .. [1] N. J. Sanket, C. D. Singh, K. Ganguly, C. Fermüller, Y. Aloimonos,
@@ -38,9 +51,16 @@ from gapflyt.control.controller_template import GapServoControllerTemplate, Obse
 from gapflyt.control.visual_servo import velocity_hold_thrust_attitude
 from gapflyt.errors import InvalidInputError
 from gapflyt.mission.config import MissionConfig
-from gapflyt.mission.gap_track import GapTrack, TrackOverlay
+from gapflyt.mission.gap_track import PREDICTION_HORIZON_S, GapTrack, TrackOverlay
 from gapflyt.mission.outcome import AcceptedDetection, FrameRecord
-from gapflyt.mission.scan_detection import analyse_scan, scan_window_frames
+from gapflyt.mission.scan_detection import (
+    MAX_SCAN_TRAVEL_WINDOWS,
+    ScanArrival,
+    analyse_scan,
+    choose_scan_frames,
+    scan_window_frames,
+    trim_scan_window,
+)
 from gapflyt.mission.status import SERVO_PHASES, ExitStatus, MissionPhase
 from gapflyt.perception.gapsize import GapSize
 from gapflyt.vehicle.camera_mount import CameraFrame, CameraMount
@@ -113,6 +133,10 @@ class GapFlytMission:
         self.scans = self._scan_attempts = self.redetections = 0
         self._scan_frames: list[tuple[CameraFrame, VehicleState]] = []
         self._scan_sign = 1.0
+        self._scan_start_position = np.zeros(3)
+        #: Travel after which a scan that has not recorded its window counts as failed, metres.
+        self.max_scan_travel_m = MAX_SCAN_TRAVEL_WINDOWS * config.scan_frames * config.scan_step_m
+        self.scan_arrival = ScanArrival(config, mount.frame_rate_hz, self.max_scan_travel_m)
         self.scan_positions: list = []
         self.track: GapTrack | None = None
         self.gap_size: GapSize | None = None
@@ -148,8 +172,12 @@ class GapFlytMission:
         t = estimate.time_s - self.phase_start
         if self.phase is MissionPhase.HOVER and t >= self.config.hover_s:
             self._start_scan()
+        if self.phase is MissionPhase.SCAN and self._scan_travel_m() > self.max_scan_travel_m:
+            self._scan_sign = -self._scan_sign  # too few frames came: back along the diagonal, or give up
+            self._scan_again_or_abort()
         if self.phase is MissionPhase.SCAN:
-            self.command = self._velocity_command(self._scan_sign * self.config.scan_speed_mps * _SCAN_DIRECTION)
+            speed = self.scan_arrival.scan_speed_mps(estimate.time_s)
+            self.command = self._velocity_command(self._scan_sign * speed * _SCAN_DIRECTION)
         elif self.phase is MissionPhase.RECOVER:
             self.command = self._hover_command()
             if np.linalg.norm(estimate.velocity) < _STOPPED_SPEED_MPS or t > _RECOVER_TIMEOUT_S:
@@ -166,9 +194,11 @@ class GapFlytMission:
         self.estimate = estimate
         if self.phase is MissionPhase.SCAN:
             if frame is not None:
+                self.scan_arrival.frame_arrived(frame.time_s)
                 self._scan_frames.append((frame, estimate))
                 self.scan_positions.append(estimate.position.copy())
-            if len(self._scan_frames) >= self.scan_window_frames:
+                trim_scan_window(self._scan_frames, self.config)
+            if choose_scan_frames(self._scan_frames, self.config, self.mount.frame_rate_hz) is not None:
                 self._finish_scan()
         elif self.phase in SERVO_PHASES:
             self._servo(frame)
@@ -192,8 +222,10 @@ class GapFlytMission:
         self.scans += 1
         self._scan_attempts += 1
         self._scan_frames = []
+        self._scan_start_position = self.estimate.position.copy()
         self.track = None
         self._enter(MissionPhase.SCAN)
+        self.scan_arrival.start_scan(self.phase_start)
 
     def _velocity_command(self, velocity) -> dict:
         """Fly the world velocity `velocity` (3,), m/s, with the vehicle's control abstraction."""
@@ -205,17 +237,25 @@ class GapFlytMission:
     def _hover_command(self) -> dict:
         return self._velocity_command(np.zeros(3))
 
+    def _scan_again_or_abort(self) -> None:
+        """Another scan while scans are left, else abort."""
+        if self._scan_attempts < self.config.max_scans:
+            self._start_scan()
+        else:
+            self._abort(ExitStatus.ABORTED_NO_GAP if self.track is None and self.redetections == 0
+                        else ExitStatus.TRACK_LOST)
+
+    def _scan_travel_m(self) -> float:
+        """Distance flown since the scan began, metres (odometry)."""
+        return float(np.linalg.norm(self.estimate.position - self._scan_start_position))
+
     def _finish_scan(self) -> None:
         """Detect in the recorded scan; align on the gap, scan again or abort."""
         analysis = analyse_scan(self._scan_frames, self.config, self.mount, self.vehicle.body)
         # Scan back along the same diagonal next time.
         self._scan_sign = -self._scan_sign
         if analysis.detection is None:
-            if self._scan_attempts < self.config.max_scans:
-                self._start_scan()
-            else:
-                self._abort(ExitStatus.ABORTED_NO_GAP if self.track is None and self.redetections == 0
-                            else ExitStatus.TRACK_LOST)
+            self._scan_again_or_abort()
             return
         self.detections.append(analysis.detection)
         if analysis.detection.gap_size is not None:
@@ -237,7 +277,8 @@ class GapFlytMission:
         elif self.track is not None:
             # A missing frame is missing, not a lost gap: predict the target from the odometry for a while.
             target = self.track.predicted_target(self.estimate)
-        self._predicted = frame is None and target is not None
+        # A target predicted by the odometry, for a missing frame or one the tracker restarted on, proves nothing.
+        self._predicted = target is not None and (frame is None or self.track.reseeded)
         lost = self.track is None or self.track.lost
         if self.phase is not MissionPhase.TRAVERSE and self.track.camera_distance(self.estimate) < cfg.commit_distance_m:
             self._enter(MissionPhase.TRAVERSE)
@@ -281,15 +322,33 @@ class GapFlytMission:
                 else:
                     self._enter(MissionPhase.APPROACH)
             return 0.0
-        # A predicted target corrects sideways but holds the distance: flying on towards the wall without frames
-        # would leave the tracker a scale change it cannot bridge when the next frame comes.
         measured = target is not None and not self._predicted
         if self.phase is MissionPhase.BACK_OFF:
-            speed = -cfg.back_off_speed_mps if measured else 0.0
+            # Backing away from the wall is safe on a predicted target too.
+            speed = -cfg.back_off_speed_mps if target is not None else 0.0
             if not self._needs_run_up():
                 self._enter(MissionPhase.APPROACH)
             return speed
-        return cfg.forward_speed_mps if measured else 0.0
+        if measured:
+            return cfg.forward_speed_mps
+        return self._coast_speed() if target is not None else 0.0
+
+    def _coast_speed(self) -> float:
+        """Forward speed on a target predicted by the odometry, m/s: on while the vehicle could still stop, else 0.
+
+        The vehicle flies on only while, should no frame come before the
+        prediction expires, it could still stop short of the distance at
+        which it commits (the time that can be bridged shrinks with the
+        distance to the wall and grows with less speed). The tracker starts
+        again from the odometry's prediction when frames come back, so the
+        distance flown meanwhile costs it nothing.
+        """
+        cfg = self.config
+        speed = cfg.forward_speed_mps
+        left_s = max(0.0, PREDICTION_HORIZON_S - self.track.prediction_age_s(self.estimate))
+        stop_m = self.vehicle.speed_up_distance_m(0.0, speed)
+        room_m = self.track.camera_distance(self.estimate) - cfg.commit_distance_m
+        return speed if room_m > speed * left_s + stop_m else 0.0
 
     def _needs_run_up(self) -> bool:
         """True while the wall is too close to reach the forward speed and the back-off may go on."""
