@@ -1,5 +1,6 @@
 """The scan's speed follows the fraction of frames that arrive (issue 12: a sparse H.264 stream)."""
 
+import numpy as np
 import pytest
 
 from gapflyt.mission.config import MissionConfig
@@ -62,3 +63,27 @@ def test_the_fraction_is_carried_to_the_next_scan():
     # While the next scan settles it records nothing and keeps the measured fraction.
     arrival.start_scan(10.0)
     assert arrival.scan_speed_mps(10.1) == pytest.approx(config.scan_speed_mps * carried)
+
+
+def test_a_slowed_scan_spaces_contiguous_frames_by_odometry():
+    from gapflyt.mission.scan_detection import choose_scan_frames, scan_window_frames
+    from gapflyt.vehicle.camera_mount import CameraFrame, CameraMount
+    from gapflyt.vehicle.state import VehicleState
+
+    config, mount = MissionConfig(), CameraMount()
+    fps = mount.frame_rate_hz
+    image = np.zeros((mount.camera.height, mount.camera.width, 3), np.uint8)
+    slow = 0.45 * config.scan_speed_mps  # a burst of contiguous frames while the scan flies at 45 %
+
+    def frame(i):
+        state = VehicleState(i / fps, np.array([slow * i / fps, 0.0, 1.0]), np.zeros(3), np.eye(3), np.zeros(3))
+        return CameraFrame(i, i / fps, image), state
+
+    burst = [frame(i) for i in range(3 * scan_window_frames(config, fps))]
+    by_count = choose_scan_frames(burst, config, fps)
+    steps = np.diff([s.position[0] for _, s in by_count])
+    assert steps.max() < config.scan_step_m  # every third frame: too short a baseline at the slower speed
+    chosen = choose_scan_frames(burst, config, fps, by_odometry=True)
+    assert chosen is not None and len(chosen) == config.scan_frames + 1
+    steps = np.diff([s.position[0] for _, s in chosen])
+    assert steps.min() >= config.scan_step_m - 1e-9

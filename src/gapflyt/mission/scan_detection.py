@@ -86,6 +86,11 @@ class ScanArrival:
         self.min_fraction = min(1.0, config.max_scans * max_scan_travel_m / (config.time_limit_s * config.scan_speed_mps))
         self.start_scan(0.0)
 
+    @property
+    def slowed(self) -> bool:
+        """True when the scan flies slower than its set speed (its frames are then spaced by odometry)."""
+        return self.fraction < 1.0
+
     def start_scan(self, phase_start_s: float) -> None:
         """A scan begins at `phase_start_s` (s); it records once settled."""
         self._recording_start_s = phase_start_s + self.config.scan_settle_s
@@ -131,7 +136,7 @@ def trim_scan_window(frames: list[tuple[CameraFrame, VehicleState]], config: Mis
 
 
 def choose_scan_frames(frames: list[tuple[CameraFrame, VehicleState]], config: MissionConfig,
-                       frame_rate_hz: float) -> list[tuple[CameraFrame, VehicleState]] | None:
+                       frame_rate_hz: float, *, by_odometry: bool = False) -> list[tuple[CameraFrame, VehicleState]] | None:
     """The ``scan_frames + 1`` frames of a recorded scan that TS²P is run on, or None while there are not enough.
 
     Frames that came one per period are taken every :func:`scan_spacing`
@@ -148,6 +153,10 @@ def choose_scan_frames(frames: list[tuple[CameraFrame, VehicleState]], config: M
     config : MissionConfig
     frame_rate_hz : float
         The camera's frame rate, Hz.
+    by_odometry : bool
+        Space the frames by odometry even where they came one per period:
+        a scan slowed for a sparse stream (:class:`ScanArrival`) flies less
+        than `scan_step_m` between every :func:`scan_spacing` frames.
 
     Returns
     -------
@@ -155,7 +164,7 @@ def choose_scan_frames(frames: list[tuple[CameraFrame, VehicleState]], config: M
     """
     n = config.scan_frames + 1
     times = [f.time_s for f, _ in frames]
-    if all(b - a <= 1.5 / frame_rate_hz for a, b in zip(times, times[1:])):
+    if not by_odometry and all(b - a <= 1.5 / frame_rate_hz for a, b in zip(times, times[1:])):
         if len(frames) < scan_window_frames(config, frame_rate_hz):
             return None
         return frames[::scan_spacing(config, frame_rate_hz)][:n]
@@ -169,7 +178,7 @@ def choose_scan_frames(frames: list[tuple[CameraFrame, VehicleState]], config: M
 
 
 def analyse_scan(frames: list[tuple[CameraFrame, VehicleState]], config: MissionConfig, mount: CameraMount,
-                 body: ClearanceEllipsoid) -> ScanAnalysis:
+                 body: ClearanceEllipsoid, *, by_odometry: bool = False) -> ScanAnalysis:
     """Detect the gap in a recorded scan, measure it and start tracking it.
 
     Parameters
@@ -181,12 +190,14 @@ def analyse_scan(frames: list[tuple[CameraFrame, VehicleState]], config: Mission
     mount : CameraMount
     body : ClearanceEllipsoid
         The vehicle's clearance body, for the fit test.
+    by_odometry : bool
+        Passed on to :func:`choose_scan_frames`.
 
     Returns
     -------
     ScanAnalysis
     """
-    chosen = choose_scan_frames(frames, config, mount.frame_rate_hz)
+    chosen = choose_scan_frames(frames, config, mount.frame_rate_hz, by_odometry=by_odometry)
     if chosen is None:
         raise InvalidInputError(f"the {len(frames)} scan frames hold no {config.scan_frames + 1} frames "
                                 f"{config.scan_step_m:g} m apart")

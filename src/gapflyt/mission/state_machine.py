@@ -198,7 +198,8 @@ class GapFlytMission:
                 self._scan_frames.append((frame, estimate))
                 self.scan_positions.append(estimate.position.copy())
                 trim_scan_window(self._scan_frames, self.config)
-            if choose_scan_frames(self._scan_frames, self.config, self.mount.frame_rate_hz) is not None:
+            if choose_scan_frames(self._scan_frames, self.config, self.mount.frame_rate_hz,
+                                  by_odometry=self.scan_arrival.slowed) is not None:
                 self._finish_scan()
         elif self.phase in SERVO_PHASES:
             self._servo(frame)
@@ -251,7 +252,8 @@ class GapFlytMission:
 
     def _finish_scan(self) -> None:
         """Detect in the recorded scan; align on the gap, scan again or abort."""
-        analysis = analyse_scan(self._scan_frames, self.config, self.mount, self.vehicle.body)
+        analysis = analyse_scan(self._scan_frames, self.config, self.mount, self.vehicle.body,
+                                by_odometry=self.scan_arrival.slowed)
         # Scan back along the same diagonal next time.
         self._scan_sign = -self._scan_sign
         if analysis.detection is None:
