@@ -138,11 +138,12 @@ def test_tracker_points_map_back_to_the_frame(recorded_flight):
     errors = []
 
     def on_frame(mission, output, frame, estimate):
-        track = mission.track
-        step = None if track is None else track.tracker.last_step
-        if output.safe_point_px is None or step is None or step.safe_point_filtered is None:
+        # The overlay's aim point in the stabilised camera (since the aim became the median of the last few
+        # measured wall points, it is no longer the tracker's own filtered safe point).
+        overlay = mission._overlay
+        if output.safe_point_px is None or overlay is None:
             return
-        stable = np.asarray(step.safe_point_filtered) + track.correction_px
+        stable = np.asarray(overlay.safe_point_px)
         errors.append(np.linalg.norm(stabilised_to_frame(mission, estimate, [stable])[0] - output.safe_point_px))
 
     replay_recording(open_recording(recorded_flight["bag"]), on_frame=on_frame)
