@@ -213,7 +213,6 @@ class GapTrack:
 
     def target(self, frame: CameraFrame, estimate: VehicleState) -> tuple[ServoTarget | None, TrackOverlay | None]:
         """Track the gap into `frame`: the servo target and overlay, or (None, None) when the safe point is not fresh."""
-        camera = self.mount.camera
         cam_pose = self.mount.pose_of(estimate)
         stable, homography = self.stabilised(frame.image, cam_pose)
         step = self._step(frame, stable, cam_pose.position)
@@ -227,18 +226,12 @@ class GapTrack:
             self._measured.append(self._on_wall(safe, cam_pose.position))
         # The wall does not move: aim at the median of the last few measured wall points, not at the last one
         # alone (a frame paired with the wrong attitude, or a re-seeded set, throws a single safe point off).
-        aim_px, _ = camera.project(np.median(np.stack(self._measured), axis=0) if self._measured else
-                                   self._on_wall(safe, cam_pose.position), Pose(cam_pose.position, self.reference_rotation))
-        # The wall point straight ahead of the centre of mass, seen by the stabilised camera.
-        along = float((self.wall_point - estimate.position) @ self.wall_normal)
-        ahead = estimate.position + along * self.wall_normal
-        body_px, _ = camera.project(ahead, Pose(cam_pose.position, self.reference_rotation))
-        cam_depth = float((self.wall_point - cam_pose.position) @ self.wall_normal)
-        if not (np.all(np.isfinite(body_px)) and np.all(np.isfinite(aim_px))) or cam_depth <= 0:
+        aim = np.median(np.stack(self._measured), axis=0) if self._measured else self._on_wall(safe, cam_pose.position)
+        target = self._servo_target(aim, estimate)
+        if target is None:
             return None, None
-        overlay = TrackOverlay(tuple(aim_px[0]), tuple(body_px[0]), step.opening, homography)
-        target = ServoTarget(tuple(map(float, aim_px[0])), tuple(map(float, body_px[0])), cam_depth, camera.fx)
-        self.note_safe_point(aim_px[0], estimate)
+        overlay = TrackOverlay(target.safe_point_px, target.body_point_px, step.opening, homography)
+        self.note_safe_point(target.safe_point_px, estimate)
         return target, overlay
 
     def _aim_px(self, step: TrackStep) -> tuple[np.ndarray | None, bool]:
@@ -303,12 +296,20 @@ class GapTrack:
         """
         if self.lost or self.prediction_age_s(estimate) > PREDICTION_HORIZON_S:
             return None
+        return self._servo_target(self._last_safe[0], estimate)
+
+    def _servo_target(self, aim_on_wall: np.ndarray, estimate: VehicleState) -> ServoTarget | None:
+        """The servo target that aims at the wall point `aim_on_wall` (3,), world metres, seen from `estimate`.
+
+        Its body point is the wall point straight ahead of the centre of
+        mass; both are seen by the stabilised camera. None when either falls
+        behind the camera or the camera is at or beyond the wall.
+        """
         camera = self.mount.camera
         cam_pose = self.mount.pose_of(estimate)
-        stabilised = Pose(cam_pose.position, self.reference_rotation)
         along = float((self.wall_point - estimate.position) @ self.wall_normal)
-        points, _ = camera.project(np.stack([self._last_safe[0], estimate.position + along * self.wall_normal]),
-                                   stabilised)
+        points, _ = camera.project(np.stack([aim_on_wall, estimate.position + along * self.wall_normal]),
+                                   Pose(cam_pose.position, self.reference_rotation))
         cam_depth = float((self.wall_point - cam_pose.position) @ self.wall_normal)
         if not np.all(np.isfinite(points)) or cam_depth <= 0:
             return None
