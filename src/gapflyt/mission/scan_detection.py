@@ -20,7 +20,7 @@ from gapflyt.vehicle.body import ClearanceEllipsoid
 from gapflyt.vehicle.camera_mount import CameraFrame, CameraMount
 from gapflyt.vehicle.state import VehicleState
 
-__all__ = ["MAX_SCAN_SPAN_WINDOWS", "MAX_SCAN_TRAVEL_WINDOWS", "ScanAnalysis", "ScanArrival", "choose_scan_frames", "scan_spacing",
+__all__ = ["MAX_SCAN_SPAN_WINDOWS", "MAX_SCAN_TRAVEL_WINDOWS", "MISSING_FRAME_PERIODS", "ScanAnalysis", "ScanArrival", "choose_scan_frames", "scan_spacing",
            "scan_window_frames", "trim_scan_window", "analyse_scan"]
 
 #: Longest travel that the frames of one scan window may span, in windows' travel (``scan_frames * scan_step_m``).
@@ -29,6 +29,9 @@ __all__ = ["MAX_SCAN_SPAN_WINDOWS", "MAX_SCAN_TRAVEL_WINDOWS", "ScanAnalysis", "
 #: its outer frames then grows beyond what TS²P measures right, and the wall's depth from that flow with it
 #: (a 0.66 m window gave 6.2 m for a wall at 1.9 m, and the approach flew into it). Older frames are dropped.
 MAX_SCAN_SPAN_WINDOWS = 2.0
+#: Time between two recorded frames, in frame periods, beyond which a frame in between went missing
+#: (:func:`choose_scan_frames` then spaces the scan's frames by odometry).
+MISSING_FRAME_PERIODS = 1.5
 #: Longest travel of one scan before it counts as failed (too few frames came), in windows' travel.
 MAX_SCAN_TRAVEL_WINDOWS = 6.0
 
@@ -164,7 +167,7 @@ def choose_scan_frames(frames: list[tuple[CameraFrame, VehicleState]], config: M
     """
     n = config.scan_frames + 1
     times = [f.time_s for f, _ in frames]
-    if not by_odometry and all(b - a <= 1.5 / frame_rate_hz for a, b in zip(times, times[1:])):
+    if not by_odometry and all(b - a <= MISSING_FRAME_PERIODS / frame_rate_hz for a, b in zip(times, times[1:])):
         if len(frames) < scan_window_frames(config, frame_rate_hz):
             return None
         return frames[::scan_spacing(config, frame_rate_hz)][:n]
