@@ -223,3 +223,16 @@ def test_scan_frames_are_taken_by_count_when_all_came_and_by_odometry_when_some_
     assert all(b - a >= config.scan_step_m - 1e-9 for a, b in zip(positions, positions[1:]))
     assert [f.index for f, _ in chosen][:2] == [0, 10]
     assert choose_scan_frames(gapped[:5], config, fps) is None  # not enough spread yet
+
+
+def test_a_scan_too_short_for_its_frames_is_refused_with_a_clear_error():
+    from gapflyt.errors import InvalidInputError
+    from gapflyt.mission.scan_detection import analyse_scan
+
+    config, mount = MissionConfig(), CameraMount()
+    fps = mount.frame_rate_hz
+    image = np.zeros((mount.camera.height, mount.camera.width, 3), np.uint8)
+    # Five frames a frame period apart: fewer than the window, and not scan_step_m apart either.
+    frames = [(CameraFrame(i, i / fps, image), _state(i / fps, [0.001 * i, 0.0, 1.0])) for i in range(5)]
+    with pytest.raises(InvalidInputError, match=r"the 5 scan frames hold no \d+ frames"):
+        analyse_scan(frames, config, mount, BEBOP2_TX2_BODY)
