@@ -47,15 +47,16 @@ def test_median_is_numpys():
             assert got == expected and np.asarray(got).dtype == np.asarray(expected).dtype, n
 
 
-def test_image_statistics_are_the_shared_helpers():
-    from gapflyt._shared.imaging import image_median, image_percentile
+def test_image_statistics_are_numpys_on_the_subsample():
+    from gapflyt._shared.imaging import STATS_STRIDE
 
     rng = np.random.default_rng(3)
     for shape in ((1, 1), (2, 3), (192, 288), (97, 145)):
         image = rng.random(shape).astype(np.float32)
-        assert sampled_median(image) == image_median(image)
+        sample = image[::STATS_STRIDE, ::STATS_STRIDE]
+        assert sampled_median(image) == float(np.median(sample))
         for q in (0.5, 50, 99.5, 99.7):
-            assert sampled_percentile(image, q) == image_percentile(image, q)
+            assert sampled_percentile(image, q) == float(np.percentile(sample, q))
 
 
 def _blobs(rng, h, w):

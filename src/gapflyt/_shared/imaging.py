@@ -18,13 +18,3 @@ def pixel_grid(height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
     xs.flags.writeable = False
     ys.flags.writeable = False
     return xs, ys
-
-
-def image_percentile(image: np.ndarray, q: float, stride: int = STATS_STRIDE) -> float:
-    """Percentile `q` of an image estimated on a regular subsample of its pixels."""
-    return float(np.percentile(image[::stride, ::stride], q))
-
-
-def image_median(image: np.ndarray, stride: int = STATS_STRIDE) -> float:
-    """Median of an image estimated on a regular subsample of its pixels."""
-    return float(np.median(image[::stride, ::stride]))

@@ -12,7 +12,9 @@ the same operations (the refinement iterates to a fixed point, so a last-bit
 difference could move a contour).
 
 Inputs are 1-D arrays of finite floats (NumPy's NaN handling is not
-repeated); :func:`sampled_median` is :func:`gapflyt._shared.imaging.image_median`.
+repeated). :func:`sampled_median` and :func:`sampled_percentile` are the
+project's only image-statistics helpers: they read every ``STATS_STRIDE``-th
+pixel in each direction.
 """
 
 from __future__ import annotations
@@ -61,10 +63,10 @@ def percentile_1d(values: np.ndarray, q: float):
 
 
 def sampled_median(image: np.ndarray) -> float:
-    """:func:`gapflyt._shared.imaging.image_median` of `image` (every ``STATS_STRIDE``-th pixel), the same number."""
+    """``np.median`` of every ``STATS_STRIDE``-th pixel of a finite float `image` in each direction, the same number."""
     return float(median_1d(image[::STATS_STRIDE, ::STATS_STRIDE].ravel()))
 
 
 def sampled_percentile(image: np.ndarray, q: float) -> float:
-    """:func:`gapflyt._shared.imaging.image_percentile` of `image`, the same number."""
+    """``np.percentile(q)`` of every ``STATS_STRIDE``-th pixel of a finite float `image`, the same number."""
     return float(percentile_1d(image[::STATS_STRIDE, ::STATS_STRIDE].ravel(), q))
