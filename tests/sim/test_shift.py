@@ -14,9 +14,11 @@ from gapflyt.sim.shift import (
     SHIFT_TUNING_SEEDS,
     draw_shift_settings,
     gaps_touching_border,
+    main_gap_of,
     render_shift_scan,
 )
 from gapflyt.sim.textures import HELD_OUT_TEXTURES, LOW_SIGNAL_TEXTURES
+from gapflyt.track.safepoint import largest_inscribed_ellipse
 
 # Tuning seeds with one trial of each kind (see draw_shift_settings).
 ONE_GAP_GRAY, SEVERAL_GAPS, PARTIAL, NO_GAP = 2, 24, 25, 3
@@ -87,11 +89,25 @@ def test_one_gap_gray_trial():
 
 
 @pytest.mark.slow
-def test_several_gaps_trial_names_the_largest():
+def test_main_gap_is_the_best_vehicle_fit_not_the_most_pixels():
+    yy, xx = np.mgrid[:96, :144]
+    slot = (abs(xx - 30) < 6) & (abs(yy - 48) < 40)  # 11 × 79 px: more pixels than the disc, a thin fit
+    disc = (xx - 100) ** 2 + (yy - 48) ** 2 < 15 ** 2
+    assert slot.sum() > disc.sum()
+    assert main_gap_of([slot, disc]) == 1
+    assert main_gap_of([disc, slot]) == 0
+    # Equal fits (a one-pixel tail leaves the largest ellipse as it is): the larger area.
+    tailed = disc | ((yy == 48) & (xx > 100) & (xx < 130))
+    assert largest_inscribed_ellipse(tailed).score == largest_inscribed_ellipse(disc).score
+    assert main_gap_of([disc, tailed]) == 1 and main_gap_of([tailed, disc]) == 0
+
+
+@pytest.mark.slow
+def test_several_gaps_trial_names_the_best_vehicle_fit():
     scan = render_shift_scan(SEVERAL_GAPS, 144, 96)
     assert scan.expect == "gap" and len(scan.gaps) == len(scan.settings.shapes) == 3
-    areas = [m.sum() for m in scan.gaps]
-    assert scan.main_gap == int(np.argmax(areas)) and scan.touching_border == ()
+    fits = [largest_inscribed_ellipse(m).score for m in scan.gaps]
+    assert scan.main_gap == int(np.argmax(fits)) and scan.touching_border == ()
     union = np.zeros_like(scan.gaps[0])
     for m in scan.gaps:
         assert not np.any(union & m)

@@ -28,8 +28,12 @@ promise of the people tuning the detector.
 Expected answers
 ----------------
 ``gap``
-    One to three gaps fully in view from every stop; the main gap is the
-    largest in the reference frame.
+    One to three gaps fully in view from every stop; the main gap is the one
+    the vehicle fits through best in the reference frame (the largest
+    inscribed vehicle ellipse, as detection ranks its openings; ties go to
+    the larger area). A long slot can cover more pixels than a round gap
+    that the vehicle fits through better: by area alone the detector's
+    right choice would be scored as a wrong opening.
 ``partial``
     One gap that the reference frame's border cuts (the right answer is
     "no gap" or an opening inside that gap).
@@ -60,10 +64,11 @@ from gapflyt.sim.scan import scan_poses
 from gapflyt.sim.scene import Scene, check_seed, child_seeds, hole_image_outline, make_scene, outline_in_image
 from gapflyt.sim.shapes import ALL_GAP_SHAPES, make_gap_shape
 from gapflyt.sim.textures import HELD_OUT_TEXTURES, LOW_SIGNAL_TEXTURES
+from gapflyt.track.safepoint import largest_inscribed_ellipse
 
 __all__ = [
     "BORDER_SIDES", "REFERENCE_POSITIONS", "SHIFT_EXPECT_WEIGHTS", "SHIFT_REPORT_SEEDS", "SHIFT_TUNING_SEEDS",
-    "ShiftScan", "ShiftSettings", "draw_shift_settings", "gaps_touching_border", "render_shift_scan",
+    "ShiftScan", "ShiftSettings", "draw_shift_settings", "gaps_touching_border", "main_gap_of", "render_shift_scan",
     "shift_suite_record",
 ]
 
@@ -318,7 +323,7 @@ class ShiftScan:
     gaps : list of ndarray of bool, shape (H, W)
         The mask of every gap seen in the reference frame.
     main_gap : int or None
-        Index into `gaps` of the largest (None for ``none``).
+        Index into `gaps` of the main gap, the best vehicle fit (None for ``none``).
     touching_border : tuple of int
         Indices into `gaps` of the gaps that touch the reference frame's border.
     """
@@ -453,12 +458,28 @@ def _render_frames(scene: Scene, camera: PinholeCamera, poses: list, settings: S
     return [_degrade(f.image, settings) for f in rendered], rendered
 
 
+def main_gap_of(gaps) -> int:
+    """Index of the gap the vehicle fits through best: the largest inscribed vehicle ellipse, then the larger area.
+
+    Parameters
+    ----------
+    gaps : sequence of ndarray of bool, shape (H, W)
+        Non-empty gap masks of one image.
+
+    Returns
+    -------
+    int
+    """
+    fits = [(largest_inscribed_ellipse(m).score, int(m.sum())) for m in gaps]
+    return max(range(len(gaps)), key=lambda k: fits[k])
+
+
 def _reference_gaps(reference_frame, settings: ShiftSettings) -> tuple[list, int | None, tuple]:
-    """Non-empty gap masks of the reference frame, the main (largest) one and those touching the border."""
+    """Non-empty gap masks of the reference frame, the main one (:func:`main_gap_of`) and those touching the border."""
     gaps = [m for m in reference_frame.gap_masks if m.any()]
     if settings.expect != "none" and not gaps:
         raise InvalidInputError(f"shift trial {settings.seed}: no gap is in view in the reference frame")
-    main = int(np.argmax([m.sum() for m in gaps])) if gaps else None
+    main = main_gap_of(gaps) if gaps else None
     touching = gaps_touching_border(gaps)
     if settings.expect == "partial":
         area = gaps[main].sum() / gaps[main].size
@@ -523,4 +544,5 @@ def shift_suite_record() -> dict:
         "p_jpeg": P_JPEG, "jpeg_quality_range": list(JPEG_QUALITY_RANGE), "p_exposure": P_EXPOSURE,
         "exposure_range": list(EXPOSURE_RANGE), "p_blur": P_BLUR, "blur_range_px": list(BLUR_RANGE),
         "noise_range": list(NOISE_RANGE),
+        "main_gap": "largest inscribed vehicle ellipse in the reference frame, then area",
     }
