@@ -48,3 +48,24 @@ def test_bench_dataset_bad_input_exits_2_and_writes_nothing(dataset, tmp_path):
     assert bad_preset.exit_code == EXIT_BAD_INPUT and "preset" in bad_preset.output
     assert not out.exists()
     assert np.all([not p.name.endswith(".tmp") for p in tmp_path.iterdir()])
+
+
+@pytest.mark.slow
+def test_bench_invariance_prints_the_table_and_writes_the_json(dataset, tmp_path):
+    out = tmp_path / "inv.json"
+    result = runner.invoke(app, ["bench", "invariance", str(dataset), "--jpeg-quality", "95", "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "same main gap, of 1 scenes with a gap" in result.output
+    data = json.loads(out.read_text(), parse_constant=lambda c: pytest.fail(f"non-strict JSON constant {c}"))
+    assert data["jpeg_quality"] == 95 and data["compared"] == 1
+    assert set(data["variants"]) == {"bgr", "gray", "reversed", "jpeg"}
+    assert set(data["rows"][0]["iou"]) == {"bgr", "gray", "reversed", "jpeg"}
+
+
+def test_bench_invariance_bad_input_exits_2_and_writes_nothing(dataset, tmp_path):
+    out = tmp_path / "inv.json"
+    bad_quality = runner.invoke(app, ["bench", "invariance", str(dataset), "--jpeg-quality", "0", "--json", str(out)])
+    assert bad_quality.exit_code == EXIT_BAD_INPUT and "--jpeg-quality" in bad_quality.output
+    missing = runner.invoke(app, ["bench", "invariance", str(tmp_path / "nowhere"), "--json", str(out)])
+    assert missing.exit_code == EXIT_BAD_INPUT and "not found" in missing.output
+    assert not out.exists()

@@ -58,7 +58,8 @@ from gapflyt.perception.metrics import DETECTION_COVERAGE_THRESHOLD
 
 __all__ = [
     "EXPECTATIONS", "MAX_OUTSIDE_FRACTION", "EXIT_FOUND", "EXIT_BAD_INPUT", "EXIT_NO_GAP",
-    "LabelledScene", "SceneScore", "detect_exit_class", "list_scenes", "load_labelled_scene", "score_scene",
+    "LabelledScene", "SceneScore", "detect_exit_class", "list_scenes", "load_labelled_scene", "params_record",
+    "score_scene",
     "run_dataset_benchmark", "summarise", "write_labelled_scene",
 ]
 
@@ -415,7 +416,7 @@ def run_dataset_benchmark(root, params: DetectionParams | None = None, *, worker
         # trials/trials_requested: the keys every interrupted benchmark reports (see gapflyt.bench.executor).
         out.update(rows=rows, dataset=str(Path(root)), trials=len(rows), trials_requested=len(folders),
                    partial=len(rows) < len(folders),
-                   params=_params_record(params), workers=workers, machine=machine_record())
+                   params=params_record(params), workers=workers, machine=machine_record())
         return out
 
     try:
@@ -426,7 +427,8 @@ def run_dataset_benchmark(root, params: DetectionParams | None = None, *, worker
     return record(rows)
 
 
-def _params_record(params: DetectionParams) -> dict:
+def params_record(params: DetectionParams) -> dict:
+    """JSON-ready fields of `params` (tuples as lists), for benchmark records."""
     from dataclasses import asdict
 
     return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(params).items()}

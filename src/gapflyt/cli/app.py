@@ -42,7 +42,8 @@ app.add_typer(bag.bag_app, name="bag")
 for command in (detect.detect, detect.scene, detect.demo, fly.fly, vehicle.hil, report.report, track.track):
     app.command()(command)
 app.command()(replay)
-for name, command in (("detect", bench.bench_detect), ("dataset", dataset.bench_dataset), ("table", bench.bench_table),
+for name, command in (("detect", bench.bench_detect), ("dataset", dataset.bench_dataset),
+                      ("invariance", dataset.bench_invariance), ("table", bench.bench_table),
                       ("flow", bench.bench_flow),
                       ("fly", fly.bench_fly), ("track", track.bench_track), ("hil", vehicle.bench_hil),
                       ("read", reading.bench_read)):

@@ -1,4 +1,4 @@
-"""``gapflyt bench dataset``: score detection on any folder of labelled scenes."""
+"""``gapflyt bench dataset`` and ``bench invariance``: detection on any folder of labelled scenes."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from gapflyt._shared.formatting import format_number
 from gapflyt._shared.jsonio import write_json
 from gapflyt.cli._common import (
     JsonOutOption,
+    check_count_option,
     check_output_file_option,
     check_workers_option,
     console,
@@ -22,7 +23,7 @@ from gapflyt.cli._common import (
 )
 from gapflyt.cli._detection_options import PresetOption, detection_params
 
-__all__ = ["bench_dataset"]
+__all__ = ["bench_dataset", "bench_invariance"]
 
 _EXIT_NAMES = {0: "found", 2: "bad input", 3: "no gap"}
 
@@ -73,6 +74,56 @@ def bench_dataset(
         result = run_dataset_benchmark(folder, params, workers=workers, on_result=advance)
     _print_rows(result["rows"])
     _print_totals(result)
+    if preset is not None:
+        result["preset"] = preset
+    if json_path:
+        write_json(json_path, result)
+
+
+def _print_invariance(result: dict) -> None:
+    from gapflyt.bench.invariance import VARIANTS
+
+    table = Table(title=f"Same frames in another form: IoU of the main gap with the original's "
+                        f"(same gap at >= {result['min_iou']:g}; JPEG quality {result['jpeg_quality']})")
+    table.add_column("scene")
+    for name in VARIANTS:
+        table.add_column(name, justify="right")
+    for r in result["rows"]:
+        cells = [_fraction(r["iou"].get(name)) for name in VARIANTS] if r["found"] else ["no gap"] + [""] * (
+            len(VARIANTS) - 1)
+        table.add_row(escape(r["name"]), *cells)
+    console.print(table)
+    parts = [f"{name} {v['same_gap']}/{v['compared']} (median {_fraction(v['median_iou'])}, lowest "
+             f"{_fraction(v['min_iou'])})" for name, v in result["variants"].items()]
+    console.print(f"same main gap, of {result['compared']} scenes with a gap: " + "; ".join(parts), highlight=False)
+    m = result["machine"]
+    console.print(escape(f"{result['dataset']}; {m['machine']}; gapflyt {m['gapflyt']}, OpenCV {m['opencv']}; "
+                         f"{m['date']}"), highlight=False)
+
+
+def bench_invariance(
+    folder: Annotated[Path, typer.Argument(help="A folder of labelled scenes (as for 'bench dataset'), or one "
+                                                "scene folder.")],
+    jpeg_quality: Annotated[int, typer.Option(help="Quality of the JPEG round trip, 1-100.")] = 90,
+    preset: PresetOption = None,
+    workers: Annotated[int, typer.Option(help="Parallel worker processes.")] = 1,
+    json_path: JsonOutOption = None,
+) -> None:
+    """The same frames as BGR, gray, in reverse scan order and as JPEG: is the main gap the same (IoU >= 0.95)?"""
+    from gapflyt.bench.dataset import list_scenes
+    from gapflyt.bench.invariance import run_invariance_benchmark
+
+    check_workers_option(workers)
+    check_count_option(jpeg_quality, "--jpeg-quality", 1, 100)
+    check_output_file_option(json_path, "--json")
+    params = detection_params(preset)
+    with exit_status_on_error():
+        total = len(list_scenes(folder))
+    with exit_on_interrupt(json_path), progress_bar(f"{folder.name or folder}", total) as advance, \
+            exit_status_on_error():
+        result = run_invariance_benchmark(folder, params, jpeg_quality=jpeg_quality, workers=workers,
+                                          on_result=advance)
+    _print_invariance(result)
     if preset is not None:
         result["preset"] = preset
     if json_path:
