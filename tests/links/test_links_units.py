@@ -45,7 +45,7 @@ from gapflyt.links.tello_protocol import (
     tello_rotation,
     velocity_to_sticks,
 )
-from gapflyt.links.tello_state import TelloStateFilter, hold_within
+from gapflyt.links.tello_state import TelloStateFilter, hold_within, limited_first_order
 from gapflyt.vehicle.state import VehicleState
 
 SDK_STATE = "pitch:1;roll:-2;yaw:90;vgx:5;vgy:-3;vgz:0;templ:60;temph:62;tof:80;h:75;bat:87;baro:10.25;time:12;" \
@@ -129,6 +129,64 @@ def test_tello_state_filter_beats_the_raw_readings_of_a_slow_scan(gain_error):
         assert np.mean(est_v) < 0.5 * np.mean(raw_v)
     # The raw pitch flips between 0 and 1 degree; the estimate moves by what the readings force (< 0.2 degree).
     assert np.ptp(pitches[5:]) < 0.2
+
+
+def test_tello_state_filter_dead_reckons_a_slowed_scan_without_the_readings_bias():
+    """A scan slowed for a sparse stream, 0.06 m/s per axis: every speed reading says 1 dm/s (0.6 rounds up).
+
+    A Gaussian update by that reading pulls x, which nothing else measures,
+    onto 0.1 m/s (dead-reckoned travel 1.56 times the truth); as a bound only,
+    the commanded first-order response keeps it.
+    """
+    tau, dt, speed = 0.3, 1 / 30, 0.06
+    filter_ = TelloStateFilter(tau)
+    v, p = np.zeros(3), np.array([0.0, 0.0, 1.0])
+    command = np.array([speed, 0.0, speed])
+    track = []
+    for k in range(75):
+        v = v + (command - v) * (1 - math.exp(-dt / tau))
+        p = p + v * dt
+        text = format_state({"pitch": 0, "roll": 0, "yaw": 0, "vgx": v[0] / 0.1, "vgy": 0, "vgz": -v[2] / 0.1,
+                             "h": p[2] / 0.01})
+        track.append((p.copy(), filter_.update(parse_state(text), k * dt, command).position))
+    (p0, e0), (p1, e1) = track[30], track[-1]
+    assert round(v[0] / 0.1) == 1  # the readings do say 1 dm/s
+    assert (e1[0] - e0[0]) == pytest.approx(p1[0] - p0[0], rel=0.05)
+    assert (e1[2] - e0[2]) == pytest.approx(p1[2] - p0[2], rel=0.05)
+
+
+def test_limited_first_order_is_exponential_below_the_cap_and_ramps_above_it():
+    # Below the cap (or without one): the exact first-order step.
+    moved, v = limited_first_order(0.0, 0.2, 0.1, 0.13, 1.8)
+    assert v == pytest.approx(0.2 * (1 - math.exp(-0.1 / 0.13)))
+    assert moved == pytest.approx(0.2 * (0.1 - 0.13 * (1 - math.exp(-0.1 / 0.13))))
+    assert limited_first_order(0.0, 2.5, 0.1, 0.13, None)[1] == pytest.approx(2.5 * (1 - math.exp(-0.1 / 0.13)))
+    # 0 -> 2.5 m/s at 1.8 m/s^2: a ramp for (2.5 - 1.8 * 0.13) / 1.8 = 1.26 s, then the exponential tail.
+    moved, v = limited_first_order(0.0, 2.5, 0.5, 0.13, 1.8)
+    assert v == pytest.approx(0.9) and moved == pytest.approx(0.5 * 1.8 * 0.25)
+    # Cut into steps, the same motion (the filter steps at whatever rate the state comes).
+    total, v = 0.0, 0.0
+    for _ in range(60):
+        step, v = limited_first_order(v, 2.5, 0.05, 0.13, 1.8)
+        total += step
+    assert (total, v) == pytest.approx(limited_first_order(0.0, 2.5, 3.0, 0.13, 1.8))
+    # Reversals ramp down as well.
+    assert limited_first_order(2.5, -1.0, 0.5, 0.13, 1.8)[1] == pytest.approx(1.6)
+
+
+def test_tello_state_filter_follows_an_acceleration_capped_approach():
+    """0 -> 2.5 m/s at 1.8 m/s^2: the capped model dead-reckons x within 2 cm over 2 s, the uncapped one is far ahead."""
+    dt, tau, cap = 1 / 30, 0.13, 1.8
+    errors = {}
+    for name, filter_ in (("capped", TelloStateFilter(tau, cap)), ("uncapped", TelloStateFilter(tau))):
+        v = p = 0.0
+        for k in range(60):
+            moved, v = limited_first_order(v, 2.5, dt, tau, cap)
+            p += moved
+            text = format_state({"pitch": 0, "roll": 0, "yaw": 0, "vgx": v / 0.1, "vgy": 0, "vgz": 0, "h": 100})
+            estimate = filter_.update(parse_state(text), k * dt, (2.5, 0.0, 0.0))
+        errors[name] = abs(estimate.position[0] - p)
+    assert errors["capped"] < 0.02 < errors["uncapped"]
 
 
 def test_peer_state_fields_invert_the_client_conventions():

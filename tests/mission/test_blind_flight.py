@@ -236,3 +236,26 @@ def test_a_scan_too_short_for_its_frames_is_refused_with_a_clear_error():
     frames = [(CameraFrame(i, i / fps, image), _state(i / fps, [0.001 * i, 0.0, 1.0])) for i in range(5)]
     with pytest.raises(InvalidInputError, match=r"the 5 scan frames hold no \d+ frames"):
         analyse_scan(frames, config, mount, BEBOP2_TX2_BODY)
+
+
+@pytest.mark.parametrize("uncertain", [False, True])
+def test_an_aim_point_tracked_with_an_uncertain_attitude_is_not_taken_as_a_measurement(uncertain):
+    """A frame paired by arrival while the vehicle rotates: its image moves, its attitude says it did not.
+
+    Its aim point moves with the unremoved rotation; with the attitude
+    known to better than the tracker's noise it is taken (the median of the
+    measured wall points follows it), with an uncertain one the servo keeps
+    aiming at the wall point measured before.
+    """
+    mount, texture, track = _tracked_wall()
+    still = _state(1.0 / mount.frame_rate_hz, [0.0, 0.0, 1.0])
+    first, _ = track.target(CameraFrame(1, still.time_s, _view(texture, mount, 0)), still)
+    assert first.safe_point_px[0] == pytest.approx(mount.camera.cx, abs=1.0)
+    angle = 2.0 * track.attitude_tolerance_rad if uncertain else 0.0
+    for k, shift_px in enumerate((6, 12, 18), start=2):
+        t = k / mount.frame_rate_hz
+        target, _ = track.target(CameraFrame(k, t, _view(texture, mount, shift_px)), _state(t, [0.0, 0.0, 1.0]),
+                                 attitude_uncertainty_rad=angle)
+    assert target is not None
+    expected = mount.camera.cx if uncertain else mount.camera.cx - 9.0  # the median of 0, 6, 12, 18 px
+    assert target.safe_point_px[0] == pytest.approx(expected, abs=2.0)

@@ -15,9 +15,10 @@ from gapflyt.mission.state_machine import GapFlytMission
 from gapflyt.mission.status import MissionPhase
 from gapflyt.runtime import EstimateHistory, MissionFrame, MissionRuntime, RuntimeConfig
 from gapflyt.runtime.loop import _Run
-from gapflyt.runtime.perception import FrameFeeder
+from gapflyt.runtime.perception import FrameFeeder, attitude_uncertainty_rad
 from gapflyt.runtime.timing import LoopTiming
 from gapflyt.vehicle.camera_mount import CameraMount
+from gapflyt.vehicle.state import VehicleState
 
 #: The vehicle's clock runs 100 s behind the local one; the link adds 40 ms (and 5 ms more to every third datagram).
 CLOCK_OFFSET_S, LATENCY_S = 100.0, 0.04
@@ -48,14 +49,18 @@ def test_a_stamped_frame_is_paired_with_the_estimate_of_its_capture_whatever_the
     # A frame captured at vehicle time 1.2345 s arrives much later (render, encode, link, decode).
     vehicle.reception.add_frame(np.zeros((4, 4, 3), np.uint8), time.monotonic(), stamp_s=1.2345)
     frame = vehicle.reception.frame
-    paired = feeder.history.at(feeder._capture_time(frame))
+    capture_s, uncertainty_s = feeder._capture_time(frame)
+    assert uncertainty_s == 0.0  # a stamp is exact
+    paired = feeder.history.at(capture_s)
     # Mission frame: the start heading (+x) is +y, so the flight along odometry x is along mission y.
     assert paired.position[1] == pytest.approx(1.2345, abs=1e-3)
     assert paired.position[0] == pytest.approx(0.0, abs=1e-9)
     # Without a stamp the frame is paired by its arrival less the declared delay.
     vehicle.reception.add_frame(np.zeros((4, 4, 3), np.uint8), CLOCK_OFFSET_S + 1.0 + LATENCY_S + 0.033)
     unstamped = vehicle.reception.frame
-    assert feeder.history.at(feeder._capture_time(unstamped)).position[1] == pytest.approx(1.0, abs=6e-3)
+    capture_s, uncertainty_s = feeder._capture_time(unstamped)
+    assert feeder.history.at(capture_s).position[1] == pytest.approx(1.0, abs=6e-3)
+    assert uncertainty_s == pytest.approx(feeder.frame_period_s)  # known to about a frame period
 
 
 @pytest.mark.slow
@@ -109,3 +114,19 @@ def test_the_compensated_servo_acts_on_the_error_predicted_to_when_its_command_a
     assert not np.allclose(command(plain, target), command(plain, predicted))
     # No target: nothing to predict.
     np.testing.assert_allclose(command(compensated, None), command(plain, None))
+
+
+def test_the_attitude_uncertainty_of_a_frame_is_the_rotation_within_its_time_uncertainty():
+    """A pitch-over at 60 deg/s: a frame known to +-33 ms may be 2 deg off; exact times, or a steady attitude, 0."""
+    history = EstimateHistory()
+    rate = np.radians(60.0)
+    for k in range(31):
+        t = k / 30.0
+        pitch = rate * max(0.0, t - 0.5)  # level until 0.5 s, then pitching
+        rotation = np.array([[np.cos(pitch), 0.0, np.sin(pitch)], [0.0, 1.0, 0.0], [-np.sin(pitch), 0.0, np.cos(pitch)]])
+        history.add(VehicleState(t, np.zeros(3), np.zeros(3), rotation, np.zeros(3)))
+    assert attitude_uncertainty_rad(history, 0.8, 1 / 30) == pytest.approx(rate / 30, rel=0.02)
+    assert attitude_uncertainty_rad(history, 0.8, 0.0) == 0.0
+    assert attitude_uncertainty_rad(history, 0.2, 1 / 30) == pytest.approx(0.0, abs=1e-7)
+    # At the newest estimate the history ends: only the past side counts.
+    assert attitude_uncertainty_rad(history, 1.0, 1 / 30) == pytest.approx(rate / 30, rel=0.02)

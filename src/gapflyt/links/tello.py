@@ -57,7 +57,7 @@ from gapflyt.links.tello_state import TelloStateFilter
 from gapflyt.links.video import H264UdpReceiver
 from gapflyt.vehicle.body import ClearanceEllipsoid
 
-__all__ = ["MEASURED_STICK_GAIN_PCT_PER_MPS", "TELLO_SPEC", "DjitellopyTransport", "TelloConfig", "TelloTransport",
+__all__ = ["MEASURED_MAX_ACCELERATION_MPS2", "MEASURED_RESPONSE_TIME_CONSTANT_S", "MEASURED_STICK_GAIN_PCT_PER_MPS", "TELLO_SPEC", "DjitellopyTransport", "TelloConfig", "TelloTransport",
            "TelloUdpTransport", "TelloVehicle"]
 
 #: What the flight code knows of a Tello (the velocity time constant is nominal, to be measured).
@@ -68,6 +68,13 @@ TELLO_SPEC = VehicleSpec(mass_kg=TELLO_MASS_KG, body=ClearanceEllipsoid.from_dim
 #: 63 % times 0.30/0.50/0.68/0.86 s, tilt-limited), ``gapflyt.bench.hil.measure_stick_gain``, 2026-12-15.
 #: A real Tello's gain differs: measure it with the same steps on the vehicle.
 MEASURED_STICK_GAIN_PCT_PER_MPS = 33.5
+#: Velocity response of the loopback Tello that its state filter predicts with (first order, acceleration capped):
+#: least-squares fit to rotorpy step responses of 0.04 to 2.5 m/s and 2.5 -> -1 m/s reversals (12 deg tilt limit,
+#: g tan 12 deg = 2.09 m/s^2 less the drag), 2026-12-15. A plain first-order fit (0.3 s) is too slow for a scan's
+#: small steps (63 % in 0.15-0.21 s; its dead reckoning then falls 20 % short over a scan's first frames) and far
+#: too fast for the approach's large ones. A real Tello's differ: fit them to its step responses.
+MEASURED_RESPONSE_TIME_CONSTANT_S = 0.13
+MEASURED_MAX_ACCELERATION_MPS2 = 1.8
 #: A failsafe or emergency command is sent this many times without waiting for answers.
 UNANSWERED_REPEATS = 3
 #: Height above which the Tello's state shows it flying, metres: on the ground it reads 0, after ``takeoff`` it
@@ -98,6 +105,12 @@ class TelloConfig:
         Yaw stick percent per rad/s (> 0).
     stick_limit_pct : int
         Largest stick deflection sent, 1..100.
+    response_time_constant_s : float
+        Time constant of the vehicle's velocity response that the state
+        filter predicts the motion with, seconds (> 0; default measured on the
+        loopback Tello, :data:`MEASURED_RESPONSE_TIME_CONSTANT_S`).
+    max_acceleration_mps2 : float or None
+        Acceleration cap of that response, m/s^2 (> 0; None: none).
     retries : int
         Extra tries of a command that got no answer (>= 0).
     takeoff_timeout_s : float
@@ -114,6 +127,8 @@ class TelloConfig:
     stick_gain_pct_per_mps: float = MEASURED_STICK_GAIN_PCT_PER_MPS
     yaw_gain_pct_per_radps: float = 100.0 / TELLO_FULL_STICK_YAW_RATE_RADPS
     stick_limit_pct: int = 100
+    response_time_constant_s: float = MEASURED_RESPONSE_TIME_CONSTANT_S
+    max_acceleration_mps2: float | None = MEASURED_MAX_ACCELERATION_MPS2
     retries: int = 1
     takeoff_timeout_s: float = 10.0
     backend: str = "udp"
@@ -136,6 +151,10 @@ class TelloConfig:
         if limit > 100:
             raise InvalidInputError(f"stick_limit_pct must be an integer in [1, 100], got {limit}")
         check_integer(self.retries, "retries", 0)
+        object.__setattr__(self, "response_time_constant_s", check_real(
+            self.response_time_constant_s, "response_time_constant_s", 0.0, low_open=True))
+        object.__setattr__(self, "max_acceleration_mps2", check_real(
+            self.max_acceleration_mps2, "max_acceleration_mps2", 0.0, low_open=True, allow_none=True))
         object.__setattr__(self, "takeoff_timeout_s",
                            check_real(self.takeoff_timeout_s, "takeoff_timeout_s", 0.0, low_open=True))
         check_choice(self.backend, "backend", ("udp", "djitellopy"))
@@ -315,7 +334,7 @@ class TelloVehicle(LinkedVehicle):
         super().__init__(spec, stream, failsafe, dry_run=dry_run, echo=echo)
         self.config = config if config is not None else TelloConfig()
         self._transport = transport
-        self._odometry = TelloStateFilter(spec.velocity_time_constant_s)
+        self._odometry = TelloStateFilter(self.config.response_time_constant_s, self.config.max_acceleration_mps2)
         self._sticks = (0, 0, 0, 0)
         self._first_state = threading.Event()
         self._height_m = 0.0  # the state's height reading

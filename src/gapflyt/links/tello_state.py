@@ -17,14 +17,21 @@ them does not help. Two things do:
   (:func:`hold_within`, a set-membership estimate): a steady attitude keeps
   a steady estimate, a real rotation is followed within half a unit;
 * the commanded velocity predicts the motion: a Kalman filter per axis
-  (filterpy) with position and velocity as state, the first-order velocity
-  response of the vehicle (its time constant) to the velocity sent as input,
-  the speed readings (and on z the height) as measurements, with the
-  quantisation's variance ``q**2 / 12`` as their noise; its velocity and
-  height are then kept inside their readings' intervals. Where the model is
-  right (a steady scan) the estimate is the commanded speed, not the reading's
-  whole decimetre; where it is wrong (a gust, a wrong stick gain) the reading's
-  interval bounds the error by what the raw reading has.
+  (filterpy) with position and velocity as state and the vehicle's velocity
+  response to the velocity sent as input: first order (its time constant)
+  with the acceleration capped (the autopilot's tilt limit), so that small
+  steps (a scan) and large ones (the approach) are both followed;
+  on z the height is its measurement (the quantisation's variance ``q**2 /
+  12`` as its noise). The speed readings are not measurements of the filter
+  but only bounds: its velocity (and height) are kept inside their readings'
+  intervals. Where the model is right (a steady scan) the estimate is the
+  commanded speed, not the reading's whole decimetre; where it is wrong (a
+  gust, a wrong stick gain) the reading's interval bounds the error by what
+  the raw reading has. A Gaussian update by the speed reading would pull the
+  estimate onto the whole decimetre: a slowed scan at 0.06 m/s per axis reads
+  1 dm/s every time, and x, which nothing else measures, was dead-reckoned
+  1.56 times too far (0.17 times at 0.03 m/s), which scales the scan's wall
+  depth and gap size by as much.
 
 x and y are the filter's dead reckoning (the Tello measures no horizontal
 position); z is the height above the take-off point.
@@ -44,7 +51,7 @@ from gapflyt._shared.validation import check_real
 from gapflyt.links.messages import Z_DOWN_TO_Z_UP, StateEstimate
 from gapflyt.links.tello_protocol import HEIGHT_UNIT_M, SPEED_UNIT_MPS, tello_rotation
 
-__all__ = ["ATTITUDE_UNIT_DEG", "TelloStateFilter", "hold_within"]
+__all__ = ["ATTITUDE_UNIT_DEG", "TelloStateFilter", "hold_within", "limited_first_order"]
 
 #: Resolution of the Tello's pitch, roll and yaw, degrees.
 ATTITUDE_UNIT_DEG = 1.0
@@ -69,14 +76,35 @@ def _angle_within(estimate_deg: float, reading_deg: float) -> float:
 
 
 def _axis_filter(time_constant_s: float, with_position: bool) -> KalmanFilter:
-    """A position-velocity Kalman filter of one axis; measures velocity (and position if `with_position`)."""
-    kf = KalmanFilter(dim_x=2, dim_z=2 if with_position else 1, dim_u=1)
-    kf.H = np.eye(2)[::-1] if with_position else np.array([[0.0, 1.0]])  # rows: velocity (, position)
-    speed_var = SPEED_UNIT_MPS ** 2 / 12.0
-    kf.R = np.diag([speed_var, HEIGHT_UNIT_M ** 2 / 12.0]) if with_position else np.array([[speed_var]])
-    kf.P = np.diag([1e-4, speed_var])
+    """A position-velocity Kalman filter of one axis; measures position if `with_position`, else nothing."""
+    kf = KalmanFilter(dim_x=2, dim_z=1, dim_u=1)
+    kf.H = np.array([[1.0, 0.0]])  # the height; the speed reading only bounds the velocity (see the module notes)
+    kf.R = np.array([[HEIGHT_UNIT_M ** 2 / 12.0]])
+    kf.P = np.diag([1e-4, SPEED_UNIT_MPS ** 2 / 12.0])
+    kf.measures_position = with_position
     kf.time_constant_s = time_constant_s
     return kf
+
+
+def limited_first_order(velocity: float, command: float, dt: float, time_constant_s: float,
+                        max_acceleration: float | None) -> tuple[float, float]:
+    """(displacement, m; velocity, m/s) after `dt` s of ``v' = (u - v) / tau`` with ``|v'|`` capped, exactly.
+
+    While the first-order rate would exceed `max_acceleration` (m/s^2; None:
+    no cap) the velocity ramps at the cap; from where the rate falls below
+    it, it decays exponentially onto the command.
+    """
+    tau = time_constant_s
+    displacement, v, left = 0.0, float(velocity), float(dt)
+    if max_acceleration is not None and abs(command - v) > max_acceleration * tau:
+        accel = math.copysign(max_acceleration, command - v)
+        ramp = min(left, (abs(command - v) - max_acceleration * tau) / max_acceleration)
+        displacement += v * ramp + 0.5 * accel * ramp * ramp
+        v += accel * ramp
+        left -= ramp
+    decay = math.exp(-left / tau)
+    displacement += command * left + (v - command) * tau * (1.0 - decay)
+    return displacement, command + (v - command) * decay
 
 
 def _set_step(kf: KalmanFilter, dt: float) -> None:
@@ -96,10 +124,14 @@ class TelloStateFilter:
     ----------
     time_constant_s : float
         The vehicle's first-order velocity time constant, seconds (> 0).
+    max_acceleration_mps2 : float or None
+        Largest acceleration the vehicle flies, m/s^2 (> 0; None: no cap).
     """
 
-    def __init__(self, time_constant_s: float = 0.3):
+    def __init__(self, time_constant_s: float = 0.3, max_acceleration_mps2: float | None = None):
         self.time_constant_s = check_real(time_constant_s, "time_constant_s", 0.0, low_open=True)
+        self.max_acceleration_mps2 = check_real(max_acceleration_mps2, "max_acceleration_mps2", 0.0, low_open=True,
+                                                allow_none=True)
         self._axes: list[KalmanFilter] | None = None
         self._attitude_deg: np.ndarray | None = None
         self._last_s: float | None = None
@@ -149,8 +181,13 @@ class TelloStateFilter:
               commanded: np.ndarray) -> None:
         for i, kf in enumerate(self._axes):
             _set_step(kf, dt)
-            kf.predict(u=np.array([[commanded[i]]]))
-            kf.update(np.array([[reading_v[i]], [reading_h]]) if i == 2 else np.array([[reading_v[i]]]))
+            position, velocity = kf.x[0, 0], kf.x[1, 0]
+            kf.predict(u=np.array([[commanded[i]]]))  # the covariance; the state by the capped response
+            moved, velocity = limited_first_order(velocity, commanded[i], dt, self.time_constant_s,
+                                                  self.max_acceleration_mps2)
+            kf.x = np.array([[position + moved], [velocity]])
+            if kf.measures_position:
+                kf.update(np.array([[reading_h]]))
             kf.x[1, 0] = hold_within(kf.x[1, 0], reading_v[i], SPEED_UNIT_MPS)
             if i == 2:
                 kf.x[0, 0] = hold_within(kf.x[0, 0], reading_h, HEIGHT_UNIT_M)

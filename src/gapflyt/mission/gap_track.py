@@ -211,18 +211,34 @@ class GapTrack:
         """Distance from the camera to the wall along its normal, metres."""
         return float((self.wall_point - self.mount.pose_of(estimate).position) @ self.wall_normal)
 
-    def target(self, frame: CameraFrame, estimate: VehicleState) -> tuple[ServoTarget | None, TrackOverlay | None]:
-        """Track the gap into `frame`: the servo target and overlay, or (None, None) when the safe point is not fresh."""
+    @property
+    def attitude_tolerance_rad(self) -> float:
+        """Attitude error whose derotation moves the aim point by :data:`NOISE_SIGMAS` of the tracker's pixel noise, rad."""
+        return NOISE_SIGMAS * self.tracker.filter.measurement_std_px / self.mount.camera.fx
+
+    def target(self, frame: CameraFrame, estimate: VehicleState,
+               attitude_uncertainty_rad: float = 0.0) -> tuple[ServoTarget | None, TrackOverlay | None]:
+        """Track the gap into `frame`: the servo target and overlay, or (None, None) when the safe point is not fresh.
+
+        When the attitude paired with `frame` may be off by more than
+        :attr:`attitude_tolerance_rad` (`attitude_uncertainty_rad`, radians:
+        a frame paired by arrival while the vehicle rotates fast), its
+        derotation may put the aim point anywhere within that angle: the
+        tracker is stepped, but its aim point is neither a measurement of
+        the gap (the servo keeps aiming at the median of the measured ones,
+        the wall does not move) nor evidence against it.
+        """
         cam_pose = self.mount.pose_of(estimate)
         stable, homography = self.stabilised(frame.image, cam_pose)
         step = self._step(frame, stable, cam_pose.position)
         safe, stale = self._aim_px(step)
-        refused = safe is not None and not self.explains(safe, cam_pose.position)
+        measured = attitude_uncertainty_rad <= self.attitude_tolerance_rad
+        refused = measured and safe is not None and not self.explains(safe, cam_pose.position)
         self.refused += int(refused)
         self.stale_frames = self.stale_frames + 1 if safe is None or stale or refused else 0
         if safe is None or refused or self.lost:
             return None, None
-        if not (stale or self.reseeded):
+        if measured and not (stale or self.reseeded):
             self._measured.append(self._on_wall(safe, cam_pose.position))
         # The wall does not move: aim at the median of the last few measured wall points, not at the last one
         # alone (a frame paired with the wrong attitude, or a re-seeded set, throws a single safe point off).

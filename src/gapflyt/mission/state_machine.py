@@ -110,6 +110,13 @@ class GapFlytMission:
     scan_positions : list of ndarray (3,)
         Odometry positions of the scan frames.
     frames : list of FrameRecord
+    frame_attitude_uncertainty_rad : float
+        How far the attitude paired with the next frame may be off, radians
+        (>= 0; 0, the default, where frames are paired exactly, as in the
+        simulator). A real-time loop that pairs frames by their arrival sets
+        it per frame (:mod:`gapflyt.runtime.perception`); the tracked aim point
+        of a frame whose attitude may be off by more than the tracker's noise
+        is not taken as a measurement of the gap (:meth:`GapTrack.target`).
     """
 
     def __init__(self, config: MissionConfig, vehicle: VehicleInterface, mount: CameraMount,
@@ -146,6 +153,7 @@ class GapFlytMission:
         self._back_off_start: np.ndarray | None = None
         self._overlay: TrackOverlay | None = None
         self.frames: list[FrameRecord] = []
+        self.frame_attitude_uncertainty_rad = 0.0
         # Camera-to-wall distance from which the vehicle reaches the forward
         # speed at the wall, less the drift back while the back-off stops.
         self.run_up_distance_m = (vehicle.speed_up_distance_m(config.forward_speed_mps) + config.run_up_margin_m
@@ -275,7 +283,7 @@ class GapFlytMission:
         cfg = self.config
         target, self._overlay = None, None
         if self.track is not None and frame is not None:
-            target, self._overlay = self.track.target(frame, self.estimate)
+            target, self._overlay = self.track.target(frame, self.estimate, self.frame_attitude_uncertainty_rad)
         elif self.track is not None:
             # A missing frame is missing, not a lost gap: predict the target from the odometry for a while.
             target = self.track.predicted_target(self.estimate)

@@ -22,6 +22,15 @@ frame cannot be taken): it servos on the gap's target predicted by the
 odometry from the last tracked one (the wall does not move) for up to
 :data:`~gapflyt.mission.gap_track.PREDICTION_HORIZON_S`, and stops beyond,
 instead of flying on with the last frame's correction.
+
+A frame without a capture stamp (a Tello's raw H.264) is paired by its
+arrival less the video delay, which is known only to about a frame period
+(encoding and decoding times vary). While the vehicle rotates fast (the
+pitch-over of a back-off or an approach: 50-100 deg/s) that uncertainty is
+degrees of attitude, which the derotation turns into a wall point decimetres
+off. So each frame is handed to the mission with how far its attitude may be
+off (the largest rotation of the estimates within the uncertainty of its
+capture time, :attr:`~gapflyt.mission.GapFlytMission.frame_attitude_uncertainty_rad`).
 """
 
 from __future__ import annotations
@@ -29,6 +38,8 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
+
+import numpy as np
 
 from gapflyt.links.linked_vehicle import LinkedVehicle
 from gapflyt.mission.state_machine import GapFlytMission
@@ -46,6 +57,30 @@ MISSING_FRAME_PERIODS = 1.5
 ESTIMATE_WAIT_S = 0.06
 #: Step of that wait, seconds.
 ESTIMATE_POLL_S = 0.002
+#: Uncertainty of the capture time of a frame without a stamp (paired by arrival less the video delay), frame periods.
+UNSTAMPED_TIME_UNCERTAINTY_PERIODS = 1.0
+
+
+def rotation_angle_rad(r0: np.ndarray, r1: np.ndarray) -> float:
+    """Angle of the rotation between the rotation matrices `r0` and `r1` (3, 3), radians."""
+    cos = (float(np.trace(r0.T @ r1)) - 1.0) / 2.0
+    return float(np.arccos(min(1.0, max(-1.0, cos))))
+
+
+def attitude_uncertainty_rad(history: EstimateHistory, time_s: float, uncertainty_s: float) -> float:
+    """How far the attitude at `time_s` may be off when that time is known to ±`uncertainty_s`, radians.
+
+    The larger rotation between the estimate at `time_s` and those at
+    ``time_s ± uncertainty_s`` (the history's ends where it ends); 0 when
+    the time is exact.
+    """
+    if uncertainty_s <= 0.0:
+        return 0.0
+    paired = history.at(time_s)
+    if paired is None:
+        return 0.0
+    return max(rotation_angle_rad(paired.rotation, history.at(time_s + d).rotation)
+               for d in (-uncertainty_s, uncertainty_s))
 
 
 class FrameFeeder:
@@ -102,20 +137,23 @@ class FrameFeeder:
                 self.history.add(self.frame.state(estimate))
                 self._last_estimate_s = estimate.received_s
 
-    def _capture_time(self, frame: CameraFrame) -> float:
-        """Mission time of `frame`'s capture: by its stamp on the vehicle's clock, else its arrival less the delay.
+    def _capture_time(self, frame: CameraFrame) -> tuple[float, float]:
+        """Mission time of `frame`'s capture and its uncertainty, seconds: by its stamp, else its arrival less the delay.
 
         A stamped frame waits briefly for the estimate of its capture (it may
-        trail the frame a little), so that its stamp maps between two estimates.
+        trail the frame a little), so that its stamp maps between two
+        estimates; its time is taken as exact. An unstamped one is known to
+        :data:`UNSTAMPED_TIME_UNCERTAINTY_PERIODS` frame periods.
         """
         reception = self.vehicle.reception
         stamp = reception.stamp(frame.index)
         if stamp is None:
-            return self.frame.time(frame.time_s - self.video_delay_s)
+            return (self.frame.time(frame.time_s - self.video_delay_s),
+                    UNSTAMPED_TIME_UNCERTAINTY_PERIODS * self.frame_period_s)
         deadline = time.monotonic() + ESTIMATE_WAIT_S
         while reception.newest_stamp_s() < stamp and time.monotonic() < deadline and not self._stop.is_set():
             time.sleep(ESTIMATE_POLL_S)
-        return self.frame.time(reception.local_time(stamp))
+        return self.frame.time(reception.local_time(stamp)), 0.0
 
     @property
     def busy(self) -> bool:
@@ -154,9 +192,10 @@ class FrameFeeder:
         self.frames_received += new
         self.timing.frames_skipped += new - 1
         self._last_index = frame.index
-        capture_s = self._capture_time(frame)
+        capture_s, uncertainty_s = self._capture_time(frame)
         self.pull_estimates()
         paired = self.history.at(capture_s)
+        attitude_uncertainty = attitude_uncertainty_rad(self.history, capture_s, uncertainty_s)
         with self.lock:
             mission = self.mission
             if self._stop.is_set() or mission.estimate is None or mission.status is not None \
@@ -167,6 +206,7 @@ class FrameFeeder:
             self.frames_used += 1
             phase = mission.phase.value
             start = self.busy_since_s = time.monotonic()
+            mission.frame_attitude_uncertainty_rad = attitude_uncertainty
             try:
                 mission.on_frame(CameraFrame(frame.index, paired.time_s, frame.image), paired)
             finally:
