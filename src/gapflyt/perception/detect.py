@@ -44,6 +44,7 @@ import cv2
 import numpy as np
 
 from gapflyt.errors import InvalidInputError, NoMotionError
+from gapflyt.geometry.morphology import fill_holes
 from gapflyt.perception.aperture import TENSOR_SIGMA_FRACTION, aperture_tensor
 from gapflyt.perception.candidates import CLEAR_DEPTH_CONTRAST, CandidateChoice, choose_opening, contour_of
 from gapflyt.perception.confidence import OpeningEvidence, confidence_from_evidence
@@ -65,7 +66,13 @@ from gapflyt.perception.params import (
     detection_preset,
 )
 from gapflyt.perception.refine import choose_refinement, refine_opening
-from gapflyt.perception.textureless import extend_into_textureless, may_extend, untrusted_flow, untrusted_flow_near
+from gapflyt.perception.textureless import (
+    blank_pixels,
+    extend_into_textureless,
+    may_extend,
+    untrusted_flow,
+    untrusted_flow_near,
+)
 
 __all__ = [
     "DEFAULT_FALLBACK_FLOW",
@@ -470,13 +477,17 @@ def _final_openings(choice: CandidateChoice, scan: ScanImages, flows: list, anal
         if may_extend(mask, untrusted):
             whole = untrusted_flow(analysis.reference, analysis.diagonal_px) if whole is None else whole
             untrusted = whole
-            extended = extend_into_textureless(mask, untrusted, params.max_area_fraction * ah * aw)
+            extended = extend_into_textureless(mask, untrusted, params.max_area_fraction * ah * aw,
+                                               gray=analysis.reference)
         unrefined = resize_mask(extended, size)
         refined = unrefined
         if params.refine:
             refined = _refine(unrefined, image, frames, refine_flows, stack, params, record, scan.scale > 1.0,
                               gray)
-            refined = refined | (unrefined & resize_mask(untrusted, size))
+            refined = refined | (unrefined & resize_mask(_kept_blank(mask, extended, untrusted, analysis), size))
+            # The wall is one occluder around the opening: what the refined
+            # opening encloses is seen through it, not a floating piece of wall.
+            refined = fill_holes(refined)
         if not refined.any():
             result.emptied += 1
             continue
@@ -484,6 +495,22 @@ def _final_openings(choice: CandidateChoice, scan: ScanImages, flows: list, anal
         result.unrefined.append(unrefined)
         result.contrasts.append(contrast)
     return result
+
+
+def _kept_blank(mask: np.ndarray, extended: np.ndarray, untrusted: np.ndarray, analysis: AnalysisScan
+                ) -> np.ndarray:
+    """Bool (h, w) at the analysis size: the pixels of the opening that refinement may not take away.
+
+    Always the blank (:func:`untrusted_flow`) ones. When a blank far side
+    joined the opening (`extended` differs from the flow's `mask`), also
+    what the enclosure added and every pixel blank at its own scale
+    (:func:`blank_pixels`): such a pixel shows none of the textured wall,
+    and behind a blank far side the photometric test has nothing to weigh
+    there.
+    """
+    if extended is mask:
+        return untrusted
+    return untrusted | (extended & ~mask) | blank_pixels(analysis.reference)
 
 
 def _maps(stack: _Stack, analysis: AnalysisScan, input_shape, to_input_px: float):

@@ -27,7 +27,8 @@ from gapflyt.geometry.morphology import disk, fill_holes, radius_from_fraction
 
 __all__ = [
     "MIN_FLOW_TEXTURE", "TEXTURE_WINDOW_FRACTION", "MIN_SHARE_OF_OPENING", "MAX_GROWTH",
-    "texture_strength", "untrusted_flow", "untrusted_flow_near", "may_extend", "extend_into_textureless",
+    "texture_strength", "blank_pixels", "untrusted_flow", "untrusted_flow_near", "may_extend",
+    "extend_into_textureless",
 ]
 
 #: Structure-tensor texture (smaller eigenvalue's root, gray levels per pixel)
@@ -65,6 +66,24 @@ def texture_strength(gray: np.ndarray, diag: float) -> np.ndarray:
     jxy = cv2.blur(gx * gy, (window, window))
     smaller = 0.5 * (jxx + jyy - np.sqrt((jxx - jyy) ** 2 + 4.0 * jxy * jxy))
     return np.sqrt(np.maximum(smaller, 0.0)).astype(np.float32)
+
+
+def blank_pixels(gray: np.ndarray) -> np.ndarray:
+    """Bool (h, w): pixels blank at their own scale, whose gradient (root of the 3×3 mean of the squared
+    Sobel gradient, gray levels per pixel) is below :data:`MIN_FLOW_TEXTURE`.
+
+    Unlike :func:`untrusted_flow`, which averages over a window, this does
+    not see the texture of a wall a few pixels away: the far side seen
+    through a gap stays blank up to about two pixels from its edge.
+
+    Parameters
+    ----------
+    gray : ndarray of uint8, shape (h, w)
+    """
+    img = gray.astype(np.float32)
+    gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+    gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+    return np.sqrt(cv2.blur(gx * gx + gy * gy, (3, 3))) < MIN_FLOW_TEXTURE
 
 
 def untrusted_flow(gray: np.ndarray, diag: float) -> np.ndarray:
@@ -107,7 +126,8 @@ def may_extend(opening: np.ndarray, untrusted: np.ndarray) -> bool:
     return np.count_nonzero(blank[opening]) >= MIN_SHARE_OF_OPENING * area
 
 
-def extend_into_textureless(opening: np.ndarray, untrusted: np.ndarray, max_area: float) -> np.ndarray:
+def extend_into_textureless(opening: np.ndarray, untrusted: np.ndarray, max_area: float,
+                            gray: np.ndarray | None = None) -> np.ndarray:
     """`opening` joined with the enclosed blank regions its far blob lies in.
 
     Parameters
@@ -118,6 +138,10 @@ def extend_into_textureless(opening: np.ndarray, untrusted: np.ndarray, max_area
         :func:`untrusted_flow` of the reference.
     max_area : float
         Largest accepted opening, pixels.
+    gray : ndarray of uint8, shape (h, w), optional
+        The reference the texture was measured on: with it, the joined far
+        side is grown to its edge through the pixels blank at their own scale
+        (:func:`blank_pixels`).
 
     Returns
     -------
@@ -132,6 +156,7 @@ def extend_into_textureless(opening: np.ndarray, untrusted: np.ndarray, max_area
     h, w = opening.shape
     shares = np.bincount(labels[opening], minlength=n)
     grown = opening.copy()
+    joined = []
     for lab in np.nonzero(shares >= MIN_SHARE_OF_OPENING * area)[0]:
         if lab == 0:
             continue
@@ -139,10 +164,33 @@ def extend_into_textureless(opening: np.ndarray, untrusted: np.ndarray, max_area
         touches_border = x == 0 or y == 0 or x + bw == w or y + bh == h
         if touches_border or size > MAX_GROWTH * area or size > max_area:
             continue
+        joined.append(lab)
         grown |= labels == lab
     if grown is opening or np.array_equal(grown, opening):
         return opening
-    return fill_holes(_without_thin_parts(grown, opening))
+    extended = fill_holes(_without_thin_parts(grown, opening))
+    if gray is None:
+        return extended
+    return extended | _blank_reach(np.isin(labels, joined) & extended, gray)
+
+
+def _blank_reach(far_side: np.ndarray, gray: np.ndarray) -> np.ndarray:
+    """`far_side` grown through :func:`blank_pixels` by the reach of the texture window (bool, (h, w)).
+
+    :func:`untrusted_flow` marks a pixel only when its whole window is blank,
+    so a blank far side is found short of its edge by the window's radius
+    and the Sobel kernel's pixel. Its blank pixels within that reach belong
+    to it: the textured wall ends where its texture starts, not a window
+    earlier.
+    """
+    h, w = gray.shape
+    reach = radius_from_fraction(TEXTURE_WINDOW_FRACTION, float(np.hypot(h, w))) + 1
+    allowed = (blank_pixels(gray) | far_side).astype(np.uint8)
+    grown = far_side.astype(np.uint8)
+    step = np.ones((3, 3), np.uint8)
+    for _ in range(reach):
+        grown = cv2.dilate(grown, step) & allowed
+    return grown.astype(bool)
 
 
 def _without_thin_parts(grown: np.ndarray, opening: np.ndarray) -> np.ndarray:
