@@ -139,3 +139,15 @@ def test_colour_decides_the_rim_no_frame_saw_behind_a_blank_far_side():
     out = refine_opening(eroded, reference, method="layers+grabcut", frames=frames, flows=flows)
     score = score_detection(gap, out)
     assert score.coverage >= 0.93 and score.false_positive <= 0.01, score
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_motion_test_keeps_what_shows_the_blank_far_sides_texture(seed):
+    """Behind a blank far side the motion test has nothing to weigh and erodes even a right opening
+    (coverage 0.84-0.85 from the true gap before); the pixels it took away whose own texture is the far
+    side's, not the wall's, stay in (0.90), and nothing outside the given opening is added."""
+    reference, frames, gap = _dark_far_side_scan(shift_px=4, n_frames=2, seed=seed)
+    flows = scan_flows(reference, frames)
+    out = refine_opening(gap, reference, method="layers", frames=frames, flows=flows)
+    score = score_detection(gap, out)
+    assert score.coverage >= 0.89 and not (out & ~gap).any(), score

@@ -46,6 +46,7 @@ from gapflyt.errors import InvalidInputError
 from gapflyt.geometry.morphology import bounding_slices, fill_holes
 from gapflyt.perception.frames import channel_mean_gray
 from gapflyt.perception.orderstats import median_1d
+from gapflyt.perception.textureless import gradient_energy
 
 __all__ = [
     "REFINE_METHODS", "DEFAULT_REFINE_METHOD", "check_refinement", "refine_opening", "choose_refinement",
@@ -93,6 +94,12 @@ GRABCUT_SNAP_MAX_PIXELS = 4000
 
 #: Band re-decisions of ``"layers"``; each may move the contour by one band radius.
 LAYERS_MAX_ITERATIONS = 3
+
+#: Added to :func:`~gapflyt.perception.textureless.gradient_energy` before its
+#: log, (gray levels per pixel)²: just below the smallest nonzero energy an
+#: 8-bit image holds (one gray level's step: (1/8)² over the 3×3 mean, 0.0017),
+#: so a perfectly flat pixel reads as the blankest, not as minus infinity.
+GRADIENT_ENERGY_FLOOR = 1e-3
 
 #: Flow vectors sampled from the core and from the rim for each layer's affine motion.
 LAYERS_FIT_SAMPLES = 600
@@ -368,12 +375,36 @@ def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX
     blank_far_side = -float(np.median(np.mean([m[core.ys, core.xs] for m in margins], axis=0))) < float(
         np.median(floors))
     current, last_hole = _settle_contour(sub, near, margins, relative, radius, max_iterations)
+    if blank_far_side:
+        # The motion test had nothing to weigh behind the blank far side: a
+        # pixel of the flow's opening that it took away but whose own texture
+        # is the far side's, not the wall's, is no wall.
+        current = current | (sub & ~current & _nearer_the_far_sides_texture(ref_crop, near[0], radius))
     refined = np.zeros_like(opening)
     refined[rows, cols] = current
     undecided = np.zeros_like(opening)
     if blank_far_side:
         undecided[rows, cols] = _unseen_rim(current, _unseen_through(last_hole, relative), radius)
     return refined, undecided
+
+
+def _nearer_the_far_sides_texture(gray_crop: np.ndarray, sd: np.ndarray, radius: int) -> np.ndarray:
+    """Bool, shape of `gray_crop`: pixels whose own texture is nearer the opening's core than the wall's rim.
+
+    Texture is the log of :func:`~gapflyt.perception.textureless.gradient_energy`
+    (a pixel's own gradient, 3×3), compared with its median over the core
+    (`sd` > `radius`, `sd` being the opening's signed distance) and over
+    the wall's rim (`radius` to ``2·radius + 2`` outside); all False where
+    either is empty.
+    """
+    core, rim = sd > radius, (sd <= -radius) & (sd > -(2 * radius + 2))
+    if not core.any() or not rim.any():
+        return np.zeros(sd.shape, bool)
+    # The log makes the comparison one of ratios: a blank far side and a
+    # textured wall differ by orders of magnitude, not by gray levels.
+    texture = np.log(gradient_energy(gray_crop) + GRADIENT_ENERGY_FLOOR)
+    far_side, wall = np.median(texture[core]), np.median(texture[rim])
+    return np.abs(texture - far_side) < np.abs(texture - wall)
 
 
 def _settle_contour(sub, near, margins, relative, radius, max_iterations):

@@ -27,7 +27,7 @@ from gapflyt.geometry.morphology import disk, fill_holes, radius_from_fraction
 
 __all__ = [
     "MIN_FLOW_TEXTURE", "TEXTURE_WINDOW_FRACTION", "MIN_SHARE_OF_OPENING", "MAX_GROWTH",
-    "texture_strength", "blank_pixels", "untrusted_flow", "untrusted_flow_near", "may_extend",
+    "texture_strength", "gradient_energy", "blank_pixels", "untrusted_flow", "untrusted_flow_near", "may_extend",
     "extend_into_textureless",
 ]
 
@@ -80,10 +80,20 @@ def blank_pixels(gray: np.ndarray) -> np.ndarray:
     ----------
     gray : ndarray of uint8, shape (h, w)
     """
+    return gradient_energy(gray) < MIN_FLOW_TEXTURE**2
+
+
+def gradient_energy(gray: np.ndarray) -> np.ndarray:
+    """Float32 (h, w): a pixel's own texture, the 3×3 mean of its squared Sobel gradient, (gray levels per pixel)².
+
+    Parameters
+    ----------
+    gray : ndarray of uint8, shape (h, w)
+    """
     img = gray.astype(np.float32)
     gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
     gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
-    return np.sqrt(cv2.blur(gx * gx + gy * gy, (3, 3))) < MIN_FLOW_TEXTURE
+    return cv2.blur(gx * gx + gy * gy, (3, 3))
 
 
 def untrusted_flow(gray: np.ndarray, diag: float) -> np.ndarray:
