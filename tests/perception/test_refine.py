@@ -7,11 +7,15 @@ import pytest
 from gapflyt import sim
 from gapflyt._shared.validation import as_gray_uint8
 from gapflyt.errors import InvalidInputError
+from gapflyt.geometry.morphology import signed_distance
 from gapflyt.perception.detect import DetectionParams, detect_gap
 from gapflyt.perception.flows import scan_flows
 from gapflyt.perception.metrics import score_detection
 from gapflyt.perception.refine import (
     REFINE_METHODS,
+    _core_and_rim,
+    _log_texture,
+    _textures_apart,
     appearance_separation,
     choose_refinement,
     refine_opening,
@@ -151,3 +155,15 @@ def test_the_motion_test_keeps_what_shows_the_blank_far_sides_texture(seed):
     out = refine_opening(gap, reference, method="layers", frames=frames, flows=flows)
     score = score_detection(gap, out)
     assert score.coverage >= 0.89 and not (out & ~gap).any(), score
+
+
+def test_textures_apart_only_where_the_far_side_is_far_less_textured_than_the_wall():
+    """The texture rule of the layers test is used beyond a blank far side only where the core's and the
+    rim's own textures do not overlap; with one texture on both sides it is not."""
+    reference, _, gap = _dark_far_side_scan()
+    core, rim = _core_and_rim(signed_distance(gap), 6)
+    assert _textures_apart(_log_texture(reference), core, rim)
+    rng = np.random.default_rng(5)
+    same = cv2.GaussianBlur((rng.random(gap.shape) * 255).astype(np.float32), (0, 0), 1.5)
+    same = np.clip((same - same.mean()) * 3 + 128, 0, 255).astype(np.uint8)
+    assert not _textures_apart(_log_texture(same), core, rim)

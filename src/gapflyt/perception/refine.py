@@ -338,8 +338,8 @@ def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX
     near = _signed_distance_near(sub, 2 * radius + 2)
     # Core and rim lie in the region of `near` (its distances beyond are a bound).
     sd, reg = near[0][near[1:]], (near[1].start, near[2].start)
-    core = _AffineFitter(sd > radius, origin, reg)
-    rim = _AffineFitter((sd <= -radius) & (sd > -(2 * radius + 2)), origin, reg)
+    core_region, rim_region = _core_and_rim(sd, radius)
+    core, rim = _AffineFitter(core_region, origin, reg), _AffineFitter(rim_region, origin, reg)
     if len(core) < 12 or len(rim) < 12:
         return opening, None
     # Near-per-pixel decisions: a wide window would let the more strongly
@@ -375,11 +375,14 @@ def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX
     blank_far_side = -float(np.median(np.mean([m[core.ys, core.xs] for m in margins], axis=0))) < float(
         np.median(floors))
     current, last_hole = _settle_contour(sub, near, margins, relative, radius, max_iterations)
-    if blank_far_side:
-        # The motion test had nothing to weigh behind the blank far side: a
-        # pixel of the flow's opening that it took away but whose own texture
-        # is the far side's, not the wall's, is no wall.
-        current = current | (sub & ~current & _nearer_the_far_sides_texture(ref_crop, near[0], radius))
+    # Where the motion test had nothing to weigh (a blank far side), or where
+    # the far side's and the wall's own textures do not overlap, a pixel of
+    # the flow's opening that it took away but whose texture is the far
+    # side's, not the wall's, is no wall.
+    texture = _log_texture(ref_crop)
+    far_core, wall_rim = _core_and_rim(near[0], radius)
+    if far_core.any() and wall_rim.any() and (blank_far_side or _textures_apart(texture, far_core, wall_rim)):
+        current = current | (sub & ~current & _nearer_the_far_sides_texture(texture, far_core, wall_rim))
     refined = np.zeros_like(opening)
     refined[rows, cols] = current
     undecided = np.zeros_like(opening)
@@ -388,21 +391,31 @@ def _layers(opening, reference, frames, flows, radius, max_iterations=LAYERS_MAX
     return refined, undecided
 
 
-def _nearer_the_far_sides_texture(gray_crop: np.ndarray, sd: np.ndarray, radius: int) -> np.ndarray:
-    """Bool, shape of `gray_crop`: pixels whose own texture is nearer the opening's core than the wall's rim.
+def _core_and_rim(sd: np.ndarray, radius: int) -> tuple[np.ndarray, np.ndarray]:
+    """The opening's core (`sd` > `radius`) and the wall's rim (`radius` to ``2·radius + 2`` outside), bool,
+    `sd` being the opening's signed distance (pixels)."""
+    return sd > radius, (sd <= -radius) & (sd > -(2 * radius + 2))
 
-    Texture is the log of :func:`~gapflyt.perception.textureless.gradient_energy`
-    (a pixel's own gradient, 3×3), compared with its median over the core
-    (`sd` > `radius`, `sd` being the opening's signed distance) and over
-    the wall's rim (`radius` to ``2·radius + 2`` outside); all False where
-    either is empty.
+
+def _log_texture(gray_crop: np.ndarray) -> np.ndarray:
+    """Float32, shape of `gray_crop`: the log of each pixel's own texture
+    (:func:`~gapflyt.perception.textureless.gradient_energy`).
+
+    The log makes comparisons of texture ones of ratios: a blank far side and
+    a textured wall differ by orders of magnitude, not by gray levels.
     """
-    core, rim = sd > radius, (sd <= -radius) & (sd > -(2 * radius + 2))
-    if not core.any() or not rim.any():
-        return np.zeros(sd.shape, bool)
-    # The log makes the comparison one of ratios: a blank far side and a
-    # textured wall differ by orders of magnitude, not by gray levels.
-    texture = np.log(gradient_energy(gray_crop) + GRADIENT_ENERGY_FLOOR)
+    return np.log(gradient_energy(gray_crop) + GRADIENT_ENERGY_FLOOR)
+
+
+def _textures_apart(texture: np.ndarray, core: np.ndarray, rim: np.ndarray) -> bool:
+    """Whether the core's and the rim's `texture` (:func:`_log_texture`) do not overlap: the core's
+    upper decile lies below the rim's lower one."""
+    return bool(np.percentile(texture[core], 90) < np.percentile(texture[rim], 10))
+
+
+def _nearer_the_far_sides_texture(texture: np.ndarray, core: np.ndarray, rim: np.ndarray) -> np.ndarray:
+    """Bool, shape of `texture`: pixels whose own texture (:func:`_log_texture`) is nearer its median over
+    the opening's `core` than over the wall's `rim` (neither empty)."""
     far_side, wall = np.median(texture[core]), np.median(texture[rim])
     return np.abs(texture - far_side) < np.abs(texture - wall)
 
