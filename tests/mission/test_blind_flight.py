@@ -259,3 +259,28 @@ def test_an_aim_point_tracked_with_an_uncertain_attitude_is_not_taken_as_a_measu
     assert target is not None
     expected = mount.camera.cx if uncertain else mount.camera.cx - 9.0  # the median of 0, 6, 12, 18 px
     assert target.safe_point_px[0] == pytest.approx(expected, abs=2.0)
+
+
+def _view_shifted(texture: np.ndarray, mount: CameraMount, right_px: int, down_px: int) -> np.ndarray:
+    """The wall's frame (RGB) with its image moved `right_px` right and `down_px` down (a camera turned up-left)."""
+    h, w = mount.camera.height, mount.camera.width
+    top, left = _MARGIN_PX - down_px, _MARGIN_PX - right_px
+    gray = texture[top:top + h, left:left + w]
+    return cv2.cvtColor(np.ascontiguousarray(gray), cv2.COLOR_GRAY2RGB)
+
+
+def test_a_held_height_keeps_the_aim_point_vertical_and_follows_it_sideways():
+    """After :meth:`GapTrack.hold_height` the image's vertical motion no longer moves the aim; its lateral one does."""
+    mount, texture, track = _tracked_wall()
+    for k in (1, 2):
+        t = k / mount.frame_rate_hz
+        track.target(CameraFrame(k, t, _view_shifted(texture, mount, 0, 0)), _state(t, [0.0, 0.0, 1.0]))
+    track.hold_height()
+    assert track.held_height_m == pytest.approx(mount.pose_of(_state(0.0, [0.0, 0.0, 1.0])).position[2], abs=0.01)
+    for k, shift_px in enumerate(range(3, 19, 3), start=3):
+        t = k / mount.frame_rate_hz
+        target, _ = track.target(CameraFrame(k, t, _view_shifted(texture, mount, shift_px, shift_px)),
+                                 _state(t, [0.0, 0.0, 1.0]))
+    assert target is not None
+    assert target.safe_point_px[1] == pytest.approx(mount.camera.cy, abs=1.0)  # held
+    assert target.safe_point_px[0] > mount.camera.cx + 6.0  # followed: the median of the shifted points

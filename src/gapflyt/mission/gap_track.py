@@ -130,6 +130,8 @@ class GapTrack:
         self.reseeds = 0
         # (capture time, s; camera position (3,), m) of the last frame the tracker was stepped to.
         self._last_frame: tuple[float, np.ndarray] | None = None
+        #: Height (world z, m) the aim point is held at (:meth:`hold_height`); None: the measured one.
+        self.held_height_m: float | None = None
 
     @property
     def lost(self) -> bool:
@@ -243,7 +245,7 @@ class GapTrack:
         # The wall does not move: aim at the median of the last few measured wall points, not at the last one
         # alone (a frame paired with the wrong attitude, or a re-seeded set, throws a single safe point off).
         aim = np.median(np.stack(self._measured), axis=0) if self._measured else self._on_wall(safe, cam_pose.position)
-        target = self._servo_target(aim, estimate)
+        target = self._servo_target(self._held(aim), estimate)
         if target is None:
             return None, None
         overlay = TrackOverlay(target.safe_point_px, target.body_point_px, step.opening, homography)
@@ -298,6 +300,28 @@ class GapTrack:
         reach = float((self.wall_point - camera_position) @ self.wall_normal) / float(ray @ self.wall_normal)
         return camera_position + reach * ray
 
+    def hold_height(self) -> None:
+        """Hold the aim point at the height of the median measured wall point from now on (nothing measured: no hold).
+
+        The wall is vertical (its normal is the level heading), so a wall
+        point keeps to the wall at any height; only the tracked lateral
+        position is followed on. For frames paired by arrival, whose attitude
+        is known only roughly while the vehicle pitches: the pitch-overs of the
+        back-off and the approach turn that into a vertical error of the aim
+        (10-30 cm on the loopback Tello), while the height above ground is
+        measured to the centimetre. The state machine holds the height from
+        the end of the aligned hover on where frames are so paired
+        (:attr:`~gapflyt.mission.GapFlytMission.frame_time_uncertainty_s`).
+        """
+        if self._measured and self.held_height_m is None:
+            self.held_height_m = float(np.median(np.stack(self._measured), axis=0)[2])
+
+    def _held(self, aim_on_wall: np.ndarray) -> np.ndarray:
+        """`aim_on_wall` (3,) at the held height, if one is held."""
+        if self.held_height_m is None:
+            return aim_on_wall
+        return np.array([aim_on_wall[0], aim_on_wall[1], self.held_height_m])
+
     def prediction_age_s(self, estimate: VehicleState) -> float:
         """Seconds since the last safe point was tracked (infinite before the first)."""
         return float("inf") if self._last_safe is None else estimate.time_s - self._last_safe[1]
@@ -312,7 +336,7 @@ class GapTrack:
         """
         if self.lost or self.prediction_age_s(estimate) > PREDICTION_HORIZON_S:
             return None
-        return self._servo_target(self._last_safe[0], estimate)
+        return self._servo_target(self._held(self._last_safe[0]), estimate)
 
     def _servo_target(self, aim_on_wall: np.ndarray, estimate: VehicleState) -> ServoTarget | None:
         """The servo target that aims at the wall point `aim_on_wall` (3,), world metres, seen from `estimate`.

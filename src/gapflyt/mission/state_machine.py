@@ -110,13 +110,10 @@ class GapFlytMission:
     scan_positions : list of ndarray (3,)
         Odometry positions of the scan frames.
     frames : list of FrameRecord
-    frame_attitude_uncertainty_rad : float
-        How far the attitude paired with the next frame may be off, radians
-        (>= 0; 0, the default, where frames are paired exactly, as in the
-        simulator). A real-time loop that pairs frames by their arrival sets
-        it per frame (:mod:`gapflyt.runtime.perception`); the tracked aim point
-        of a frame whose attitude may be off by more than the tracker's noise
-        is not taken as a measurement of the gap (:meth:`GapTrack.target`).
+    frame_attitude_uncertainty_rad, frame_time_uncertainty_s : float
+        How far the next frame's attitude (rad) and capture time (s) may be off; 0, the default, where frames are
+        paired exactly (the simulator); a real-time loop that pairs them by arrival sets both per frame
+        (:mod:`gapflyt.runtime.perception`). See :meth:`GapTrack.target` and :meth:`GapTrack.hold_height`.
     """
 
     def __init__(self, config: MissionConfig, vehicle: VehicleInterface, mount: CameraMount,
@@ -154,6 +151,7 @@ class GapFlytMission:
         self._overlay: TrackOverlay | None = None
         self.frames: list[FrameRecord] = []
         self.frame_attitude_uncertainty_rad = 0.0
+        self.frame_time_uncertainty_s = 0.0
         # Camera-to-wall distance from which the vehicle reaches the forward
         # speed at the wall, less the drift back while the back-off stops.
         self.run_up_distance_m = (vehicle.speed_up_distance_m(config.forward_speed_mps) + config.run_up_margin_m
@@ -326,6 +324,8 @@ class GapFlytMission:
                 self._aligned_frames = 0
             timed_out = self.estimate.time_s - self.phase_start > cfg.align_timeout_s
             if self._aligned_frames >= cfg.align_frames or timed_out:
+                if self.frame_time_uncertainty_s > 0.0:  # the pitch-overs ahead: see GapTrack.hold_height
+                    self.track.hold_height()
                 if self._needs_run_up():
                     self._back_off_start = self.estimate.position.copy()
                     self._enter(MissionPhase.BACK_OFF)

@@ -207,6 +207,7 @@ class FrameFeeder:
             phase = mission.phase.value
             start = self.busy_since_s = time.monotonic()
             mission.frame_attitude_uncertainty_rad = attitude_uncertainty
+            mission.frame_time_uncertainty_s = uncertainty_s
             try:
                 mission.on_frame(CameraFrame(frame.index, paired.time_s, frame.image), paired)
             finally:
