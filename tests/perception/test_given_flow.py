@@ -25,7 +25,8 @@ def test_given_flows_reproduce_the_backend():
     gray = as_scan_image(reference, "reference")[0]
     flows = [compute_flow(gray, match_exposure(gray, as_scan_image(f, "frame")[0])[0], method="dis-ultrafast")
              for f in others]
-    direct = detect_gap(reference, others, DetectionParams(flow="dis-ultrafast", refine=False))
+    # Given flows are taken as they are: the computed ones without the wall-plane correction.
+    direct = detect_gap(reference, others, DetectionParams(flow="dis-ultrafast", refine=False, wall_plane_flow=False))
     given = detect_gap_from_flows(reference, others, flows, DetectionParams(refine=False), name="dis")
     assert np.array_equal(direct.opening, given.opening)
     assert given.params["flow"] == "dis"

@@ -12,7 +12,9 @@ wall to the background.
 
 1. :mod:`~gapflyt.perception.frames`: checked frames at the flow's size,
 2. :mod:`~gapflyt.perception.flows`: dense flow from the reference to each
-   scan frame (:mod:`gapflyt.flow`), and its copy at the analysis size,
+   scan frame (:mod:`gapflyt.flow`), the vectors no rigid scene behind the
+   wall plane can produce replaced by the wall's
+   (:mod:`~gapflyt.perception.wallplane`), and its copy at the analysis size,
 3. :mod:`~gapflyt.perception.parallax`: the stack of the frames that the
    flow explains well, inverted and normalised (``depth_proxy``), and Ξ,
 4. :mod:`~gapflyt.perception.candidates`: Canny edges and levels of the
@@ -73,6 +75,7 @@ from gapflyt.perception.textureless import (
     untrusted_flow,
     untrusted_flow_near,
 )
+from gapflyt.perception.wallplane import wall_consistent_flows
 
 __all__ = [
     "DEFAULT_FALLBACK_FLOW",
@@ -574,6 +577,10 @@ def _detect_once(scan: ScanImages, flow, params: DetectionParams, max_workers: i
     t0 = t = time.perf_counter()
     flows = scan_flows(scan.reference, scan.frames, flow=flow, max_workers=max_workers, chain=params.chain_flows,
                        shifts_px=scan.shifts_px)
+    if params.wall_plane_flow and isinstance(flow, str):
+        # At the flow's size: the refinement reads these flows too, and averaging a wrong
+        # vector into a right one at the analysis size hides it (130 against 132 of 150).
+        flows = wall_consistent_flows(scan.reference, scan.frames, flows)
     timings["flow"] = _ms_since(t)
 
     t = time.perf_counter()

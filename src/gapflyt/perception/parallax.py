@@ -57,7 +57,7 @@ RELIABLE_FIELD_SHARE = 0.25
 PARALLAX_MODELS = ("translation", "lateral")
 
 __all__ = [
-    "PARALLAX_MODELS", "TranslationEstimate", "estimate_translation", "photometric_weights",
+    "PARALLAX_MODELS", "TranslationEstimate", "estimate_translation", "photometric_residual", "photometric_weights",
     "inverse_depth_from_flows", "stacked_flow_magnitude", "mean_of_magnitudes", "relative_inverse_depth", "depth_proxy_from_flow",
     "xi_from_depth_proxy",
 ]
@@ -241,6 +241,22 @@ def _oriented_estimate(direction, xs, ys, u, v, shape, scale, inlier_fraction) -
     return TranslationEstimate(direction, foe, inlier_fraction, scale)
 
 
+def photometric_residual(reference: np.ndarray, frame: np.ndarray, flow: np.ndarray, window: int = 5) -> np.ndarray:
+    """|I_ref(x) − I_frame(x + ṗ(x))|, box-filtered over `window` pixels: float32 (H, W), gray levels.
+
+    Parameters
+    ----------
+    reference, frame : ndarray of uint8, shape (H, W)
+    flow : ndarray of float32, shape (H, W, 2)
+        Pixels.
+    window : int
+        Box filter size, pixels.
+    """
+    xs, ys = pixel_grid(*reference.shape)
+    warped = cv2.remap(frame, xs + flow[..., 0], ys + flow[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return cv2.blur(cv2.absdiff(reference, warped).astype(np.float32), (window, window))
+
+
 def photometric_weights(
     reference: np.ndarray, frame: np.ndarray, flow: np.ndarray, sigma: float = 12.0, window: int = 5
 ) -> np.ndarray:
@@ -260,9 +276,7 @@ def photometric_weights(
     window : int
         Box filter size, pixels.
     """
-    xs, ys = pixel_grid(*reference.shape)
-    warped = cv2.remap(frame, xs + flow[..., 0], ys + flow[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    resid = cv2.blur(cv2.absdiff(reference, warped).astype(np.float32), (window, window))
+    resid = photometric_residual(reference, frame, flow, window)
     # 1 / (1 + (r/σ)²), in place on the filtered residual (the same float32 operations).
     np.divide(resid, sigma, out=resid)
     np.square(resid, out=resid)

@@ -43,7 +43,7 @@ _INTERVALS = {
     "min_relative_frame_quality": (0.0, 1.0),
 }
 _BOOLEANS = ("refine_at_analysis_size", "flow_at_analysis_size", "photometric_weighting", "aperture_weighting",
-             "chain_flows")
+             "chain_flows", "wall_plane_flow")
 
 
 @dataclass(frozen=True)
@@ -158,6 +158,11 @@ class DetectionParams:
         Match a scan frame far from the reference through the nearer scan
         frames and compose the flows
         (:func:`gapflyt.perception.flows.scan_flows`): each flow spans one step.
+    wall_plane_flow : bool
+        Replace the flow vectors that no rigid scene behind the wall plane can
+        produce by the wall's homography flow
+        (:func:`gapflyt.perception.wallplane.wall_consistent_flows`; computed
+        flows only, not given ones).
     step_cut_fraction : float or None
         In (0, 1): each accepted candidate is grown into the nearby pixels
         beyond this share of its own depth step, from its rim's level (0) to
@@ -222,6 +227,7 @@ class DetectionParams:
     min_relative_frame_quality: float = 0.8
     aperture_weighting: bool = False
     chain_flows: bool = True
+    wall_plane_flow: bool = True
     step_cut_fraction: float | None = 0.1
     upsampled_step_cut_fraction: float | None = 0.25
     step_cut_reach: float = 1.5
