@@ -54,11 +54,17 @@ from gapflyt.sim.judge import Crossing
 from gapflyt.vehicle.airframe import BEBOP2_TX2_BODY, BEBOP2_TX2_MASS_KG
 from gapflyt.vehicle.camera_mount import CameraMount
 
-__all__ = ["HIL_SPEC", "HilConfig", "HilResult", "command_latencies_ms", "fly_hil_mission"]
+__all__ = ["HIL_SPEC", "LOOPBACK_VIDEO_DELAY_S", "HilConfig", "HilResult", "command_latencies_ms", "fly_hil_mission"]
 
 #: The simulated airframe as the client knows it. The time constant is the
 #: first-order fit to the rotorpy model's step response (``gapflyt bench hil --step-response``).
 HIL_SPEC = VehicleSpec(mass_kg=BEBOP2_TX2_MASS_KG, body=BEBOP2_TX2_BODY, velocity_time_constant_s=0.3)
+#: Time from a frame's exposure to its arrival beyond the state's own delay on the loopback link (render, encode,
+#: decode), seconds: measured on the MAVLink peer's stamped frames, which go through the same renderer and encoder
+#: (arrival less the stamp's local time, median -0.8 and -0.1 ms over seeds 100 and 101 at 40 ms and 2 %, p90
+#: 2-4 ms; 2026-12-15). One frame period, assumed before, paired the Tello's frames with estimates 33 ms late:
+#: dense Tello scans then measured the wall 12 % short (0.86-0.88 of the truth; 0.91-0.98 paired at 0).
+LOOPBACK_VIDEO_DELAY_S = 0.0
 #: The judge's final verdicts and the exit status each gives.
 VERDICT_STATUS = {
     Crossing.PASSED.name: ExitStatus.PASSED_THROUGH_GAP,
@@ -94,9 +100,10 @@ class HilConfig:
     predict_servo : bool
         The runtime's latency compensation of the servo (:class:`~gapflyt.runtime.RuntimeConfig`).
     video_delay_s : float or None
-        The runtime's frame pairing delay; None: one frame period (the peer's
-        render, encode and the client's decode). The link's latency is left
-        out: the state estimates arrive as late as the frames, so it cancels.
+        The runtime's pairing delay of frames without a capture stamp (the
+        Tello's); None: :data:`LOOPBACK_VIDEO_DELAY_S`, the loopback peer's
+        own. The link's latency is left out: the state estimates arrive as
+        late as the frames, so it cancels.
     """
 
     vehicle: str = "tello"
@@ -237,9 +244,7 @@ def fly_hil_mission(config: HilConfig, mission_config: MissionConfig | None = No
     try:
         controller = make_visual_servo("cmd_vel", vehicle.mass_kg, mission_config.max_tilt_deg)
         mission = GapFlytMission(mission_config, vehicle, mount, controller)
-        delay = config.video_delay_s
-        if delay is None:
-            delay = 1.0 / mount.frame_rate_hz
+        delay = LOOPBACK_VIDEO_DELAY_S if config.video_delay_s is None else config.video_delay_s
         referee = _Referee(peer, config.cut_state_after_s)
         # The emulated link's latency is the known command latency (on a vehicle: measure it).
         runtime = MissionRuntime(vehicle, mission, RuntimeConfig(takeoff_height_m=config.takeoff_height_m,
