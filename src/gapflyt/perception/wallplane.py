@@ -78,8 +78,12 @@ ADMISSIBLE_SLACK_PX = 1.0
 #: photometric residual cannot tell the true motion from a slide along the stripes.
 MIN_ISOTROPY = 0.7
 
-#: A frame with fewer inadmissible sampled vectors than this share is left as it is.
-MIN_GUESSED_SHARE = 0.01
+#: A frame with fewer inadmissible sampled vectors than this share is left as it is: so few are the far
+#: side and the flow's noise, not a failure of the flow method. A rotating camera moves the far side off
+#: the wall's flow lines, and where the parallax is small the images cannot tell it from the wall: on the
+#: real scene B as JPEG (quality 90) correcting its nearest frame (6 % inadmissible) put 1700 px outside the
+#: window. Shift tuning seeds 0-149: 132 (1 %), 131 (8 %), 130 (10 %), 129 (20 %) of 150.
+MIN_GUESSED_SHARE = 0.08
 
 #: Box window of the photometric residuals compared, pixels.
 RESIDUAL_WINDOW_PX = 7
