@@ -33,8 +33,10 @@ if __name__ == '__main__':
     seeds = range(int(sys.argv[1]), int(sys.argv[2]))
     with Pool(2) as p:
         out = [r for r in p.map(one, seeds) if r is not None]
-    conf = np.array([c for _, c, _ in out]); ok = np.array([k for _, _, k in out], float)
+    conf = np.array([c for _, c, _ in out])
+    ok = np.array([k for _, _, k in out], float)
     bins = np.minimum((conf * 10).astype(int), 9)
-    ece = sum(abs(ok[bins == b].mean() - conf[bins == b].mean()) * (bins == b).sum() for b in range(10) if (bins == b).any()) / len(conf)
+    ece = sum(abs(ok[bins == b].mean() - conf[bins == b].mean()) * (bins == b).sum()
+              for b in range(10) if (bins == b).any()) / len(conf)
     print(json.dumps({'seeds': [seeds.start, seeds.stop - 1], 'openings': len(out), 'ece': ece, 'mean_conf': conf.mean(), 'accuracy': ok.mean()}))
     json.dump({'seeds': [seeds.start, seeds.stop - 1], 'rows': out, 'ece': ece}, open(sys.argv[3], 'w'))
