@@ -58,8 +58,8 @@ from gapflyt.perception.metrics import DETECTION_COVERAGE_THRESHOLD
 
 __all__ = [
     "EXPECTATIONS", "MAX_OUTSIDE_FRACTION", "EXIT_FOUND", "EXIT_BAD_INPUT", "EXIT_NO_GAP",
-    "LabelledScene", "SceneScore", "detect_exit_class", "list_scenes", "load_labelled_scene", "params_record",
-    "score_scene",
+    "LabelledScene", "SceneScore", "checked_scenes", "detect_exit_class", "list_scenes", "load_labelled_scene",
+    "params_record", "run_scene_trials", "score_scene",
     "run_dataset_benchmark", "summarise", "write_labelled_scene",
 ]
 
@@ -403,17 +403,40 @@ def run_dataset_benchmark(root, params: DetectionParams | None = None, *, worker
         ``rows`` (one per scene, in dataset order), ``dataset``, ``params``
         and ``machine``.
     """
+    params, folders = checked_scenes(root, params)
+    trial = functools.partial(_scene_trial, folders=folders, params=params)
+    return run_scene_trials(trial, root, folders, params, summarise, workers=workers, on_result=on_result)
+
+
+def checked_scenes(root, params: DetectionParams | None) -> tuple[DetectionParams, tuple[str, ...]]:
+    """(`params`, or the default preset, and the scene folders of `root`), every scene loaded once.
+
+    Raises
+    ------
+    InvalidInputError
+        When `params` is not a DetectionParams, `root` holds no scene, or a scene is malformed: before any
+        detection runs.
+    """
     params = params if params is not None else DetectionParams()
     if not isinstance(params, DetectionParams):
         raise InvalidInputError(f"params must be a DetectionParams, got {type(params).__name__}")
     folders = tuple(str(p) for p in list_scenes(root))
-    for folder in folders:  # fail on a malformed scene before any detection runs
+    for folder in folders:
         load_labelled_scene(folder)
-    trial = functools.partial(_scene_trial, folders=folders, params=params)
+    return params, folders
 
+
+def run_scene_trials(trial: Callable[[int], dict], root, folders: Sequence[str], params: DetectionParams,
+                     totals: Callable[[list[dict]], dict], *, workers: int = 1,
+                     on_result: Callable[[dict], None] | None = None) -> dict:
+    """``trial(k)`` for every scene ``folders[k]`` of `root`: ``totals(rows)`` with the rows and their record.
+
+    The record is ``rows``, ``dataset``, ``trials``, ``trials_requested``, ``partial``, ``params``,
+    ``workers`` and ``machine``. Interrupted, the exception carries the record of the scenes done
+    (``partial`` true), as every benchmark's does (:mod:`gapflyt.bench.executor`).
+    """
     def record(rows: list[dict]) -> dict:
-        out = summarise(rows)
-        # trials/trials_requested: the keys every interrupted benchmark reports (see gapflyt.bench.executor).
+        out = totals(rows)
         out.update(rows=rows, dataset=str(Path(root)), trials=len(rows), trials_requested=len(folders),
                    partial=len(rows) < len(folders),
                    params=params_record(params), workers=workers, machine=machine_record())

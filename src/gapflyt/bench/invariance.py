@@ -19,15 +19,11 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable, Sequence
-from pathlib import Path
 
 import numpy as np
 
 from gapflyt._shared.limits import check_count
-from gapflyt.bench.dataset import detect_exit_class, list_scenes, load_labelled_scene, params_record
-from gapflyt.bench.executor import TrialsInterrupted, run_trials
-from gapflyt.bench.record import machine_record
-from gapflyt.errors import InvalidInputError
+from gapflyt.bench.dataset import checked_scenes, detect_exit_class, load_labelled_scene, run_scene_trials
 from gapflyt.perception.params import DetectionParams
 from gapflyt.sources.imagemsg import decode_compressed_image, encode_compressed_image
 
@@ -137,25 +133,12 @@ def run_invariance_benchmark(root, params: DetectionParams | None = None, *, jpe
         ``variants`` (:func:`summarise_invariance`), ``rows`` (name, expect, found, reason and the
         IoU of each variant), ``jpeg_quality``, ``dataset``, ``params`` and ``machine``.
     """
-    params = params if params is not None else DetectionParams()
-    if not isinstance(params, DetectionParams):
-        raise InvalidInputError(f"params must be a DetectionParams, got {type(params).__name__}")
     check_count(jpeg_quality, "jpeg_quality", 1, 100)
-    folders = tuple(str(p) for p in list_scenes(root))
-    for folder in folders:  # fail on a malformed scene before any detection runs
-        load_labelled_scene(folder)
+    params, folders = checked_scenes(root, params)
     trial = functools.partial(_scene_trial, folders=folders, params=params, jpeg_quality=int(jpeg_quality))
 
-    def record(rows: list[dict]) -> dict:
+    def totals(rows: list[dict]) -> dict:
         return {"scenes": len(rows), "compared": sum(r["found"] for r in rows), "min_iou": MIN_INVARIANCE_IOU,
-                "variants": summarise_invariance(rows), "rows": rows, "jpeg_quality": int(jpeg_quality),
-                "dataset": str(Path(root)), "trials": len(rows), "trials_requested": len(folders),
-                "partial": len(rows) < len(folders), "params": params_record(params), "workers": workers,
-                "machine": machine_record()}
+                "variants": summarise_invariance(rows), "jpeg_quality": int(jpeg_quality)}
 
-    try:
-        rows = run_trials(trial, list(range(len(folders))), workers=workers, on_result=on_result)
-    except TrialsInterrupted as exc:
-        exc.partial = record(exc.results)
-        raise
-    return record(rows)
+    return run_scene_trials(trial, root, folders, params, totals, workers=workers, on_result=on_result)

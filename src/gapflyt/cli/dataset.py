@@ -43,15 +43,40 @@ def _print_rows(rows: list[dict]) -> None:
     console.print(table)
 
 
+def _print_provenance(result: dict) -> None:
+    m = result["machine"]
+    console.print(escape(f"{result['dataset']}; {m['machine']}; gapflyt {m['gapflyt']}, OpenCV {m['opencv']}; "
+                         f"{m['date']}"), highlight=False)
+
+
+def _run_on_scenes(folder: Path, preset: str | None, workers: int, json_path: Path | None, run) -> dict:
+    """``run(params, on_result)`` over the scenes of `folder` behind a progress bar: its result, `preset` noted.
+
+    Bad options and bad scenes exit with ``EXIT_BAD_INPUT`` before any detection; Ctrl-C writes the
+    scenes done to `json_path`.
+    """
+    from gapflyt.bench.dataset import list_scenes
+
+    check_workers_option(workers)
+    check_output_file_option(json_path, "--json")
+    params = detection_params(preset)
+    with exit_status_on_error():
+        total = len(list_scenes(folder))
+    with exit_on_interrupt(json_path), progress_bar(f"{folder.name or folder}", total) as advance, \
+            exit_status_on_error():
+        result = run(params, advance)
+    if preset is not None:
+        result["preset"] = preset
+    return result
+
+
 def _print_totals(result: dict) -> None:
     console.print(
         f"passed {result['passed']}/{result['scenes']}; gap scenes ({result['gap_scenes']}): "
         f"DR {_fraction(result['dr'])}, AFN {_fraction(result['afn'])}, AFP {_fraction(result['afp'])}; "
         f"no gap right {result['none_correct']}/{result['none_scenes']}; "
         f"partial right {result['partial_correct']}/{result['partial_scenes']}", highlight=False)
-    m = result["machine"]
-    console.print(escape(f"{result['dataset']}; {m['machine']}; gapflyt {m['gapflyt']}, OpenCV {m['opencv']}; "
-                         f"{m['date']}"), highlight=False)
+    _print_provenance(result)
 
 
 def bench_dataset(
@@ -62,20 +87,12 @@ def bench_dataset(
     json_path: JsonOutOption = None,
 ) -> None:
     """Detection on labelled scenes from anywhere: per scene and DR, AFN, AFP, 'no gap' and 'partial' answers."""
-    from gapflyt.bench.dataset import list_scenes, run_dataset_benchmark
+    from gapflyt.bench.dataset import run_dataset_benchmark
 
-    check_workers_option(workers)
-    check_output_file_option(json_path, "--json")
-    params = detection_params(preset)
-    with exit_status_on_error():
-        total = len(list_scenes(folder))
-    with exit_on_interrupt(json_path), progress_bar(f"{folder.name or folder}", total) as advance, \
-            exit_status_on_error():
-        result = run_dataset_benchmark(folder, params, workers=workers, on_result=advance)
+    result = _run_on_scenes(folder, preset, workers, json_path, lambda params, advance: run_dataset_benchmark(
+        folder, params, workers=workers, on_result=advance))
     _print_rows(result["rows"])
     _print_totals(result)
-    if preset is not None:
-        result["preset"] = preset
     if json_path:
         write_json(json_path, result)
 
@@ -96,9 +113,7 @@ def _print_invariance(result: dict) -> None:
     parts = [f"{name} {v['same_gap']}/{v['compared']} (median {_fraction(v['median_iou'])}, lowest "
              f"{_fraction(v['min_iou'])})" for name, v in result["variants"].items()]
     console.print(f"same main gap, of {result['compared']} scenes with a gap: " + "; ".join(parts), highlight=False)
-    m = result["machine"]
-    console.print(escape(f"{result['dataset']}; {m['machine']}; gapflyt {m['gapflyt']}, OpenCV {m['opencv']}; "
-                         f"{m['date']}"), highlight=False)
+    _print_provenance(result)
 
 
 def bench_invariance(
@@ -110,21 +125,11 @@ def bench_invariance(
     json_path: JsonOutOption = None,
 ) -> None:
     """The same frames as BGR, gray, in reverse scan order and as JPEG: is the main gap the same (IoU >= 0.95)?"""
-    from gapflyt.bench.dataset import list_scenes
     from gapflyt.bench.invariance import run_invariance_benchmark
 
-    check_workers_option(workers)
     check_count_option(jpeg_quality, "--jpeg-quality", 1, 100)
-    check_output_file_option(json_path, "--json")
-    params = detection_params(preset)
-    with exit_status_on_error():
-        total = len(list_scenes(folder))
-    with exit_on_interrupt(json_path), progress_bar(f"{folder.name or folder}", total) as advance, \
-            exit_status_on_error():
-        result = run_invariance_benchmark(folder, params, jpeg_quality=jpeg_quality, workers=workers,
-                                          on_result=advance)
+    result = _run_on_scenes(folder, preset, workers, json_path, lambda params, advance: run_invariance_benchmark(
+        folder, params, jpeg_quality=jpeg_quality, workers=workers, on_result=advance))
     _print_invariance(result)
-    if preset is not None:
-        result["preset"] = preset
     if json_path:
         write_json(json_path, result)
