@@ -135,20 +135,24 @@ def fit_wall_homography(flow: np.ndarray, samples: int = FIT_SAMPLES) -> np.ndar
 def guessed_share(flow: np.ndarray, homography: np.ndarray, samples: int = FIT_SAMPLES) -> float:
     """Share of the sampled vectors of `flow` that no rigid scene behind the plane of `homography` can produce."""
     ys, xs = _sample_grid(flow.shape[:2], samples)
-    points = np.column_stack([xs, ys]).astype(np.float64)[:, None, :]
-    wall = cv2.perspectiveTransform(points, homography)[:, 0, :] - points[:, 0, :]
-    return float(1.0 - _admissible(flow[ys, xs], wall.astype(np.float32)).mean())
+    wall = _flow_at(homography, xs.astype(np.float64), ys.astype(np.float64))
+    return float(1.0 - _admissible(flow[ys, xs], wall).mean())
 
 
 def homography_flow(homography: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """The flow H(x) − x of `homography` at every pixel of an image of `shape` (H, W): float32 (H, W, 2)."""
     xs, ys = pixel_grid(*shape)
-    m = homography.astype(np.float32)
+    return _flow_at(homography, xs, ys)
+
+
+def _flow_at(homography: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """H(x) − x at the points (`xs`, `ys`), computed in their precision: float32 (..., 2)."""
+    m = homography.astype(xs.dtype)
     den = m[2, 0] * xs + m[2, 1] * ys + m[2, 2]
-    den = np.where(np.abs(den) < 1e-6, np.float32(1e-6), den)
+    den = np.where(np.abs(den) < 1e-6, xs.dtype.type(1e-6), den)
     fx = (m[0, 0] * xs + m[0, 1] * ys + m[0, 2]) / den - xs
     fy = (m[1, 0] * xs + m[1, 1] * ys + m[1, 2]) / den - ys
-    return np.dstack([fx, fy]).astype(np.float32)
+    return np.stack([fx, fy], axis=-1).astype(np.float32)
 
 
 def _admissible(flow: np.ndarray, wall: np.ndarray) -> np.ndarray:
