@@ -3,8 +3,10 @@
 For every seed, TS²P runs on the rendered scan; each accepted main opening gives its confidence and
 whether it is right by the labelled-scene rule (``bench.dataset.score_scene``: coverage of the main gap
 >= 0.75 and little outside every gap; any opening on a wall without a gap is wrong). Prints the expected
-calibration error (10 equal bins, weighted by count), the mean confidence and the accuracy, and writes the
-rows. ``benchmarks/calibrate_confidence.py`` refits the model; this only checks it after a detector change.
+calibration error (10 equal bins, weighted by count) with its bootstrap interval and the noise floor of a
+perfectly calibrated model (:func:`gapflyt.perception.confidence.calibration_error_spread`), the mean
+confidence and the accuracy, and writes the rows. ``benchmarks/calibrate_confidence.py`` refits the
+model; this only checks it after a detector change.
 
 Usage::
 
@@ -29,14 +31,17 @@ def one(seed: int):
         return None
     row = score_scene(shift_labelled_scene(s), det.opening, 0).row()
     return (seed, float(det.openings[0].confidence), bool(row['passed']))
+
+
 if __name__ == '__main__':
+    from gapflyt.perception.confidence import calibration_error_spread
+
     seeds = range(int(sys.argv[1]), int(sys.argv[2]))
     with Pool(2) as p:
         out = [r for r in p.map(one, seeds) if r is not None]
     conf = np.array([c for _, c, _ in out])
-    ok = np.array([k for _, _, k in out], float)
-    bins = np.minimum((conf * 10).astype(int), 9)
-    ece = sum(abs(ok[bins == b].mean() - conf[bins == b].mean()) * (bins == b).sum()
-              for b in range(10) if (bins == b).any()) / len(conf)
-    print(json.dumps({'seeds': [seeds.start, seeds.stop - 1], 'openings': len(out), 'ece': ece, 'mean_conf': conf.mean(), 'accuracy': ok.mean()}))
-    json.dump({'seeds': [seeds.start, seeds.stop - 1], 'rows': out, 'ece': ece}, open(sys.argv[3], 'w'))
+    ok = np.array([k for _, _, k in out], bool)
+    spread = calibration_error_spread(conf, ok)
+    print(json.dumps({'seeds': [seeds.start, seeds.stop - 1], 'mean_conf': float(conf.mean()),
+                      'accuracy': float(ok.mean()), **spread}))
+    json.dump({'seeds': [seeds.start, seeds.stop - 1], 'rows': out, **spread}, open(sys.argv[3], 'w'))
