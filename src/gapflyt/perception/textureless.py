@@ -48,6 +48,13 @@ MIN_SHARE_OF_OPENING = 0.3
 MAX_GROWTH = 6.0
 
 
+def _sobel_gradient(gray: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(∂x, ∂y) of `gray` by the 3×3 Sobel kernel, float32 (h, w) each, gray levels per pixel."""
+    img = gray.astype(np.float32)
+    return (cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3, scale=0.125),
+            cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3, scale=0.125))
+
+
 def texture_strength(gray: np.ndarray, diag: float) -> np.ndarray:
     """Root of the structure tensor's smaller eigenvalue, float32 (h, w), gray levels per pixel.
 
@@ -57,9 +64,7 @@ def texture_strength(gray: np.ndarray, diag: float) -> np.ndarray:
     diag : float
         Image diagonal, pixels (sets the window).
     """
-    img = gray.astype(np.float32)
-    gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
-    gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+    gx, gy = _sobel_gradient(gray)
     window = 2 * radius_from_fraction(TEXTURE_WINDOW_FRACTION, diag) + 1
     jxx = cv2.blur(gx * gx, (window, window))
     jyy = cv2.blur(gy * gy, (window, window))
@@ -90,9 +95,7 @@ def gradient_energy(gray: np.ndarray) -> np.ndarray:
     ----------
     gray : ndarray of uint8, shape (h, w)
     """
-    img = gray.astype(np.float32)
-    gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
-    gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+    gx, gy = _sobel_gradient(gray)
     return cv2.blur(gx * gx + gy * gy, (3, 3))
 
 
