@@ -88,3 +88,12 @@ def test_a_rendered_scene_keeps_its_gap_in_every_form(tmp_path):
     iou = rows["gap"]["iou"]
     assert iou["reversed"] == 1.0 and iou["bgr"] == 1.0
     assert iou["gray"] > SAME_GAP_NOT_ANOTHER and iou["jpeg"] > SAME_GAP_NOT_ANOTHER, iou
+
+
+def test_bad_params_and_empty_folders_are_refused_before_any_detection(tmp_path):
+    with pytest.raises(InvalidInputError, match="DetectionParams"):
+        run_invariance_benchmark(tmp_path, params={"flow": "dis-medium"})
+    with pytest.raises(InvalidInputError, match="no scene"):
+        run_invariance_benchmark(tmp_path)
+    with pytest.raises(InvalidInputError, match="jpeg_quality"):
+        run_invariance_benchmark(tmp_path, jpeg_quality=0)

@@ -100,6 +100,8 @@ def test_main_gap_is_the_best_vehicle_fit_not_the_most_pixels():
     tailed = disc | ((yy == 48) & (xx > 100) & (xx < 130))
     assert largest_inscribed_ellipse(tailed).score == largest_inscribed_ellipse(disc).score
     assert main_gap_of([disc, tailed]) == 1 and main_gap_of([tailed, disc]) == 0
+    with pytest.raises(InvalidInputError, match="at least one gap"):
+        main_gap_of([])
 
 
 @pytest.mark.slow

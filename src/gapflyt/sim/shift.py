@@ -470,6 +470,8 @@ def main_gap_of(gaps) -> int:
     -------
     int
     """
+    if not len(gaps):
+        raise InvalidInputError("main_gap_of needs at least one gap mask")
     fits = [(largest_inscribed_ellipse(m).score, int(m.sum())) for m in gaps]
     return max(range(len(gaps)), key=lambda k: fits[k])
 
